@@ -1,0 +1,1 @@
+"""Sub-commands of `headshop`: each module defines register(subparsers)."""

@@ -1,0 +1,1 @@
+"""Numerics on numpy arrays. Never imports Qt, VTK rendering, document, gui or report."""

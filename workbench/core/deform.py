@@ -1,0 +1,72 @@
+"""Deform the whole anatomical structure with a landmark warp (paper §5.2)."""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import WarpError
+from .warp import SimilarityWarp, ThinPlateSpline
+
+_STEP = 0.5  # mm: finite-difference step for the warp's local Jacobian
+
+
+def warp_jacobians(warp, points: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) central-difference Jacobians of ``warp`` at ``points``, in one vectorised call."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    offsets = np.vstack([np.eye(3) * _STEP, -np.eye(3) * _STEP])            # (6, 3)
+    probes = (pts[:, None, :] + offsets[None]).reshape(-1, 3)
+    moved = warp.transform(probes).reshape(len(pts), 6, 3)
+    return ((moved[:, :3] - moved[:, 3:]) / (2 * _STEP)).transpose(0, 2, 1)  # J[:, i, j] = ∂fᵢ/∂xⱼ
+
+
+def rigid_part_transform(warp, vertices: np.ndarray) -> SimilarityWarp:
+    """The similarity that best follows ``warp`` over a part that must stay rigid (an eyeball)."""
+    sample = vertices[:: max(1, len(vertices) // 200)]
+    return SimilarityWarp(sample, warp.transform(sample))
+
+
+def skull_targets(head, warp, thickness_scale: dict | None = None):
+    """New skull landmark positions: new skin landmark minus the carried, rescaled skin→skull offset."""
+    skin = head.skin_landmark_positions()
+    skull = head.skull_landmark_positions()
+    names = [b for b in head.skull_landmarks.names if b in head.pairs and head.pairs[b] in skin]
+    if len(names) < 4:
+        raise WarpError(f"only {len(names)} skull landmarks are paired with skin landmarks; 4 are needed to "
+                        "move the skull. The head's landmark pairing is damaged.")
+    scale = thickness_scale or {}  # relative to the head's current depths, so repeated warps do not compound
+    s_old = np.array([skin[head.pairs[b]] for b in names])
+    b_old = np.array([skull[b] for b in names])
+    s_new = warp.transform(s_old)
+    jac = warp_jacobians(warp, s_old)
+    offsets = np.einsum("nij,nj->ni", jac, b_old - s_old)               # offset follows the local deformation
+    factors = np.array([float(scale.get(b, 1.0)) for b in names])[:, None]
+    return names, b_old, s_new + factors * offsets
+
+
+def warp_head(head, warp, thickness_scale: dict | None = None):
+    """A new head: skin warped, skull re-fitted to the carried tissue depths, muscles rebuilt, organs moved."""
+    from .muscles import rebuild_muscles
+
+    out = head.copy()
+    out.skin = head.skin.with_vertices(warp.transform(head.skin.vertices))
+    names, b_old, b_new = skull_targets(head, warp, thickness_scale)
+    # The skull follows its own landmarks, so tissue depth changes land on the bone, not the skin.
+    bone_warp = ThinPlateSpline(b_old, b_new, names=names)
+    for part in ("skull", "mandible", "upper_teeth", "lower_teeth", "tongue"):
+        mesh = head.part(part)
+        setattr(out, part, mesh.with_vertices(bone_warp.transform(mesh.vertices)))
+    out.jaw_hinge = bone_warp.transform(head.jaw_hinge)
+    # Eyes stay spheres: each follows the similarity that best matches the skin warp around it.
+    labels = head.eyes.vertex_data.get("side")
+    eyes = head.eyes.vertices.copy()
+    centres = []
+    for k, centre in enumerate(head.eye_centres):
+        sel = (labels == k) if labels is not None else np.ones(len(eyes), bool)
+        sim = rigid_part_transform(warp, head.eyes.vertices[sel])
+        eyes[sel] = sim.transform(head.eyes.vertices[sel])
+        centres.append(sim.transform(centre[None])[0])
+    out.eyes = head.eyes.with_vertices(eyes)
+    out.eye_centres = np.array(centres)
+    for k, v in (thickness_scale or {}).items():  # cumulative factor, for the record
+        out.thickness_scale[k] = float(out.thickness_scale.get(k, 1.0)) * float(v)
+    rebuild_muscles(out)
+    return out

@@ -1,0 +1,138 @@
+"""Triangle meshes as arrays, and points that live on a mesh surface (triangle + barycentric coordinates)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import InputError
+
+
+@dataclass
+class Mesh:
+    """A triangle mesh in mm: ``vertices`` (V, 3) float64, ``faces`` (F, 3) int64. Any topology, holes allowed."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    name: str = ""
+    # Optional per-vertex data such as colours or component labels, same length as vertices.
+    vertex_data: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float64).reshape(-1, 3)
+        self.faces = np.ascontiguousarray(self.faces, dtype=np.int64).reshape(-1, 3)
+
+    def copy(self) -> "Mesh":
+        return Mesh(self.vertices.copy(), self.faces.copy(), self.name,
+                    {k: np.array(v, copy=True) for k, v in self.vertex_data.items()})
+
+    def with_vertices(self, vertices: np.ndarray) -> "Mesh":
+        """Same topology, new positions."""
+        return Mesh(np.asarray(vertices, dtype=np.float64).copy(), self.faces.copy(), self.name,
+                    {k: np.array(v, copy=True) for k, v in self.vertex_data.items()})
+
+    @property
+    def n_vertices(self) -> int:
+        return len(self.vertices)
+
+    @property
+    def n_faces(self) -> int:
+        return len(self.faces)
+
+    def extent(self) -> np.ndarray:
+        if len(self.vertices) == 0:
+            return np.zeros(3)
+        return np.ptp(self.vertices, axis=0)
+
+    def face_normals(self) -> np.ndarray:
+        v = self.vertices[self.faces]
+        n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+        length = np.linalg.norm(n, axis=1, keepdims=True)
+        return n / np.where(length > 0, length, 1.0)
+
+    def vertex_normals(self) -> np.ndarray:
+        """Area-weighted vertex normals."""
+        v = self.vertices[self.faces]
+        n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+        acc = np.zeros_like(self.vertices)
+        for k in range(3):
+            np.add.at(acc, self.faces[:, k], n)
+        length = np.linalg.norm(acc, axis=1, keepdims=True)
+        return acc / np.where(length > 0, length, 1.0)
+
+    def validate(self, what: str = "mesh") -> "Mesh":
+        """Raise InputError for an empty mesh, NaN vertices or faces that index outside the vertices."""
+        if len(self.vertices) == 0 or len(self.faces) == 0:
+            raise InputError(f"{what} is empty ({len(self.vertices)} vertices, {len(self.faces)} triangles); "
+                             "a triangle mesh with at least one face is needed.")
+        if not np.isfinite(self.vertices).all():
+            bad = int((~np.isfinite(self.vertices).all(axis=1)).sum())
+            raise InputError(f"{what} has {bad} vertices with NaN or infinite coordinates; fix or remove them.")
+        if self.faces.min() < 0 or self.faces.max() >= len(self.vertices):
+            raise InputError(f"{what} has faces that refer to missing vertices (index {int(self.faces.max())} "
+                             f"with {len(self.vertices)} vertices); the file is damaged.")
+        return self
+
+    def to_trimesh(self):
+        import trimesh
+        return trimesh.Trimesh(self.vertices, self.faces, process=False)
+
+
+@dataclass
+class SurfacePoints:
+    """Points fixed to a mesh surface: triangle index (N,) and barycentric coordinates (N, 3)."""
+
+    triangles: np.ndarray
+    barycentric: np.ndarray
+
+    def __post_init__(self):
+        self.triangles = np.asarray(self.triangles, dtype=np.int64).reshape(-1)
+        self.barycentric = np.asarray(self.barycentric, dtype=np.float64).reshape(-1, 3)
+
+    def __len__(self) -> int:
+        return len(self.triangles)
+
+    def positions(self, mesh: Mesh) -> np.ndarray:
+        """Where the points are on ``mesh`` (same topology as when they were made)."""
+        corners = mesh.vertices[mesh.faces[self.triangles]]
+        return np.einsum("nk,nkd->nd", self.barycentric, corners)
+
+    def subset(self, index) -> "SurfacePoints":
+        return SurfacePoints(self.triangles[index], self.barycentric[index])
+
+    @staticmethod
+    def from_points(mesh: Mesh, points: np.ndarray) -> "SurfacePoints":
+        """Attach points to their closest places on ``mesh`` (open3d closest-point query)."""
+        tri, bary, _ = closest_points(mesh, points)
+        return SurfacePoints(tri, bary)
+
+
+def closest_points(mesh: Mesh, points: np.ndarray):
+    """Closest surface points: (triangle (N,), barycentric (N,3), position (N,3))."""
+    import open3d as o3d
+
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),
+                        o3d.core.Tensor(mesh.faces.astype(np.uint32)))
+    ans = scene.compute_closest_points(o3d.core.Tensor(pts.astype(np.float32)))
+    tri = ans["primitive_ids"].numpy().astype(np.int64)
+    # Barycentric coordinates recomputed in float64 from the triangle and the query point.
+    bary = barycentric_of(mesh.vertices[mesh.faces[tri]], ans["points"].numpy().astype(np.float64))
+    pos = np.einsum("nk,nkd->nd", bary, mesh.vertices[mesh.faces[tri]])
+    return tri, bary, pos
+
+
+def barycentric_of(corners: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Barycentric coordinates (N, 3) of points projected into triangles ``corners`` (N, 3, 3), clipped inside."""
+    a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
+    v0, v1, v2 = b - a, c - a, points - a
+    d00 = (v0 * v0).sum(1); d01 = (v0 * v1).sum(1); d11 = (v1 * v1).sum(1)
+    d20 = (v2 * v0).sum(1); d21 = (v2 * v1).sum(1)
+    den = d00 * d11 - d01 * d01
+    den = np.where(np.abs(den) > 1e-30, den, 1.0)
+    v = (d11 * d20 - d01 * d21) / den
+    w = (d00 * d21 - d01 * d20) / den
+    bary = np.stack([1.0 - v - w, v, w], axis=1)
+    bary = np.clip(bary, 0.0, 1.0)
+    return bary / bary.sum(1, keepdims=True)

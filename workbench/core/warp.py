@@ -1,0 +1,196 @@
+"""Landmark warps (paper §5.1): the 3-D thin-plate spline with φ(r) = r, and a similarity fallback.
+
+f(p) = Σ cᵢ ‖p − pᵢ‖ + R p + t with Σ cᵢ = 0 and Σ cᵢ pᵢᵀ = 0, solved as one (n+4)×(n+4) system by LU.
+"""
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import scipy.linalg
+from scipy.spatial.distance import cdist
+from scipy.spatial import cKDTree
+from threadpoolctl import threadpool_limits
+
+from .errors import WarpError
+
+# Points per evaluation block: the block's distance matrix is block × n doubles.
+_BLOCK_BYTES = 16 * 1024 * 1024
+
+
+def _as_points(name: str, a) -> np.ndarray:
+    arr = np.asarray(a, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise WarpError(f"{name} must be an (n, 3) array of points in mm; got shape {arr.shape}.")
+    bad = ~np.isfinite(arr).all(axis=1)
+    if bad.any():
+        rows = ", ".join(str(i) for i in np.flatnonzero(bad)[:10])
+        raise WarpError(f"{name} contains NaN or infinite coordinates (rows {rows}); remove or fix those landmarks.")
+    return arr
+
+
+def _check_pairs(source: np.ndarray, target: np.ndarray, names) -> None:
+    if source.shape != target.shape:
+        raise WarpError(
+            f"source and target landmarks differ in number: {len(source)} vs {len(target)}; every source "
+            "landmark needs exactly one target."
+        )
+    if names is not None and len(names) != len(source):
+        raise WarpError(f"{len(names)} landmark names given for {len(source)} landmarks.")
+    scale = float(np.ptp(source, axis=0).max()) if len(source) else 0.0
+    pairs = cKDTree(source).query_pairs(max(scale, 1.0) * 1e-9, output_type="ndarray")
+    if len(pairs):
+        label = (lambda i: names[i]) if names is not None else (lambda i: f"#{i}")
+        dup = ", ".join(f"{label(i)} = {label(j)}" for i, j in pairs[:10])
+        raise WarpError(f"duplicate source landmarks (same position): {dup}; remove one of each pair.")
+
+
+def _affine_rank(points: np.ndarray) -> int:
+    centred = points - points.mean(axis=0)
+    s = np.linalg.svd(centred, compute_uv=False)
+    tol = max(s[0], 1e-12) * 1e-9
+    return int((s > tol).sum())
+
+
+class ThinPlateSpline:
+    """3-D thin-plate spline (biharmonic φ(r)=r) mapping ``source`` landmarks onto ``target`` landmarks.
+
+    ``smoothing`` (λ, mm) relaxes interpolation for noisy landmarks: λ is added to the kernel diagonal.
+    """
+
+    def __init__(self, source, target, smoothing: float = 0.0, names=None):
+        source = _as_points("source", source)
+        target = _as_points("target", target)
+        _check_pairs(source, target, names)
+        n = len(source)
+        if n < 4:
+            raise WarpError(
+                f"a thin-plate spline needs at least 4 landmarks; got {n}. Place more landmarks, or ask for a "
+                "similarity warp (SimilarityWarp / landmark_warp(..., fallback='similarity'))."
+            )
+        if _affine_rank(source) < 3:
+            raise WarpError(
+                "the source landmarks are coplanar or collinear, so the affine part of the warp is undetermined; "
+                "add a landmark off their plane, or ask for a similarity warp explicitly."
+            )
+        if not np.isfinite(smoothing) or smoothing < 0:
+            raise WarpError(f"smoothing must be a finite number ≥ 0; got {smoothing}.")
+        self.smoothing = float(smoothing)
+        self.source = source.copy()
+        self.target = target.copy()
+        # Centre on the source centroid: keeps |x|² small so the expanded distance formula stays accurate.
+        self._centre = source.mean(axis=0)
+        p = source - self._centre
+        a = np.zeros((n + 4, n + 4))
+        a[:n, :n] = cdist(p, p)  # exact on the diagonal, so the landmarks interpolate exactly
+        a[np.arange(n), np.arange(n)] += self.smoothing
+        a[:n, n:n + 3] = p
+        a[:n, n + 3] = 1.0
+        a[n:, :n] = a[:n, n:].T
+        b = np.zeros((n + 4, 3))
+        b[:n] = target
+        try:
+            lu = scipy.linalg.lu_factor(a, check_finite=False)
+            x = scipy.linalg.lu_solve(lu, b, check_finite=False)
+        except (np.linalg.LinAlgError, ValueError) as exc:  # pragma: no cover - guarded by checks above
+            raise WarpError(f"the landmark system is singular: {exc}") from exc
+        if not np.isfinite(x).all():
+            raise WarpError("the landmark system is singular (landmarks nearly coincide or are degenerate).")
+        self.coefficients = x[:n]          # cᵢ, (n, 3)
+        self.linear = x[n:n + 3].T         # R, (3, 3), acting on centred points
+        self.translation = x[n + 3]        # t, (3,)
+        self._p_aug = np.hstack([-2.0 * p, (p * p).sum(1, keepdims=True), np.ones((n, 1))])
+
+    def __len__(self) -> int:
+        return len(self.source)
+
+    def transform(self, points) -> np.ndarray:
+        """Move (m, 3) points; returns a new (m, 3) array. Evaluated in memory-bounded blocks."""
+        pts = np.asarray(points, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] != 3:
+            raise WarpError(f"points must be an (m, 3) array; got shape {pts.shape}.")
+        out = np.empty_like(pts)
+        if len(pts) == 0:
+            return out
+        q = pts - self._centre
+        block = max(256, _BLOCK_BYTES // (8 * len(self.source)))
+        starts = range(0, len(q), block)
+
+        def run(s: int) -> None:
+            blk = q[s:s + block]
+            out[s:s + block] = _kernel_block(blk, self._p_aug) @ self.coefficients + blk @ self.linear.T + self.translation
+
+        workers = min(os.cpu_count() or 1, 4, len(starts))
+        if workers > 1:
+            # One BLAS thread per block worker: nested BLAS threads would fight over the cores.
+            with threadpool_limits(1), ThreadPoolExecutor(workers) as pool:
+                list(pool.map(run, starts))
+        else:
+            for s in starts:
+                run(s)
+        return out
+
+    __call__ = transform
+
+    def bending_energy(self) -> float:
+        """cᵀ K c summed over axes: zero for an affine warp, grows with non-rigid bending."""
+        k = cdist(self.source, self.source)
+        return float(np.einsum("ia,ij,ja->", self.coefficients, k, self.coefficients))
+
+
+class SimilarityWarp:
+    """Least-squares rotation + uniform scale + translation (Umeyama), for 3 landmarks or a coplanar set."""
+
+    def __init__(self, source, target, names=None, allow_reflection: bool = False):
+        source = _as_points("source", source)
+        target = _as_points("target", target)
+        _check_pairs(source, target, names)
+        if len(source) < 3 or _affine_rank(source) < 2:
+            raise WarpError(f"a similarity warp needs at least 3 landmarks not on one line; got {len(source)}.")
+        self.source = source.copy()
+        self.target = target.copy()
+        mu_s, mu_t = source.mean(0), target.mean(0)
+        s0, t0 = source - mu_s, target - mu_t
+        u, sig, vt = np.linalg.svd(t0.T @ s0 / len(source))
+        d = np.ones(3)
+        if not allow_reflection and np.linalg.det(u @ vt) < 0:
+            d[-1] = -1.0
+        rot = u @ np.diag(d) @ vt
+        var = (s0 ** 2).sum() / len(source)
+        self.scale = float((sig * d).sum() / var)
+        self.rotation = rot
+        self.translation = mu_t - self.scale * rot @ mu_s
+
+    def transform(self, points) -> np.ndarray:
+        pts = np.asarray(points, dtype=np.float64)
+        return pts @ (self.scale * self.rotation).T + self.translation
+
+    __call__ = transform
+
+    @property
+    def matrix(self) -> np.ndarray:
+        m = np.eye(4)
+        m[:3, :3] = self.scale * self.rotation
+        m[:3, 3] = self.translation
+        return m
+
+
+def landmark_warp(source, target, smoothing: float = 0.0, names=None, fallback: str = "error"):
+    """A TPS where the landmarks determine one; with ``fallback='similarity'`` a similarity warp otherwise."""
+    try:
+        return ThinPlateSpline(source, target, smoothing=smoothing, names=names)
+    except WarpError as exc:
+        n = len(np.asarray(source))
+        degenerate = n < 4 or "coplanar" in str(exc)
+        if fallback == "similarity" and degenerate:
+            return SimilarityWarp(source, target, names=names)
+        raise
+
+
+def _kernel_block(x: np.ndarray, p_aug: np.ndarray) -> np.ndarray:
+    """‖xᵢ − pⱼ‖ for a block of points x against the augmented landmark matrix, in one GEMM."""
+    x_aug = np.hstack([x, np.ones((len(x), 1)), (x * x).sum(1, keepdims=True)])
+    d2 = x_aug @ p_aug.T
+    np.maximum(d2, 0.0, out=d2)
+    return np.sqrt(d2, out=d2)
