@@ -15,8 +15,10 @@ from threadpoolctl import threadpool_limits
 
 from .errors import WarpError
 
-# Points per evaluation block: the block's distance matrix is block × n doubles.
-_BLOCK_BYTES = 16 * 1024 * 1024
+# Bytes of one worker's kernel block (rows × n doubles): sized to stay in the 2 MB per-core L2 cache.
+_BLOCK_BYTES = 1024 * 1024
+# Below this many points per worker the thread start-up costs more than it saves.
+_MIN_ROWS_PER_WORKER = 2048
 
 
 def _as_points(name: str, a) -> np.ndarray:
@@ -56,7 +58,9 @@ def _affine_rank(points: np.ndarray) -> int:
 class ThinPlateSpline:
     """3-D thin-plate spline (biharmonic φ(r)=r) mapping ``source`` landmarks onto ``target`` landmarks.
 
-    ``smoothing`` (λ, mm) relaxes interpolation for noisy landmarks: λ is added to the kernel diagonal.
+    ``smoothing`` (λ, mm) relaxes interpolation for noisy landmarks: it minimises Σ‖f(pᵢ) − qᵢ‖² + λ·E with the
+    bending energy E = −cᵀKc. Because φ(r) = r is conditionally negative definite, that means K − λI in the system;
+    λ → ∞ tends to the least-squares affine map.
     """
 
     def __init__(self, source, target, smoothing: float = 0.0, names=None):
@@ -84,7 +88,7 @@ class ThinPlateSpline:
         p = source - self._centre
         a = np.zeros((n + 4, n + 4))
         a[:n, :n] = cdist(p, p)  # exact on the diagonal, so the landmarks interpolate exactly
-        a[np.arange(n), np.arange(n)] += self.smoothing
+        a[np.arange(n), np.arange(n)] -= self.smoothing
         a[:n, n:n + 3] = p
         a[:n, n + 3] = 1.0
         a[n:, :n] = a[:n, n:].T
@@ -100,43 +104,72 @@ class ThinPlateSpline:
         self.coefficients = x[:n]          # cᵢ, (n, 3)
         self.linear = x[n:n + 3].T         # R, (3, 3), acting on centred points
         self.translation = x[n + 3]        # t, (3,)
-        self._p_aug = np.hstack([-2.0 * p, (p * p).sum(1, keepdims=True), np.ones((n, 1))])
+        self._tree = cKDTree(p)
+        # Beyond this distance from every landmark the expanded formula is accurate to ~1e-12 of the head size.
+        self._near_radius = 1e-3 * max(float(np.ptp(p, axis=0).max()), 1e-9)
+        # Rows [−2p, ‖p‖², 1] against a block's [x, 1, ‖x‖²] give ‖x − p‖² in one GEMM.
+        self._p_aug_t = np.ascontiguousarray(np.hstack([-2.0 * p, (p * p).sum(1, keepdims=True), np.ones((n, 1))]).T)
 
     def __len__(self) -> int:
         return len(self.source)
 
     def transform(self, points) -> np.ndarray:
-        """Move (m, 3) points; returns a new (m, 3) array. Evaluated in memory-bounded blocks."""
+        """Move (m, 3) points; returns a new (m, 3) array. Evaluated in cache-sized blocks on all cores."""
         pts = np.asarray(points, dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] != 3:
             raise WarpError(f"points must be an (m, 3) array; got shape {pts.shape}.")
+        if not np.isfinite(pts).all():
+            rows = ", ".join(str(i) for i in np.flatnonzero(~np.isfinite(pts).all(axis=1))[:10])
+            raise WarpError(f"points to warp contain NaN or infinite coordinates (rows {rows}); fix them first.")
         out = np.empty_like(pts)
         if len(pts) == 0:
             return out
         q = pts - self._centre
-        block = max(256, _BLOCK_BYTES // (8 * len(self.source)))
-        starts = range(0, len(q), block)
-
-        def run(s: int) -> None:
-            blk = q[s:s + block]
-            out[s:s + block] = _kernel_block(blk, self._p_aug) @ self.coefficients + blk @ self.linear.T + self.translation
-
-        workers = min(os.cpu_count() or 1, 4, len(starts))
-        if workers > 1:
-            # One BLAS thread per block worker: nested BLAS threads would fight over the cores.
-            with threadpool_limits(1), ThreadPoolExecutor(workers) as pool:
-                list(pool.map(run, starts))
-        else:
-            for s in starts:
-                run(s)
+        workers = max(1, min(os.cpu_count() or 1, 4, len(q) // _MIN_ROWS_PER_WORKER))
+        bounds = np.linspace(0, len(q), workers + 1).astype(int)
+        with threadpool_limits(1):
+            if workers > 1:
+                # One BLAS thread per worker: nested BLAS threads would fight over the cores.
+                with ThreadPoolExecutor(workers) as pool:
+                    list(pool.map(lambda i: self._evaluate(q, out, bounds[i], bounds[i + 1]), range(workers)))
+            else:
+                self._evaluate(q, out, 0, len(q))
+        # Close to a landmark the expanded ‖x−p‖² loses its digits (or turns negative): redo those rows exactly.
+        near = np.isfinite(self._tree.query(q, distance_upper_bound=self._near_radius, workers=-1)[0])
+        redo = np.flatnonzero(near | ~np.isfinite(out).all(axis=1))
+        p = self.source - self._centre
+        for s in range(0, len(redo), 1024):
+            rows = redo[s:s + 1024]
+            out[rows] = cdist(q[rows], p) @ self.coefficients + q[rows] @ self.linear.T + self.translation
         return out
+
+    def _evaluate(self, q: np.ndarray, out: np.ndarray, lo: int, hi: int) -> None:
+        """Rows lo:hi of the warp; the kernel block and its buffers are reused so they stay in cache."""
+        n = len(self.source)
+        rows = max(32, _BLOCK_BYTES // (8 * n))
+        kernel = np.empty((rows, n))
+        x_aug = np.empty((rows, 5))
+        x_aug[:, 3] = 1.0
+        for s in range(lo, hi, rows):
+            e = min(s + rows, hi)
+            blk, x, k = q[s:e], x_aug[:e - s], kernel[:e - s]
+            x[:, :3] = blk
+            np.einsum("ij,ij->i", blk, blk, out=x[:, 4])
+            np.matmul(x, self._p_aug_t, out=k)   # ‖x‖² − 2x·p + ‖p‖² in one GEMM
+            with np.errstate(invalid="ignore"):  # per thread, so set here in the worker
+                np.sqrt(k, out=k)
+            np.matmul(k, self.coefficients, out=out[s:e])
+        out[lo:hi] += q[lo:hi] @ self.linear.T + self.translation
 
     __call__ = transform
 
     def bending_energy(self) -> float:
-        """cᵀ K c summed over axes: zero for an affine warp, grows with non-rigid bending."""
+        """−cᵀ K c summed over axes: zero for an affine warp, grows with non-rigid bending.
+
+        φ(r) = r is conditionally negative definite under the side conditions, hence the sign.
+        """
         k = cdist(self.source, self.source)
-        return float(np.einsum("ia,ij,ja->", self.coefficients, k, self.coefficients))
+        return float(-np.einsum("ia,ij,ja->", self.coefficients, k, self.coefficients))
 
 
 class SimilarityWarp:
@@ -186,11 +219,3 @@ def landmark_warp(source, target, smoothing: float = 0.0, names=None, fallback: 
         if fallback == "similarity" and degenerate:
             return SimilarityWarp(source, target, names=names)
         raise
-
-
-def _kernel_block(x: np.ndarray, p_aug: np.ndarray) -> np.ndarray:
-    """‖xᵢ − pⱼ‖ for a block of points x against the augmented landmark matrix, in one GEMM."""
-    x_aug = np.hstack([x, np.ones((len(x), 1)), (x * x).sum(1, keepdims=True)])
-    d2 = x_aug @ p_aug.T
-    np.maximum(d2, 0.0, out=d2)
-    return np.sqrt(d2, out=d2)
