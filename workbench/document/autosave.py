@@ -1,0 +1,73 @@
+"""Autosave to a sidecar file beside the case (``NAME.hcase.autosave``) and recovery after a crash.
+
+The GUI calls ``autosave(case)`` from a timer; the sidecar is removed when the case is saved or closed cleanly.
+An untitled case autosaves into the config folder (``autosave/untitled-<pid>.hcase.autosave``).
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+from pathlib import Path
+
+from .case import Case
+from .recent import config_dir
+
+SIDE = ".autosave"
+
+
+def autosave_path(path=None) -> Path:
+    if path is None:
+        folder = config_dir() / "autosave"
+        folder.mkdir(parents=True, exist_ok=True)
+        return folder / f"untitled-{os.getpid()}.hcase{SIDE}"
+    path = Path(path)
+    return path.with_name(path.name + SIDE)
+
+
+def autosave(case: Case, force: bool = False) -> Path | None:
+    """Write the sidecar when the case has unsaved changes; the case stays dirty and keeps its path."""
+    from .casefile import write_case
+
+    if not (case.dirty or force):
+        return None
+    return write_case(case, autosave_path(case.path))
+
+
+def find_recovery(path) -> Path | None:
+    """The sidecar of ``path`` when it exists and is at least as new as the case file (or the file is gone)."""
+    side = autosave_path(path)
+    if not side.is_file():
+        return None
+    path = Path(path)
+    if path.is_file() and side.stat().st_mtime < path.stat().st_mtime:
+        return None
+    return side
+
+
+def untitled_recoveries() -> list[Path]:
+    """Sidecars of untitled cases left by earlier sessions (not this process)."""
+    folder = config_dir() / "autosave"
+    mine = autosave_path(None).name
+    return sorted(p for p in folder.glob(f"*{SIDE}") if p.name != mine) if folder.is_dir() else []
+
+
+def recover(path) -> Case:
+    """Open the autosaved state of ``path`` (or a sidecar path itself); the case is dirty and belongs to ``path``."""
+    from .casefile import open_case
+
+    path = Path(path)
+    side = path if path.name.endswith(SIDE) else find_recovery(path)
+    if side is None:
+        from workbench.core.errors import HeadFileError
+
+        raise HeadFileError(f"there is no autosave to recover for {path}.")
+    case = open_case(side)
+    original = side.with_name(side.name[: -len(SIDE)])
+    case.path = None if side.parent == config_dir() / "autosave" else original
+    case.dirty = True
+    return case
+
+
+def discard_autosave(path=None) -> None:
+    with contextlib.suppress(OSError):
+        autosave_path(path).unlink()

@@ -1,0 +1,218 @@
+"""The case file (``.hcase``): a zip like the head file, so every ``headshop`` command that reads a head reads it.
+
+Top level: the current head exactly as in a head file (``manifest.json``, ``arrays/``, ``meshes/``), with
+format ``headshop-case`` and the case state under ``manifest["case"]``. Other heads (fitted, aged, ...) lie
+under ``heads/<key>/`` with their own manifest and checksums. Documented in docs/file-formats.md ("Case file").
+"""
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+
+from workbench.core.errors import HeadFileError
+from workbench.core.headfile import head_from_payload, head_to_payload
+from workbench.core.atomic import atomic_path
+
+from .audit import AuditLog, _jsonable, head_sha256
+from .case import AgingSettings, Case, CaseInfo, PlacedLandmark, ScanInput, SimulationSettings
+
+FORMAT = "headshop-case"
+HEAD_FORMAT = "headshop-head"
+VERSION = 1
+SUFFIX = ".hcase"
+
+
+class _Prefixed:
+    """A view of a zip under a folder, so head_from_payload reads ``heads/<key>/arrays/...``."""
+
+    def __init__(self, zf: zipfile.ZipFile, prefix: str):
+        self.zf, self.prefix = zf, prefix
+
+    def read(self, name: str) -> bytes:
+        return self.zf.read(self.prefix + name)
+
+
+def _case_state(case: Case, locations: dict) -> dict:
+    return _jsonable({
+        "scans": [vars(s) for s in case.scans],
+        "sources": [vars(s) for s in case.sources],
+        "reference": case.reference,
+        "landmark_sets": {k: [lm.to_json() for lm in v.values()] for k, v in case.landmark_sets.items()},
+        "norm_table": case.norm_table, "sex": case.sex, "age": case.age, "target_ages": case.target_ages,
+        **case.settings_json(),
+        "info": vars(case.info),
+        "fit_metrics": case.fit_metrics,
+        "aging_metrics": {f"{k:g}": v for k, v in case.aging_metrics.items()},
+        "heads": locations,                 # role -> "" (top level) or "heads/<key>/"
+        "audit": case.audit.to_json(),
+    })
+
+
+def case_payload(case: Case) -> tuple[dict, dict]:
+    """(manifest, {member: bytes}) for a case; heads shared by several roles are stored once."""
+    members: dict[str, bytes] = {}
+    locations: dict[str, str] = {}
+    stored: dict[str, str] = {}
+    manifest: dict = {}
+    if case.head is not None:
+        manifest, members = head_to_payload(case.head)
+        stored[head_sha256(case.head)] = ""
+    for role, head in case.heads().items():
+        sha = head_sha256(head)
+        if sha not in stored:
+            prefix = f"heads/{sha[:16]}/"
+            sub_manifest, sub_members = head_to_payload(head)
+            # Only the exact arrays: the PLY copies are for other tools and the top-level head has them.
+            members.update({prefix + k: v for k, v in sub_members.items() if k.startswith("arrays/")})
+            members[prefix + "manifest.json"] = json.dumps(sub_manifest, default=_jsonable).encode()
+            stored[sha] = prefix
+        locations[role] = stored[sha]
+    from workbench import __version__
+
+    manifest.update({"format": FORMAT, "version": VERSION, "software": f"headshop {__version__}",
+                     "case": _case_state(case, locations)})
+    return manifest, members
+
+
+def write_case(case: Case, path) -> Path:
+    """Write the case to ``path`` atomically; the case itself (path, dirty flag) is not changed."""
+    manifest, members = case_payload(case)
+    path = Path(path)
+    with atomic_path(path, suffix=".tmp") as tmp:
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=6) as zf:
+            zf.writestr("manifest.json", json.dumps(_jsonable(manifest), indent=1))
+            for name in sorted(members):
+                zf.writestr(name, members[name])
+    return path
+
+
+def save_case(case: Case, path=None) -> Path:
+    """Save (``path`` None: to ``case.path``) or Save As; then the case is clean and its autosave is removed."""
+    from .autosave import discard_autosave
+    from .recent import add_recent
+
+    target = Path(path) if path is not None else case.path
+    if target is None:
+        raise HeadFileError("this case has never been saved; choose a file name (Save As).")
+    write_case(case, target)
+    old = case.path
+    case.path = target
+    case.dirty = False
+    if old != target:
+        case.events.emit("path", path=str(target))
+    discard_autosave(old)
+    discard_autosave(target)
+    add_recent(target)
+    return target
+
+
+def _read_manifest(path: Path) -> tuple[dict, zipfile.ZipFile]:
+    if not path.is_file():
+        raise HeadFileError(f"{path}: no such file.")
+    try:
+        zf = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise HeadFileError(f"{path} is not a Head Shop case or head file (not a zip archive: {exc}).") from exc
+    try:
+        manifest = json.loads(zf.read("manifest.json"))
+    except KeyError as exc:
+        zf.close()
+        raise HeadFileError(f"{path} is a zip archive but not a Head Shop case or head file "
+                            "(no manifest.json).") from exc
+    except (json.JSONDecodeError, UnicodeDecodeError, zipfile.BadZipFile, OSError, EOFError) as exc:
+        zf.close()
+        raise HeadFileError(f"{path} is damaged: manifest.json cannot be read ({exc}).") from exc
+    fmt = manifest.get("format") if isinstance(manifest, dict) else None
+    if fmt not in (FORMAT, HEAD_FORMAT):
+        zf.close()
+        raise HeadFileError(f"{path} is not a Head Shop case or head file (format {fmt!r}).")
+    version = manifest.get("version")
+    if not isinstance(version, int) or version > VERSION:
+        zf.close()
+        raise HeadFileError(f"{path} was written by a newer Head Shop (file version {version}; this version reads "
+                            f"up to {VERSION}); update Head Shop to open it. The file was not changed.")
+    return manifest, zf
+
+
+def open_case(path) -> Case:
+    """Read a case file, or a head file written by any ``headshop`` command (it becomes a new case around it).
+
+    A damaged, foreign or newer file raises HeadFileError; nothing is built and no file is touched.
+    """
+    path = Path(path)
+    manifest, zf = _read_manifest(path)
+    with zf:
+        if manifest["format"] == HEAD_FORMAT:
+            head = head_from_payload(manifest, zf, str(path))
+            return _case_from_head_file(head, path)
+        try:
+            case = _case_from_state(manifest, zf, path)
+        except HeadFileError:
+            raise
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise HeadFileError(f"{path} is damaged or incomplete: {type(exc).__name__}: {exc}.") from exc
+    case.path = path
+    case.dirty = False
+    return case
+
+
+def _case_from_head_file(head, path: Path) -> Case:
+    case = Case.from_head(head, str(path))
+    case.sources.append(ScanInput.from_file(path))
+    # A head file is not a case: saving must ask for a new name rather than overwrite the head file.
+    case.path = None
+    case.dirty = False
+    return case
+
+
+def _load_head_at(manifest: dict, zf: zipfile.ZipFile, prefix: str, where: str):
+    if prefix == "":
+        return head_from_payload(manifest, zf, where)
+    try:
+        sub = json.loads(zf.read(prefix + "manifest.json"))
+    except KeyError as exc:
+        raise HeadFileError(f"{where} is damaged: {prefix}manifest.json is missing.") from exc
+    except (json.JSONDecodeError, UnicodeDecodeError, zipfile.BadZipFile, OSError, EOFError) as exc:
+        raise HeadFileError(f"{where} is damaged: {prefix}manifest.json cannot be read ({exc}).") from exc
+    return head_from_payload(sub, _Prefixed(zf, prefix), f"{where} ({prefix.rstrip('/')})")
+
+
+def _case_from_state(manifest: dict, zf: zipfile.ZipFile, path: Path) -> Case:
+    st = manifest["case"]
+    case = Case()
+    loaded: dict[str, object] = {}
+    heads = {}
+    for role, prefix in st.get("heads", {}).items():
+        if prefix not in loaded:
+            loaded[prefix] = _load_head_at(manifest, zf, prefix, str(path))
+        heads[role] = loaded[prefix]
+    case.head = heads.get("current")
+    case.fitted = heads.get("fitted")
+    case.aged = {float(r.split("/", 1)[1]): h for r, h in heads.items() if r.startswith("aged/")}
+    case.scans = [ScanInput(**s) for s in st.get("scans", [])]
+    case.sources = [ScanInput(**s) for s in st.get("sources", [])]
+    case.reference = str(st.get("reference", "reference:f"))
+    case.landmark_sets = {k: {d["name"]: PlacedLandmark.from_json(d) for d in v}
+                          for k, v in st.get("landmark_sets", {}).items()} or {"scan": {}}
+    case.norm_table = str(st.get("norm_table", ""))
+    case.sex = str(st.get("sex", "f"))
+    case.age = None if st.get("age") is None else float(st["age"])
+    case.target_ages = [float(a) for a in st.get("target_ages", [])]
+    case.aging = AgingSettings(**st.get("aging", {}))
+    case.simulation = SimulationSettings(**st.get("simulation", {}))
+    case.info = CaseInfo(**st.get("info", {}))
+    case.fit_metrics = dict(st.get("fit_metrics", {}))
+    case.aging_metrics = {float(k): v for k, v in st.get("aging_metrics", {}).items()}
+    case.audit = AuditLog.from_json(st.get("audit", []))
+    return case
+
+
+def is_case_file(path) -> bool:
+    try:
+        manifest, zf = _read_manifest(Path(path))
+    except HeadFileError:
+        return False
+    zf.close()
+    return manifest["format"] == FORMAT
+

@@ -1,0 +1,124 @@
+"""The long operations of a case (fit, age, simulate) as pure functions that return an ``Outcome``.
+
+The GUI runs them in a worker thread and applies the outcome with ``ApplyOutcome``; ``replay`` runs the same
+``execute`` from the logged parameters. Calls into core stay in the small ``_execute_*`` functions below.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from workbench.core.errors import HeadShopError, InputError
+
+from .audit import file_sha256, head_sha256
+from .case import Case
+from .commands import Outcome, landmarks_sha256
+
+
+class Unavailable(HeadShopError):
+    """An operation whose core part is not installed in this version."""
+
+
+def read_scan(path):
+    """The scan as a Mesh, through the core mesh reader (units handled there)."""
+    try:
+        from workbench.core.meshio import read_mesh
+    except ImportError:
+        import trimesh
+
+        from workbench.core.mesh import Mesh
+
+        tm = trimesh.load(str(path), force="mesh", process=False)
+        return Mesh(tm.vertices, tm.faces, Path(path).stem)
+    return read_mesh(path)
+
+
+def _execute_fit(head, p: dict, progress=None, cancel=None):
+    try:
+        from workbench.core.fitting import fit_head
+    except ImportError as exc:
+        raise Unavailable(f"fitting is not available in this Head Shop ({exc}).") from exc
+    from workbench.core.resources import load_head_or_reference
+
+    scan_path = Path(p["scan"])
+    if not scan_path.is_file():
+        raise InputError(f"the scan {scan_path} of this case is missing; put it back to re-run the fit.")
+    if p.get("scan_sha256") and file_sha256(scan_path) != p["scan_sha256"]:
+        raise InputError(f"the scan {scan_path} has changed since the fit (SHA-256 differs).")
+    reference = head if head is not None else load_head_or_reference(p.get("reference", "reference"))
+    landmarks = {k: np.asarray(v, dtype=float) for k, v in p.get("landmarks", {}).items()} or None
+    result = fit_head(read_scan(scan_path), reference, landmarks=landmarks, iterations=int(p.get("iterations", 3)),
+                      progress=progress, cancel=cancel)
+    return result.head, dict(getattr(result, "metrics", {}) or {})
+
+
+def _execute_age(head, p: dict, progress=None, cancel=None):
+    try:
+        from workbench.core import aging
+    except ImportError as exc:
+        raise Unavailable(f"aging is not available in this Head Shop ({exc}).") from exc
+    result = aging.age_head(head, sex=p["sex"], from_age=float(p["from_age"]), to_age=float(p["to_age"]),
+                            table=p.get("table") or None, puffiness=float(p.get("puffiness", 0.0)),
+                            samples=int(p.get("samples", 0)), seed=int(p.get("seed", 0)),
+                            progress=progress, cancel=cancel)
+    return result.head, dict(getattr(result, "metrics", {}) or {})
+
+
+def _execute_simulate(head, p: dict, progress=None, cancel=None):
+    try:
+        from workbench.core import simulation
+        simulate = simulation.simulate_head
+    except (ImportError, AttributeError) as exc:
+        raise Unavailable(f"simulation is not available in this Head Shop ({exc}).") from exc
+    result = simulate(head, contractions=p.get("contractions", {}), jaw=float(p.get("jaw", 0.0)),
+                      progress=progress, cancel=cancel)
+    return getattr(result, "head", result), {}
+
+
+EXECUTE = {"fit": _execute_fit, "age": _execute_age, "simulate": _execute_simulate}
+
+
+def execute(operation: str, head, parameters: dict, progress=None, cancel=None):
+    """(head, metrics) of a replayable operation on ``head`` (the fit's reference; None: from parameters)."""
+    if operation not in EXECUTE:
+        raise Unavailable(f"operation {operation!r} cannot be re-run.")
+    return EXECUTE[operation](head, parameters, progress, cancel)
+
+
+def run_fit(case: Case, iterations: int = 3, progress=None, cancel=None) -> Outcome:
+    """Fit the case's reference head to its scan with the placed (and locked) landmarks."""
+    if case.scan is None:
+        raise InputError("this case has no scan; add a scan before fitting.")
+    from workbench.core.resources import load_head_or_reference
+
+    reference = load_head_or_reference(case.reference)
+    landmarks = {n: lm.position for n, lm in case.landmarks.items() if lm.status == "placed" or lm.locked}
+    params = {"scan": case.scan.path, "scan_sha256": case.scan.sha256, "reference": case.reference,
+              "iterations": int(iterations), "landmarks": {k: v.tolist() for k, v in landmarks.items()}}
+    head, metrics = _execute_fit(reference, params, progress, cancel)
+    inputs = {"scan": case.scan.sha256, "reference": head_sha256(reference),
+              "landmarks": landmarks_sha256(landmarks)}
+    return Outcome("fit", head, params, inputs, metrics)
+
+
+def run_age(case: Case, to_age: float, head=None, progress=None, cancel=None) -> Outcome:
+    """Age ``head`` (default: the fitted head, else the current head) from the case's age to ``to_age``."""
+    head = head if head is not None else (case.fitted if case.fitted is not None else case.head)
+    if head is None:
+        raise InputError("this case has no head to age; fit the scan or open a head first.")
+    from_age = case.age if case.age is not None else head.age
+    params = {"sex": case.sex, "from_age": float(from_age), "to_age": float(to_age), "table": case.norm_table,
+              "puffiness": case.aging.puffiness, "samples": case.aging.samples, "seed": case.aging.seed}
+    aged, metrics = _execute_age(head, params, progress, cancel)
+    return Outcome("age", aged, params, {"head": head_sha256(head)}, metrics)
+
+
+def run_simulation(case: Case, head=None, progress=None, cancel=None) -> Outcome:
+    head = head if head is not None else case.head
+    if head is None:
+        raise InputError("this case has no head to animate.")
+    params = {"contractions": dict(case.simulation.contractions), "jaw": case.simulation.jaw,
+              "expression": case.simulation.expression}
+    out, metrics = _execute_simulate(head, params, progress, cancel)
+    return Outcome("simulate", out, params, {"head": head_sha256(head)}, metrics)

@@ -1,0 +1,147 @@
+"""Re-run a case's logged operations from their inputs and say whether the results are identical.
+
+Each replayable entry (fit, age, simulate) is run again with its logged parameters; its input head is the
+replayed output of an earlier entry when there is one (so the chain is recomputed from the scan), else a head
+the case stores, else the bundled reference. Identical means the same geometry hash; otherwise the report
+gives the largest vertex distance (mm) to the stored result.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from workbench.core.errors import HeadShopError
+from workbench.core.head import PARTS
+
+from .audit import REPLAYABLE, head_sha256
+from .case import Case
+from .operations import execute
+
+
+@dataclass
+class OperationReplay:
+    entry: int
+    operation: str
+    status: str                        # identical | differs | skipped | failed
+    message: str = ""
+    logged_sha256: str = ""
+    replayed_sha256: str = ""
+    max_distance_mm: float | None = None
+    worst_part: str = ""
+    seconds: float = 0.0
+
+
+@dataclass
+class ReplayReport:
+    operations: list = field(default_factory=list)
+
+    @property
+    def identical(self) -> bool:
+        """True when every replayable operation reproduced its logged result exactly (and there was one)."""
+        return bool(self.operations) and all(o.status == "identical" for o in self.operations)
+
+    @property
+    def reproduced(self) -> int:
+        return sum(o.status == "identical" for o in self.operations)
+
+    def to_json(self) -> dict:
+        return {"identical": self.identical, "operations": [asdict(o) for o in self.operations]}
+
+    def summary(self) -> str:
+        if not self.operations:
+            return "nothing to replay: the audit log has no fit, age or simulate operation."
+        lines = []
+        for o in self.operations:
+            what = {"identical": "identical (SHA-256 matches)",
+                    "differs": ("differs: max vertex distance "
+                                + (f"{o.max_distance_mm:.4g} mm ({o.worst_part})" if o.max_distance_mm is not None
+                                   else "unknown (the logged result is not stored in the case)")),
+                    }.get(o.status, f"{o.status}: {o.message}")
+            lines.append(f"#{o.entry} {o.operation}: {what}")
+        verdict = "all identical" if self.identical else f"{self.reproduced} of {len(self.operations)} identical"
+        return "\n".join(lines + [f"replay: {verdict}"])
+
+
+def max_vertex_distance(a, b) -> tuple[float | None, str]:
+    """Largest distance (mm) between corresponding vertices of two heads, and the part where it is."""
+    worst, where = 0.0, ""
+    for p in PARTS:
+        va, vb = a.part(p).vertices, b.part(p).vertices
+        if va.shape != vb.shape:
+            return None, f"{p} has {len(va)} vs {len(vb)} vertices"
+        if len(va):
+            d = float(np.linalg.norm(va - vb, axis=1).max())
+            if d > worst or not where:
+                worst, where = d, p
+    return worst, where
+
+
+def replay(case: Case, progress=None, cancel=None) -> ReplayReport:
+    import time
+
+    pool = {head_sha256(h): h for h in case.heads().values()}
+    replayed: dict[str, object] = {}
+    entries = [e for e in case.audit.effective() if e.operation in REPLAYABLE]
+    report = ReplayReport()
+    for k, entry in enumerate(entries):
+        if progress:
+            progress(k / max(len(entries), 1), f"replaying #{entry.id} {entry.operation}")
+        logged = entry.outputs.get("head", "")
+        item = OperationReplay(entry.id, entry.operation, "skipped", logged_sha256=logged)
+        report.operations.append(item)
+        head_in = None
+        if entry.operation != "fit":
+            sha_in = entry.inputs.get("head", "")
+            head_in = replayed.get(sha_in) or pool.get(sha_in) or _reference_with(case, sha_in)
+            if head_in is None:
+                item.message = "its input head is not stored in the case and is not the reference head"
+                continue
+        t0 = time.perf_counter()
+        try:
+            head_out, _ = execute(entry.operation, head_in, entry.parameters, cancel=cancel)
+        except HeadShopError as exc:
+            if type(exc).__name__ == "Cancelled":
+                raise
+            item.status, item.message = ("skipped" if type(exc).__name__ == "Unavailable" else "failed"), str(exc)
+            continue
+        item.seconds = time.perf_counter() - t0
+        item.replayed_sha256 = head_sha256(head_out)
+        if entry.operation == "fit":
+            item.message = _check_reference(case, entry)
+        replayed[logged] = head_out
+        if item.replayed_sha256 == logged:
+            item.status, item.max_distance_mm = "identical", 0.0
+            continue
+        item.status = "differs"
+        if logged in pool:
+            item.max_distance_mm, item.worst_part = max_vertex_distance(head_out, pool[logged])
+    if progress:
+        progress(1.0, "replay done")
+    return report
+
+
+def _reference_with(case: Case, sha: str):
+    from workbench.core.resources import load_head_or_reference
+
+    for spec in dict.fromkeys((case.reference, "reference:f", "reference:m")):
+        try:
+            head = load_head_or_reference(spec)
+        except HeadShopError:
+            continue
+        if head_sha256(head) == sha:
+            return head
+    return None
+
+
+def _check_reference(case: Case, entry) -> str:
+    from workbench.core.resources import load_head_or_reference
+
+    want = entry.inputs.get("reference")
+    if not want:
+        return ""
+    try:
+        have = head_sha256(load_head_or_reference(entry.parameters.get("reference", case.reference)))
+    except HeadShopError as exc:
+        return f"reference head unavailable ({exc})"
+    return "" if have == want else "the bundled reference head differs from the one logged"
