@@ -1,0 +1,389 @@
+"""Read and write triangle meshes: OBJ, PLY, STL, OFF, glTF/GLB (also Draco-compressed), VTK polydata.
+
+Scans are taken as they are: no repair, no hole filling, vertex order kept, every component kept. Polygons are
+fanned into triangles and STL's separate triangles are joined at identical corners, because those formats need
+it. Readers return geometry in file units; ``read_mesh`` then judges the unit (workbench.core.units) and scales
+to mm. Readers and writers are looked up through the plugin registry (workbench.plugins), where these built-ins
+register under the ``headshop.readers`` / ``headshop.writers`` entry points.
+"""
+from __future__ import annotations
+
+import json
+import struct
+from pathlib import Path
+
+import numpy as np
+
+from .atomic import atomic_path
+from .errors import InputError, MeshReadError
+from .mesh import Mesh
+from .units import UNITS, UnitReport, judge_units
+
+
+def read_mesh(path, units="auto", format: str | None = None) -> tuple[Mesh, UnitReport]:
+    """Read a mesh file into mm. ``units``: auto | mm | cm | dm | m | in | mm-per-unit number."""
+    from workbench.plugins import registry
+
+    path = Path(path)
+    if not path.is_file():
+        raise MeshReadError(f"mesh file {path} does not exist or is not a file.")
+    reader = registry().reader_for(path, format)
+    try:
+        mesh = reader.func(path)
+    except MeshReadError:
+        raise
+    except (InputError, OSError, ValueError, KeyError, IndexError, TypeError, struct.error,
+            UnicodeDecodeError, EOFError, RuntimeError) as exc:
+        raise MeshReadError(f"cannot read {path} as {reader.name}: the file is damaged or not a mesh "
+                            f"({type(exc).__name__}: {exc}).") from exc
+    if not isinstance(mesh, Mesh):
+        raise MeshReadError(f"the {reader.name} reader ({reader.origin}) returned {type(mesh).__name__}, "
+                            "not a Mesh; the plugin is broken.")
+    _check(mesh, path)
+    report = judge_units(mesh.extent(), units, declared=reader.declared_unit)
+    mesh.vertices *= report.scale_to_mm
+    mesh.name = mesh.name or path.stem
+    return mesh, report
+
+
+def write_mesh(mesh: Mesh, path, format: str | None = None) -> Path:
+    """Write ``mesh`` (mm) atomically; OBJ/PLY/STL stay in mm, glTF/GLB is written in metres as its spec says."""
+    from workbench.plugins import registry
+
+    path = Path(path)
+    mesh.validate(f"mesh {mesh.name or ''} to write to {path}".replace("  ", " "))
+    writer = registry().writer_for(path, format)
+    with atomic_path(path) as tmp:
+        writer.func(mesh, tmp)
+    return path
+
+
+def _check(mesh: Mesh, path: Path) -> None:
+    """A mesh the rest of Head Shop can use: triangles, finite coordinates, indices in range."""
+    if len(mesh.vertices) and not len(mesh.faces):
+        raise MeshReadError(f"{path} holds {len(mesh.vertices)} points but no triangles (a point cloud?); "
+                            "Head Shop needs a triangle mesh: mesh the points first (e.g. in MeshLab).")
+    try:
+        mesh.validate(str(path))
+    except InputError as exc:
+        raise MeshReadError(str(exc)) from None
+
+
+# ---------------------------------------------------------------- OBJ
+
+
+def read_obj(path) -> Mesh:
+    """Wavefront OBJ: ``v`` and ``f`` records (negative indices, ``a/b/c`` corners, polygons); colours kept."""
+    text = Path(path).read_bytes().decode("utf-8", errors="replace").replace("\\\n", " ")
+    verts: list[list[str]] = []
+    polys: list[list[int]] = []
+    for line in text.splitlines():
+        if line.startswith("v ") or line.startswith("v\t"):
+            verts.append(line.split()[1:])
+        elif line.startswith("f ") or line.startswith("f\t"):
+            idx = [int(tok.split("/", 1)[0]) for tok in line.split()[1:]]
+            # Negative indices count back from the vertices defined so far.
+            polys.append([i - 1 if i > 0 else len(verts) + i for i in idx])
+    widths = {len(v) for v in verts}
+    if verts and min(widths) < 3:
+        raise MeshReadError(f"{path}: a vertex line has fewer than 3 coordinates; the file is truncated or damaged.")
+    data = np.array([v[:6] if len(widths) == 1 else v[:3] for v in verts], dtype=np.float64).reshape(len(verts), -1)
+    vertex_data = {}
+    if data.shape[1] == 6:
+        vertex_data["color"] = data[:, 3:6].copy()
+    return Mesh(data[:, :3], fan_triangulate(polys), Path(path).stem, vertex_data)
+
+
+def fan_triangulate(polys: list[list[int]]) -> np.ndarray:
+    """Polygons (lists of vertex indices) as triangles (F, 3), grouped by size so each group is one array op."""
+    if not polys:
+        return np.zeros((0, 3), dtype=np.int64)
+    sizes = np.fromiter((len(p) for p in polys), dtype=np.int64, count=len(polys))
+    if sizes.min() < 3:
+        raise MeshReadError(f"a face has {int(sizes.min())} corners; faces need at least 3.")
+    out = []
+    order = []
+    for k in np.unique(sizes):
+        rows = np.flatnonzero(sizes == k)
+        block = np.array([polys[i] for i in rows], dtype=np.int64)
+        tri = np.stack([np.repeat(block[:, :1], k - 2, 1), block[:, 1:-1], block[:, 2:]], axis=2).reshape(-1, 3)
+        out.append(tri)
+        order.append(np.repeat(rows, k - 2))
+    # Restore file order so triangle i of a polygon-free file is face i.
+    faces, src = np.vstack(out), np.concatenate(order)
+    return faces[np.argsort(src, kind="stable")]
+
+
+def write_obj(mesh: Mesh, path) -> None:
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(f"# Head Shop mesh {mesh.name}, units: mm\n")
+        np.savetxt(fh, mesh.vertices, fmt="v %.10g %.10g %.10g")
+        np.savetxt(fh, mesh.faces + 1, fmt="f %d %d %d")
+
+
+# ---------------------------------------------------------------- PLY, STL, OFF (trimesh)
+
+
+def _trimesh_load(path, file_type: str):
+    import trimesh
+
+    loaded = trimesh.load(str(path), file_type=file_type, process=False, force=None)
+    if isinstance(loaded, trimesh.Scene):
+        loaded = loaded.dump(concatenate=True) if loaded.geometry else None
+    if loaded is None or not hasattr(loaded, "vertices"):
+        raise MeshReadError(f"{path} contains no mesh.")
+    faces = getattr(loaded, "faces", np.zeros((0, 3)))
+    vertex_data = {}
+    colors = getattr(getattr(loaded, "visual", None), "vertex_colors", None)
+    if colors is not None and getattr(loaded.visual, "kind", None) == "vertex" and len(colors) == len(loaded.vertices):
+        vertex_data["color"] = np.asarray(colors)[:, :3] / 255.0
+    return Mesh(np.asarray(loaded.vertices), np.asarray(faces), Path(path).stem, vertex_data)
+
+
+def read_ply(path) -> Mesh:
+    return _trimesh_load(path, "ply")
+
+
+def read_off(path) -> Mesh:
+    return _trimesh_load(path, "off")
+
+
+def read_stl(path) -> Mesh:
+    """STL stores every triangle on its own: corners with identical coordinates are the same vertex."""
+    soup = _trimesh_load(path, "stl")
+    corners = soup.vertices[soup.faces].reshape(-1, 3)
+    unique, first, inverse = np.unique(corners, axis=0, return_index=True, return_inverse=True)
+    # Keep vertices in order of first appearance, as the file lists them.
+    order = np.argsort(first, kind="stable")
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    return Mesh(unique[order], rank[inverse.reshape(-1)].reshape(-1, 3), soup.name)
+
+
+def _trimesh_export(mesh: Mesh, path, file_type: str) -> None:
+    mesh.to_trimesh().export(str(path), file_type=file_type)
+
+
+def write_ply(mesh: Mesh, path) -> None:
+    _trimesh_export(mesh, path, "ply")
+
+
+def write_stl(mesh: Mesh, path) -> None:
+    _trimesh_export(mesh, path, "stl")
+
+
+def write_glb(mesh: Mesh, path) -> None:
+    """Binary glTF, in metres (the glTF unit)."""
+    import trimesh
+
+    tm = trimesh.Trimesh(mesh.vertices / UNITS["m"], mesh.faces, process=False)
+    tm.export(str(path), file_type="glb")
+
+
+# ---------------------------------------------------------------- glTF / GLB
+
+_COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
+_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
+
+
+def read_gltf(path) -> Mesh:
+    """glTF 2.0 (.gltf with .bin/data URIs, or .glb), plain or KHR_draco_mesh_compression; node transforms applied."""
+    path = Path(path)
+    doc, binary = _gltf_document(path)
+    buffers = [_gltf_buffer(path, doc, i, b, binary) for i, b in enumerate(doc.get("buffers", []))]
+    parts_v, parts_f, offset = [], [], 0
+    for mesh_index, matrix in _gltf_instances(doc):
+        for prim in doc["meshes"][mesh_index].get("primitives", []):
+            verts, faces = _gltf_primitive(doc, buffers, prim, path)
+            parts_v.append(verts @ matrix[:3, :3].T + matrix[:3, 3])
+            parts_f.append(faces + offset)
+            offset += len(verts)
+    if not parts_v:
+        raise MeshReadError(f"{path} contains no mesh primitives.")
+    name = doc["meshes"][0].get("name", "") if doc.get("meshes") else ""
+    return Mesh(np.vstack(parts_v), np.vstack(parts_f), name or path.stem)
+
+
+def _gltf_document(path: Path):
+    raw = path.read_bytes()
+    if raw[:4] != b"glTF":
+        return json.loads(raw.decode("utf-8")), None
+    if len(raw) < 20:
+        raise MeshReadError(f"{path} is a truncated GLB file ({len(raw)} bytes).")
+    _, version, length = struct.unpack_from("<III", raw, 0)
+    if version != 2:
+        raise MeshReadError(f"{path} is glTF version {version}; only glTF 2.0 is supported.")
+    if length > len(raw):
+        raise MeshReadError(f"{path} is truncated: the header says {length} bytes, the file has {len(raw)}.")
+    doc, binary, pos = None, None, 12
+    while pos + 8 <= length:
+        size, kind = struct.unpack_from("<II", raw, pos)
+        chunk = raw[pos + 8:pos + 8 + size]
+        if len(chunk) != size:
+            raise MeshReadError(f"{path} is truncated inside a chunk.")
+        if kind == 0x4E4F534A:
+            doc = json.loads(chunk.decode("utf-8"))
+        elif kind == 0x004E4942:
+            binary = chunk
+        pos += 8 + size
+    if doc is None:
+        raise MeshReadError(f"{path} has no JSON chunk; it is not a valid GLB file.")
+    return doc, binary
+
+
+def _gltf_buffer(path: Path, doc, index: int, buf: dict, binary):
+    import base64
+
+    uri = buf.get("uri")
+    if uri is None:
+        if binary is None:
+            raise MeshReadError(f"{path}: buffer {index} refers to a GLB binary chunk that is missing.")
+        return binary
+    if uri.startswith("data:"):
+        return base64.b64decode(uri.split(",", 1)[1])
+    external = path.parent / uri
+    if not external.is_file():
+        raise MeshReadError(f"{path}: buffer file {external} is missing; keep it beside the .gltf.")
+    return external.read_bytes()
+
+
+def _gltf_instances(doc):
+    """(mesh index, 4×4 world matrix) for every node of the default scene that carries a mesh."""
+    nodes = doc.get("nodes", [])
+    scenes = doc.get("scenes", [])
+    roots = scenes[doc.get("scene", 0)].get("nodes", []) if scenes else range(len(nodes))
+    stack = [(i, np.eye(4)) for i in roots]
+    seen = set()
+    while stack:
+        i, parent = stack.pop()
+        if i in seen:
+            raise MeshReadError("the glTF node tree has a cycle.")
+        seen.add(i)
+        node = nodes[i]
+        world = parent @ _node_matrix(node)
+        if "mesh" in node:
+            yield node["mesh"], world
+        stack.extend((c, world) for c in node.get("children", []))
+    if not nodes:
+        yield from ((i, np.eye(4)) for i in range(len(doc.get("meshes", []))))
+
+
+def _node_matrix(node) -> np.ndarray:
+    if "matrix" in node:
+        return np.asarray(node["matrix"], dtype=np.float64).reshape(4, 4).T
+    x, y, z, w = node.get("rotation", [0, 0, 0, 1])
+    rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                    [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                    [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    m = np.eye(4)
+    m[:3, :3] = rot * np.asarray(node.get("scale", [1, 1, 1]), dtype=np.float64)
+    m[:3, 3] = node.get("translation", [0, 0, 0])
+    return m
+
+
+def _gltf_primitive(doc, buffers, prim, path):
+    mode = prim.get("mode", 4)
+    if mode not in (4, 5, 6):
+        raise MeshReadError(f"{path}: a primitive has mode {mode} (points or lines), not triangles; Head Shop "
+                            "needs a triangle mesh.")
+    draco = prim.get("extensions", {}).get("KHR_draco_mesh_compression")
+    if draco is not None:
+        import DracoPy
+
+        view = doc["bufferViews"][draco["bufferView"]]
+        start = view.get("byteOffset", 0)
+        blob = buffers[view["buffer"]][start:start + view["byteLength"]]
+        decoded = DracoPy.decode(bytes(blob))
+        verts = np.asarray(decoded.points, dtype=np.float64).reshape(-1, 3)
+        faces = np.asarray(getattr(decoded, "faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
+        return verts, faces
+    verts = _accessor(doc, buffers, prim["attributes"]["POSITION"]).astype(np.float64).reshape(-1, 3)
+    index = (_accessor(doc, buffers, prim["indices"]).astype(np.int64).reshape(-1) if "indices" in prim
+             else np.arange(len(verts)))
+    if mode == 4:
+        faces = index[: len(index) // 3 * 3].reshape(-1, 3)
+    elif mode == 5:  # strip: every other triangle flipped to keep the winding
+        k = np.arange(len(index) - 2)
+        faces = np.stack([index[k], index[k + 1 + k % 2], index[k + 2 - k % 2]], axis=1)
+    else:  # fan
+        faces = np.stack([np.full(len(index) - 2, index[0]), index[1:-1], index[2:]], axis=1)
+    return verts, faces
+
+
+def _accessor(doc, buffers, index: int) -> np.ndarray:
+    acc = doc["accessors"][index]
+    if "sparse" in acc:
+        raise MeshReadError("sparse glTF accessors are not supported; re-export without sparse data.")
+    dtype = np.dtype(_COMPONENTS[acc["componentType"]]).newbyteorder("<")
+    width, count = _WIDTH[acc["type"]], acc["count"]
+    view = doc["bufferViews"][acc["bufferView"]]
+    data = buffers[view["buffer"]]
+    start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+    stride = view.get("byteStride") or dtype.itemsize * width
+    need = start + stride * (count - 1) + dtype.itemsize * width if count else start
+    if need > len(data):
+        raise MeshReadError(f"accessor {index} runs past the end of its buffer ({need} > {len(data)} bytes); "
+                            "the file is truncated.")
+    if stride == dtype.itemsize * width:
+        return np.frombuffer(data, dtype, count * width, start).reshape(count, width).copy()
+    # Interleaved: gather each element's bytes, then view them as numbers.
+    raw = np.frombuffer(data, np.uint8, need - start, start)
+    idx = np.arange(count)[:, None] * stride + np.arange(dtype.itemsize * width)[None, :]
+    return np.ascontiguousarray(raw[idx]).view(dtype).reshape(count, width)
+
+
+# ---------------------------------------------------------------- VTK polydata
+
+
+def read_vtk(path) -> Mesh:
+    """Legacy .vtk (polydata or unstructured grid surface) and XML .vtp, through VTK's own readers."""
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+    from vtkmodules.vtkFiltersCore import vtkTriangleFilter
+    from vtkmodules.vtkFiltersGeometry import vtkGeometryFilter
+    from vtkmodules.vtkIOLegacy import vtkDataSetReader
+    from vtkmodules.vtkIOXML import vtkXMLPolyDataReader
+
+    path = Path(path)
+    reader = vtkXMLPolyDataReader() if path.suffix.lower() == ".vtp" else vtkDataSetReader()
+    errors: list[str] = []
+    # VTK reports bad files through events, not exceptions.
+    reader.AddObserver("ErrorEvent", lambda obj, event: errors.append(event))
+    reader.SetFileName(str(path))
+    reader.Update()
+    data = reader.GetOutput()
+    if errors or data is None:
+        raise MeshReadError(f"VTK could not read {path}; the file is damaged or not VTK data.")
+    surface = vtkGeometryFilter()
+    surface.SetInputData(data)
+    tri = vtkTriangleFilter()
+    tri.SetInputConnection(surface.GetOutputPort())
+    tri.PassVertsOff()
+    tri.PassLinesOff()
+    tri.Update()
+    poly = tri.GetOutput()
+    if poly.GetNumberOfPoints() == 0:
+        raise MeshReadError(f"{path} contains no points; it is empty or damaged.")
+    verts = vtk_to_numpy(poly.GetPoints().GetData()).astype(np.float64)
+    cells = vtk_to_numpy(poly.GetPolys().GetConnectivityArray()).astype(np.int64) if poly.GetNumberOfPolys() \
+        else np.zeros(0, dtype=np.int64)
+    return Mesh(verts, cells.reshape(-1, 3), path.stem)
+
+
+# ---------------------------------------------------------------- registration (entry points)
+
+
+def register_readers(registry) -> None:
+    registry.add_reader("obj", (".obj",), read_obj, "Wavefront OBJ")
+    registry.add_reader("ply", (".ply",), read_ply, "Stanford PLY (ASCII or binary)")
+    registry.add_reader("stl", (".stl",), read_stl, "STL (ASCII or binary)")
+    registry.add_reader("off", (".off",), read_off, "Object File Format")
+    registry.add_reader("gltf", (".glb", ".gltf"), read_gltf, "glTF 2.0 / GLB, also Draco-compressed",
+                        declared_unit="m")
+    registry.add_reader("vtk", (".vtk", ".vtp"), read_vtk, "VTK polydata (legacy .vtk, XML .vtp)")
+
+
+def register_writers(registry) -> None:
+    registry.add_writer("obj", (".obj",), write_obj, "Wavefront OBJ, mm")
+    registry.add_writer("ply", (".ply",), write_ply, "binary PLY, mm")
+    registry.add_writer("stl", (".stl",), write_stl, "binary STL, mm (single precision)")
+    registry.add_writer("glb", (".glb",), write_glb, "binary glTF 2.0, metres (the glTF unit)")
