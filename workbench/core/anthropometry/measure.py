@@ -1,0 +1,91 @@
+"""The measurement engine: every tabulated measurement on a landmark set, with its z-score (paper §7.1).
+
+Landmarks are a dict name -> (3,) mm in the standard frame (x to the subject's left, y up, z forward).
+Axis kinds are distances along one axis in the standard posture; euclidean is the straight distance; arc and
+circumference need the skin surface (see surface.py) and are skipped, with the reason, without one.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from ..errors import HeadShopError, NormTableError
+from ..mesh import Mesh
+from .norms import Measurement, NormSet
+from .surface import tape_length
+
+AXES = {"x": 0, "y": 1, "z": 2}
+
+
+@dataclass
+class MeasuredValue:
+    """One measurement on one head: its value, the norm at the head's age and sex, and the z-score."""
+
+    id: str
+    landmarks: list
+    kind: str
+    value: float | None
+    mean: float | None = None
+    sd: float | None = None
+    z: float | None = None
+    source: str = ""
+    skipped: str = ""      # why there is no value or no z-score ('' when both are there)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def measure_value(m: Measurement, landmarks: dict, skin: Mesh | None = None) -> float:
+    """The value of one measurement; HeadShopError (with the reason) when it cannot be taken."""
+    missing = [n for n in m.landmarks if n not in landmarks]
+    if missing:
+        raise HeadShopError(f"landmark(s) {', '.join(missing)} not placed")
+    a, b = np.asarray(landmarks[m.landmark_a], float), np.asarray(landmarks[m.landmark_b], float)
+    if m.kind in AXES:
+        return float(abs(a[AXES[m.kind]] - b[AXES[m.kind]]))
+    if m.kind == "euclidean":
+        return float(np.linalg.norm(a - b))
+    if skin is None:
+        raise HeadShopError(f"a {m.kind} is taken over the skin surface, and no skin was given")
+    via = np.asarray(landmarks[m.via], float) if m.via else None
+    return tape_length(skin, m.kind, a, b, via)
+
+
+def measure(norms: NormSet, landmarks: dict, sex: str, age: float, skin: Mesh | None = None,
+            ids=None) -> list[MeasuredValue]:
+    """Every measurement of ``norms`` (or ``ids``) on ``landmarks`` with its z-score at ``age`` and ``sex``."""
+    if sex not in ("f", "m"):
+        raise NormTableError(f"unknown sex {sex!r}: the norm tables are by sex, f or m.")
+    out = []
+    for mid, m in norms.measurements.items():
+        if ids is not None and mid not in ids:
+            continue
+        item = MeasuredValue(mid, [m.landmark_a, m.landmark_b], m.kind, None)
+        try:
+            item.value = measure_value(m, landmarks, skin)
+        except HeadShopError as exc:
+            item.skipped = str(exc)
+            out.append(item)
+            continue
+        if not norms.has(mid, sex):
+            item.skipped = f"no rows for sex {sex}"
+        else:
+            try:
+                norm = norms.lookup(mid, sex, age)
+            except NormTableError as exc:
+                item.skipped = str(exc)
+            else:
+                item.mean, item.sd, item.source = norm.mean, norm.sd, norm.source
+                item.z = (item.value - norm.mean) / norm.sd
+        out.append(item)
+    return out
+
+
+def head_landmarks(head) -> dict:
+    """All landmarks of a head (skin and skull), name -> (3,) mm."""
+    return head.landmark_positions()
+
+
+def measure_head(head, norms: NormSet, sex: str | None = None, age: float | None = None) -> list[MeasuredValue]:
+    return measure(norms, head_landmarks(head), sex or head.sex, head.age if age is None else age, head.skin)
