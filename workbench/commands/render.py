@@ -1,0 +1,54 @@
+"""`headshop render HEAD -o PICTURE.png [--landmarks] [--skull] [--muscles] [--view V] [--size WxH] [--plain]`."""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from workbench.core.errors import InputError
+
+VIEW_CHOICES = ("front", "profile", "left", "right", "three-quarter", "three-quarter-left", "top", "back")
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    m = re.fullmatch(r"\s*(\d+)\s*[xX×]\s*(\d+)\s*", text or "")
+    if not m:
+        raise InputError(f"--size {text!r} is not WIDTHxHEIGHT in pixels (for example 1024x768).")
+    return int(m.group(1)), int(m.group(2))
+
+
+def register(sub) -> None:
+    p = sub.add_parser("render", help="draw a head offscreen into a PNG picture (no display needed)",
+                       description="Render a head file (or the bundled reference: HEAD = reference) offscreen.")
+    p.add_argument("head", metavar="HEAD", help="a .head file, a case file, or 'reference' ('reference:m')")
+    p.add_argument("-o", "--output", required=True, metavar="PICTURE.png", help="the PNG to write")
+    p.add_argument("--landmarks", action="store_true", help="draw the skin landmarks (and skull ones with --skull)")
+    p.add_argument("--labels", action="store_true", help="write the landmark names beside them")
+    p.add_argument("--skull", action="store_true", help="show skull and mandible through translucent skin")
+    p.add_argument("--muscles", action="store_true", help="show the muscle fibres through translucent skin")
+    p.add_argument("--view", default="front", choices=VIEW_CHOICES, help="standard view (default front; "
+                   "profile = right profile, three-quarter = right three-quarter, top = vertex)")
+    p.add_argument("--size", default="1024x1024", metavar="WxH", help="picture size in pixels (default 1024x1024)")
+    p.add_argument("--plain", action="store_true", help="plain Phong shading instead of the skin shader")
+    p.add_argument("--ortho", action="store_true", help="orthographic projection (for measuring in the picture)")
+    p.add_argument("--opacity", type=float, default=None, help="skin opacity 0..1 (default 1, or 0.35 with "
+                   "--skull/--muscles)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from workbench.core.resources import load_head_or_reference
+
+    out = Path(args.output)
+    if out.suffix.lower() != ".png":
+        raise InputError(f"-o {out}: the picture is written as PNG; give a file name ending in .png.")
+    if args.opacity is not None and not 0.0 <= args.opacity <= 1.0:
+        raise InputError(f"--opacity {args.opacity} is outside 0..1.")
+    size = parse_size(args.size)
+    head = load_head_or_reference(args.head)
+    from workbench.render.pictures import render_head
+
+    render_head(head, out, view=args.view, size=size, landmarks=args.landmarks, labels=args.labels,
+                skull=args.skull, muscles=args.muscles, shading="plain" if args.plain else "skin",
+                parallel=args.ortho, skin_opacity=args.opacity)
+    print(f"wrote {out} ({size[0]}x{size[1]}, view {args.view})")
+    return 0

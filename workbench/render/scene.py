@@ -1,0 +1,294 @@
+"""A head drawn into any pyvista Plotter (offscreen or a pyvistaqt QtInteractor): one actor per layer.
+
+Layers: the head parts (``skin skull mandible eyes upper_teeth lower_teeth tongue``), ``muscles``,
+``landmarks`` (skin), ``skull_landmarks``, ``labels``, ``feature_mesh`` / ``feature_target`` (F and F* of the
+fit), ``scalars`` (the skin coloured by a per-vertex field with a scalar bar in mm). ``set_visible`` toggles
+them by name; ``set_skin_vertices`` moves the skin (and what lies on it) without rebuilding actors.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pyvista as pv
+import vtk
+
+from workbench.core.errors import InputError
+from workbench.core.head import PARTS
+
+from . import skin_shader
+from .skin_maps import compute_skin_maps, wrinkle_contraction
+from .views import frame_camera
+
+COLOURS = {"skin": (0.87, 0.70, 0.60), "skull": (0.92, 0.88, 0.78), "mandible": (0.90, 0.85, 0.74),
+           "eyes": (0.94, 0.94, 0.92), "upper_teeth": (0.96, 0.94, 0.86), "lower_teeth": (0.96, 0.94, 0.86),
+           "tongue": (0.78, 0.38, 0.40), "landmarks": (1.0, 0.0, 0.85), "skull_landmarks": (0.0, 0.55, 1.0),
+           "feature_mesh": (1.0, 0.85, 0.0), "feature_target": (0.0, 0.9, 0.9)}
+GROUPS = {"teeth": ("upper_teeth", "lower_teeth"), "bones": ("skull", "mandible"),
+          "mouth": ("upper_teeth", "lower_teeth", "tongue")}
+DEFAULT_VISIBLE = ("skin", "eyes", "upper_teeth", "lower_teeth", "tongue")
+
+
+def polydata(vertices: np.ndarray, faces: np.ndarray) -> pv.PolyData:
+    cells = np.hstack([np.full((len(faces), 1), 3, dtype=np.int64), np.asarray(faces, dtype=np.int64)])
+    return pv.PolyData(np.asarray(vertices, dtype=float), cells.ravel())
+
+
+def _set_normals(poly: pv.PolyData, mesh_vertices: np.ndarray, faces: np.ndarray) -> None:
+    from workbench.core.mesh import Mesh
+
+    poly.point_data["Normals"] = Mesh(mesh_vertices, faces).vertex_normals()
+    poly.point_data.active_normals_name = "Normals"
+
+
+def muscle_lines(muscles) -> pv.PolyData:
+    """Every fibre as a polyline with cell data ``muscle`` (index); sphincter rings closed."""
+    points, lines, ids = [], [], []
+    start = 0
+    for k, m in enumerate(muscles):
+        fib = np.asarray(m.fibres, dtype=float)
+        if fib.ndim != 3 or fib.size == 0:
+            continue
+        # Linear: one fibre per column along the rows. Sphincter: one ring per row around the columns.
+        strands = fib.transpose(1, 0, 2) if m.kind == "linear" else fib
+        for strand in strands:
+            n = len(strand)
+            idx = list(range(start, start + n)) + ([start] if m.kind != "linear" else [])
+            points.append(strand)
+            lines.append([len(idx)] + idx)
+            ids.append(k)
+            start += n
+    if not points:
+        return pv.PolyData()
+    poly = pv.PolyData(np.vstack(points), lines=np.concatenate(lines))
+    poly.cell_data["muscle"] = np.asarray(ids)
+    return poly
+
+
+def muscle_colours(n: int) -> np.ndarray:
+    """(n, 3) distinct colours: a golden-angle walk around the hue circle."""
+    import colorsys
+
+    return np.array([colorsys.hsv_to_rgb((0.61803 * k) % 1.0, 0.75, 0.95) for k in range(n)])
+
+
+class HeadScene:
+    """The actors of one head in ``plotter``; the GUI keeps one and calls its methods from the model's events."""
+
+    def __init__(self, plotter, head, shading: str = "skin", visible=DEFAULT_VISIBLE, landmark_radius=None,
+                 muscle_tubes: bool = False, params: skin_shader.SkinShaderParams | None = None):
+        self.plotter = plotter
+        self.head = head.copy()           # animation moves our copy, never the caller's head
+        self.actors: dict = {}
+        self.params = params or skin_shader.SkinShaderParams()
+        self.muscle_tubes = muscle_tubes
+        height = float(np.ptp(head.skin.vertices[:, 1])) if head.skin.n_vertices else 200.0
+        self.landmark_radius = landmark_radius or max(1.0, 0.011 * height)
+        self._skin_poly = None
+        self._part_polys: dict = {}
+        self._maps = None
+        self._shading = None
+        self._add_parts()
+        self._add_landmarks()
+        self._add_muscles()
+        self.set_shading(shading)
+        for name in list(self.actors):
+            self.set_visible(name, name in visible)
+        plotter.ren_win.SetMultiSamples(0)        # depth peeling for translucent skin fails with multisampling
+
+    # -- building -------------------------------------------------------------------------------------
+    def _add_parts(self):
+        for part in PARTS:
+            mesh = self.head.part(part)
+            if mesh.n_vertices == 0 or mesh.n_faces == 0:
+                continue
+            poly = polydata(mesh.vertices, mesh.faces)
+            _set_normals(poly, mesh.vertices, mesh.faces)
+            self._part_polys[part] = poly
+            if part == "skin":
+                self._skin_poly = poly
+                # A plain vtkPolyDataMapper: the skin shader needs its vertex-attribute mapping.
+                mapper = vtk.vtkPolyDataMapper()
+                mapper.SetInputData(poly)
+                mapper.ScalarVisibilityOff()
+                actor = pv.Actor(mapper=mapper)
+                actor.prop.color = COLOURS["skin"]
+                actor.prop.interpolation = "phong"
+                self.plotter.add_actor(actor, name="skin", reset_camera=False)
+            else:
+                actor = self.plotter.add_mesh(poly, color=COLOURS[part], smooth_shading=True, specular=0.3,
+                                              name=part, reset_camera=False)
+            self.actors[part] = actor
+
+    def _landmark_glyphs(self, points: np.ndarray) -> pv.PolyData:
+        sphere = pv.Sphere(radius=self.landmark_radius, theta_resolution=12, phi_resolution=12)
+        return pv.PolyData(np.asarray(points, dtype=float).reshape(-1, 3)).glyph(geom=sphere, scale=False,
+                                                                                 orient=False)
+
+    def _add_landmarks(self):
+        self._landmark_polys = {}
+        for layer, lms in (("landmarks", self.head.skin_landmarks), ("skull_landmarks", self.head.skull_landmarks)):
+            if not len(lms.names):
+                continue
+            poly = self._landmark_glyphs(lms.array(self.head))
+            self._landmark_polys[layer] = poly
+            self.actors[layer] = self.plotter.add_mesh(poly, color=COLOURS[layer], name=layer, lighting=True,
+                                                       ambient=0.35, reset_camera=False)
+
+    def _add_muscles(self):
+        lines = muscle_lines(self.head.muscles)
+        if lines.n_points == 0:
+            return
+        rgb = muscle_colours(len(self.head.muscles))[lines.cell_data["muscle"]]
+        lines.cell_data["colour"] = (rgb * 255).astype(np.uint8)
+        geometry = lines.tube(radius=0.6, n_sides=8) if self.muscle_tubes else lines
+        self.actors["muscles"] = self.plotter.add_mesh(geometry, scalars="colour", rgb=True, line_width=3,
+                                                       name="muscles", lighting=self.muscle_tubes,
+                                                       reset_camera=False, show_scalar_bar=False)
+
+    # -- visibility ----------------------------------------------------------------------------------
+    @property
+    def layers(self) -> tuple:
+        return tuple(self.actors)
+
+    def set_visible(self, name: str, visible: bool = True) -> None:
+        if name == "labels" and visible and "labels" not in self.actors:
+            self.show_labels()
+        for key in GROUPS.get(name, (name,)):
+            if key in self.actors:
+                self.actors[key].SetVisibility(bool(visible))
+            elif key not in PARTS and key not in ("muscles", "landmarks", "skull_landmarks", "scalars",
+                                                  "labels", "feature_mesh", "feature_target"):
+                raise InputError(f"unknown layer {name!r}; layers are {', '.join(self.layers)}.")
+
+    def is_visible(self, name: str) -> bool:
+        return name in self.actors and bool(self.actors[name].GetVisibility())
+
+    def show_labels(self, font_size: int = 11) -> None:
+        """Landmark names beside the skin landmarks (and the skull ones when those are visible)."""
+        names, pts = [], []
+        for layer, lms in (("landmarks", self.head.skin_landmarks), ("skull_landmarks", self.head.skull_landmarks)):
+            if len(lms.names) and (layer == "landmarks" or self.is_visible(layer)):
+                names += list(lms.names)
+                pts.append(lms.array(self.head))
+        if not names:
+            return
+        self.actors["labels"] = self.plotter.add_point_labels(
+            np.vstack(pts), names, font_size=font_size, point_size=0, shape_opacity=0.55, shape_color="white",
+            always_visible=False, name="labels", reset_camera=False)
+
+    # -- skin appearance ------------------------------------------------------------------------------
+    @property
+    def shading(self) -> str:
+        return self._shading
+
+    def set_shading(self, shading: str) -> None:
+        """``skin`` (the §4.4 shader) or ``plain`` (VTK's Phong with constant material), for comparison."""
+        if shading not in ("skin", "plain"):
+            raise InputError(f"unknown shading {shading!r}; use 'skin' or 'plain'.")
+        actor = self.actors.get("skin")
+        self._shading = shading
+        if actor is None:
+            return
+        if shading == "skin":
+            if self._maps is None:
+                self._maps = compute_skin_maps(self.head)
+            skin_shader.apply_skin_shader(actor, self._skin_poly, self._maps, self.head.skin.vertices, self.params)
+        else:
+            skin_shader.remove_skin_shader(actor)
+            actor.prop.specular = 0.25
+            actor.prop.specular_power = 20.0
+
+    def set_wrinkles(self, right, left=None) -> None:
+        """Wrinkle strengths 0..1 (forehead, crow's feet, nasolabial) directly."""
+        if self._shading == "skin" and "skin" in self.actors:
+            skin_shader.set_wrinkles(self.actors["skin"], right, left)
+
+    def set_contractions(self, contractions: dict) -> None:
+        """Wrinkles from muscle contractions {muscle name: 0..1} (frontalis, orbicularis oculi, zygomaticus)."""
+        self.set_wrinkles(*wrinkle_contraction(contractions))
+
+    def set_skin_opacity(self, opacity: float) -> None:
+        """Translucent skin (opacity < 1) shows the skull; switches depth peeling on."""
+        if opacity < 1.0:
+            self.plotter.enable_depth_peeling(number_of_peels=8, occlusion_ratio=0.0)
+        for name in ("skin", "scalars"):
+            if name in self.actors:
+                self.actors[name].prop.opacity = float(opacity)
+
+    # -- scalar maps -------------------------------------------------------------------------------
+    def set_scalars(self, values, title: str = "distance (mm)", cmap: str = "viridis", clim=None) -> None:
+        """Colour the skin by a per-vertex field (V,) with a scalar bar; hides the shaded skin meanwhile."""
+        values = np.asarray(values, dtype=float).reshape(-1)
+        if self._skin_poly is None or len(values) != self._skin_poly.n_points:
+            n = 0 if self._skin_poly is None else self._skin_poly.n_points
+            raise InputError(f"a skin colour map needs one value per skin vertex ({n}), got {len(values)}.")
+        self.clear_scalars()
+        self._skin_poly.point_data["scalars"] = values
+        finite = values[np.isfinite(values)]
+        if clim is None:
+            clim = (float(finite.min()), float(finite.max())) if len(finite) else (0.0, 1.0)
+            if clim[0] == clim[1]:
+                clim = (clim[0] - 0.5, clim[1] + 0.5)
+        self.actors["scalars"] = self.plotter.add_mesh(
+            self._skin_poly, scalars="scalars", cmap=cmap, clim=clim, smooth_shading=True, name="scalars",
+            nan_color="lightgrey", scalar_bar_args={"title": title, "vertical": True, "position_x": 0.84,
+                                                    "position_y": 0.15, "height": 0.7, "width": 0.06,
+                                                    "title_font_size": 14, "label_font_size": 12,
+                                                    "fmt": "%.1f", "color": "black"},
+            reset_camera=False)
+        self.actors["skin"].SetVisibility(False)
+
+    def clear_scalars(self) -> None:
+        if "scalars" in self.actors:
+            self.plotter.remove_actor(self.actors.pop("scalars"))
+            for title in list(self.plotter.scalar_bars.keys()):
+                self.plotter.remove_scalar_bar(title)
+            self.actors["skin"].SetVisibility(True)
+
+    # -- fit visualisation ---------------------------------------------------------------------------
+    def set_feature_mesh(self, points, target=None, triangles=None) -> None:
+        """The feature mesh F at ``points`` (K, 3) and, optionally, F* at ``target``, as wireframes."""
+        tris = np.asarray(self.head.feature_mesh if triangles is None else triangles, dtype=np.int64)
+        for layer, pts in (("feature_mesh", points), ("feature_target", target)):
+            if pts is None:
+                continue
+            poly = polydata(np.asarray(pts, dtype=float), tris)
+            self.actors[layer] = self.plotter.add_mesh(poly, style="wireframe", color=COLOURS[layer],
+                                                       line_width=2, lighting=False, name=layer,
+                                                       reset_camera=False)
+
+    # -- animation ---------------------------------------------------------------------------------
+    def part_layers(self) -> list:
+        """(part name, polydata) of every head part drawn."""
+        return list(self._part_polys.items())
+
+    def set_skin_vertices(self, vertices) -> None:
+        """Move the skin to ``vertices`` (same topology): points, normals, skin landmarks, no new actors."""
+        self.set_part_vertices("skin", vertices)
+
+    def set_part_vertices(self, part: str, vertices) -> None:
+        """Move one head part to ``vertices`` (same topology) in place; landmarks on it follow."""
+        v = np.asarray(vertices, dtype=float)
+        poly = self._part_polys.get(part)
+        if poly is None or v.shape != (poly.n_points, 3):
+            n = 0 if poly is None else poly.n_points
+            raise InputError(f"new {part} vertices must be ({n}, 3), got {v.shape}.")
+        poly.points[:] = v
+        _set_normals(poly, v, self.head.part(part).faces)
+        poly.Modified()
+        setattr(self.head, part, self.head.part(part).with_vertices(v))   # our own copy of the head
+        for layer, lms in (("landmarks", self.head.skin_landmarks), ("skull_landmarks", self.head.skull_landmarks)):
+            if layer in self._landmark_polys and part in lms.meshes:
+                glyphs = self._landmark_glyphs(lms.array(self.head))
+                self._landmark_polys[layer].copy_from(glyphs)
+                self._landmark_polys[layer].Modified()
+
+    # -- cameras ------------------------------------------------------------------------------------
+    def visible_points(self) -> np.ndarray:
+        """The points the camera must frame: every visible head part (skin first)."""
+        shown = [p for p in PARTS if self.is_visible(p) or (p == "skin" and self.is_visible("scalars"))]
+        pts = [self.head.part(p).vertices for p in shown]
+        pts = [p for p in pts if len(p)]
+        return np.vstack(pts) if pts else self.head.skin.vertices
+
+    def set_view(self, view="front", parallel: bool = False, margin: float = 1.08) -> None:
+        frame_camera(self.plotter, self.visible_points(), view, parallel=parallel, margin=margin)

@@ -1,0 +1,111 @@
+"""The skin shader (paper §4.4) as VTK shader replacements on a skin actor; GLSL in resources/shaders/.
+
+``apply_skin_shader(actor, polydata, maps)`` attaches the per-vertex maps to the polydata, maps them to vertex
+attributes and installs the replacements; ``set_wrinkles`` changes the wrinkle strengths (uniforms, no
+rebuild); ``remove_skin_shader`` goes back to VTK's plain shading for comparison.
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import asdict, dataclass
+from functools import lru_cache
+
+import numpy as np
+import vtk
+
+from workbench.core.errors import HeadShopError
+from workbench.core.resources import resource_path
+
+from .skin_maps import SkinMaps
+
+ATTRIBUTES = {"restPos": "rest_position", "skinMaps": "maps", "wrinkleWeight": "wrinkle_weight",
+              "wrinklePhase": "wrinkle_phase"}
+
+
+@dataclass
+class SkinShaderParams:
+    """Shader constants; lengths in mm (heights are true bump heights on the mm-sized head)."""
+
+    micro_scale: float = 0.9            # size of one skin cell (furrow spacing)
+    micro_depth: float = 0.06           # height of the micro relief
+    bump_intensity: float = 1.0         # global factor on the micro relief (the mask varies it per vertex)
+    wrinkle_depth: float = 0.7          # depth of a fully contracted wrinkle
+    specular_strength: float = 0.35     # specular coefficient at gloss 1
+    shininess_min: float = 12.0         # Blinn-Phong exponent at gloss 0 (matte cheeks)
+    shininess_max: float = 60.0         # exponent at gloss 1 (oily nose, moist lips)
+    diffuse_wrap: float = 0.2           # light wrapping past the terminator, mimics subsurface scattering
+    ambient: float = 0.10
+    lip_tint: float = 0.55              # how far lips move towards lip_colour
+    lip_colour: tuple = (0.72, 0.36, 0.36)
+
+
+UNIFORMS = {"micro_scale": "microScale", "micro_depth": "microDepth", "bump_intensity": "bumpIntensity",
+            "wrinkle_depth": "wrinkleDepth", "specular_strength": "specularStrength",
+            "shininess_min": "shininessMin", "shininess_max": "shininessMax", "diffuse_wrap": "diffuseWrap",
+            "ambient": "skinAmbient", "lip_tint": "lipTint", "lip_colour": "lipColor"}
+
+
+@lru_cache(maxsize=None)
+def shader_sections(stage: str) -> tuple:
+    """((VTK tag, code), ...) from resources/shaders/skin.<stage>.glsl, split at ``//@replace TAG`` lines."""
+    path = resource_path("shaders", f"skin.{stage}.glsl")
+    if not path.is_file():
+        raise HeadShopError(f"the skin shader {path} is missing; reinstall Head Shop from its source tree.")
+    parts = re.split(r"^//@replace (\S+)\s*$", path.read_text(), flags=re.M)
+    return tuple((parts[i], parts[i + 1].strip("\n")) for i in range(1, len(parts), 2))
+
+
+def attach_maps(polydata, maps: SkinMaps, rest_vertices: np.ndarray) -> None:
+    """Store the maps as point arrays named like the shader attributes."""
+    arrays = {"rest_position": rest_vertices, "maps": maps.maps, "wrinkle_weight": maps.wrinkle_weight,
+              "wrinkle_phase": maps.wrinkle_phase}
+    for glsl, name in ATTRIBUTES.items():
+        polydata.point_data[glsl] = np.ascontiguousarray(arrays[name], dtype=np.float32)
+
+
+def apply_skin_shader(actor, polydata, maps: SkinMaps, rest_vertices: np.ndarray,
+                      params: SkinShaderParams | None = None) -> None:
+    """Install the skin shader on ``actor`` (a vtkActor with a vtkOpenGLPolyDataMapper of ``polydata``)."""
+    attach_maps(polydata, maps, rest_vertices)
+    mapper = actor.GetMapper()
+    mapper.RemoveAllVertexAttributeMappings()
+    for glsl in ATTRIBUTES:
+        mapper.MapDataArrayToVertexAttribute(glsl, glsl, vtk.vtkDataObject.FIELD_ASSOCIATION_POINTS, -1)
+    sp = actor.GetShaderProperty()
+    sp.ClearAllShaderReplacements()
+    for tag, code in shader_sections("vert"):
+        sp.AddVertexShaderReplacement(tag, True, f"{tag}\n{code}\n", False)
+    for tag, code in shader_sections("frag"):
+        keep = "" if tag == "//VTK::Light::Impl" else f"{tag}\n"   # our lighting replaces VTK's
+        sp.AddFragmentShaderReplacement(tag, True, f"{keep}{code}\n", False)
+    set_params(actor, params or SkinShaderParams())
+    set_wrinkles(actor, np.zeros(3), np.zeros(3))
+
+
+def set_params(actor, params: SkinShaderParams) -> None:
+    uniforms = actor.GetShaderProperty().GetFragmentCustomUniforms()
+    for key, value in asdict(params).items():
+        if isinstance(value, (tuple, list)):
+            uniforms.SetUniform3f(UNIFORMS[key], [float(v) for v in value])
+        else:
+            uniforms.SetUniformf(UNIFORMS[key], float(value))
+
+
+def set_wrinkles(actor, right, left=None) -> None:
+    """Wrinkle strengths 0..1 (forehead, crow's feet, nasolabial) on the subject's right and left."""
+    right = np.clip(np.asarray(right, dtype=float).reshape(3), 0.0, 1.0)
+    left = right if left is None else np.clip(np.asarray(left, dtype=float).reshape(3), 0.0, 1.0)
+    uniforms = actor.GetShaderProperty().GetFragmentCustomUniforms()
+    uniforms.SetUniform3f("wrinkleRight", right.tolist())
+    uniforms.SetUniform3f("wrinkleLeft", left.tolist())
+
+
+def remove_skin_shader(actor) -> None:
+    """Back to VTK's own (plain Phong) shading."""
+    actor.GetShaderProperty().ClearAllShaderReplacements()
+    actor.GetShaderProperty().GetFragmentCustomUniforms().RemoveAllUniforms()
+    actor.GetMapper().RemoveAllVertexAttributeMappings()
+
+
+def has_skin_shader(actor) -> bool:
+    return actor.GetShaderProperty().GetNumberOfShaderReplacements() > 0
