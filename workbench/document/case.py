@@ -82,7 +82,7 @@ class CaseInfo:
 
 @dataclass
 class AgingSettings:
-    puffiness: float = 0.0
+    puffiness: float = 0.05
     samples: int = 0
     seed: int = 0
 

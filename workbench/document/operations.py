@@ -20,18 +20,12 @@ class Unavailable(HeadShopError):
     """An operation whose core part is not installed in this version."""
 
 
-def read_scan(path):
-    """The scan as a Mesh, through the core mesh reader (units handled there)."""
-    try:
-        from workbench.core.meshio import read_mesh
-    except ImportError:
-        import trimesh
+def read_scan(path, units: str = "auto"):
+    """The scan as a Mesh in mm, through the core mesh reader (which judges the units)."""
+    from workbench.core.meshio import read_mesh
 
-        from workbench.core.mesh import Mesh
-
-        tm = trimesh.load(str(path), force="mesh", process=False)
-        return Mesh(tm.vertices, tm.faces, Path(path).stem)
-    return read_mesh(path)
+    mesh, _report = read_mesh(path, units=units)
+    return mesh
 
 
 def _execute_fit(head, p: dict, progress=None, cancel=None):
@@ -48,21 +42,22 @@ def _execute_fit(head, p: dict, progress=None, cancel=None):
         raise InputError(f"the scan {scan_path} has changed since the fit (SHA-256 differs).")
     reference = head if head is not None else load_head_or_reference(p.get("reference", "reference"))
     landmarks = {k: np.asarray(v, dtype=float) for k, v in p.get("landmarks", {}).items()} or None
-    result = fit_head(read_scan(scan_path), reference, landmarks=landmarks, iterations=int(p.get("iterations", 3)),
+    result = fit_head(read_scan(scan_path, p.get("units", "auto")), reference, landmarks=landmarks, iterations=int(p.get("iterations", 3)),
                       progress=progress, cancel=cancel)
     return result.head, dict(getattr(result, "metrics", {}) or {})
 
 
 def _execute_age(head, p: dict, progress=None, cancel=None):
     try:
-        from workbench.core import aging
+        from workbench.core.aging import age_head
+        from workbench.core.anthropometry import load_norms
     except ImportError as exc:
         raise Unavailable(f"aging is not available in this Head Shop ({exc}).") from exc
-    result = aging.age_head(head, sex=p["sex"], from_age=float(p["from_age"]), to_age=float(p["to_age"]),
-                            table=p.get("table") or None, puffiness=float(p.get("puffiness", 0.0)),
-                            samples=int(p.get("samples", 0)), seed=int(p.get("seed", 0)),
-                            progress=progress, cancel=cancel)
-    return result.head, dict(getattr(result, "metrics", {}) or {})
+    norms = load_norms([p["table"]] if p.get("table") else None)
+    result = age_head(head, float(p["to_age"]), sex=p["sex"], from_age=float(p["from_age"]), norms=norms,
+                      puffiness=float(p.get("puffiness", 0.0)), samples=int(p.get("samples", 0)),
+                      seed=int(p.get("seed", 0)), progress=progress, cancel=cancel)
+    return result.head, result.metrics()
 
 
 def _execute_simulate(head, p: dict, progress=None, cancel=None):

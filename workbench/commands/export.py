@@ -1,0 +1,99 @@
+"""`headshop export CASE [...]`: meshes, age series, landmarks, measurements, pictures and videos of a case.
+
+CASE is a case file, a head file written by a headshop command, or ``reference``. Several exports may be
+asked for at once; each file is written atomically.
+"""
+from __future__ import annotations
+
+
+def register(sub) -> None:
+    p = sub.add_parser("export", help="export meshes (OBJ/PLY/STL/GLB), landmarks, measurements, pictures, videos")
+    p.add_argument("case", help="a case file (.hcase), a head file (.head), or 'reference'")
+    p.add_argument("--head", default="current",
+                   help="which head: current (default), fitted, or a target age of the case (e.g. 12)")
+    p.add_argument("--meshes", metavar="OUT", help="OUT.obj (+ .mtl), OUT.ply / OUT.stl (one per part), OUT.glb")
+    p.add_argument("--parts", default="all", help="parts to export: skin,skull,mandible,eyes,teeth,tongue or all")
+    p.add_argument("--age-series", metavar="OUT.glb", help="GLB with one morph target per aged head of the case")
+    p.add_argument("--landmarks", metavar="OUT",
+                   help="the head's skin and skull landmarks: .csv, .mrk.json, .fcsv or .pp")
+    p.add_argument("--scan-landmarks", metavar="OUT", help="the landmarks placed on the scan, same formats")
+    p.add_argument("--measurements", metavar="OUT.csv", help="the measurement table as CSV")
+    p.add_argument("--png", metavar="OUT.png", help="a picture of the head")
+    p.add_argument("--size", default="1600x1600", help="picture size WIDTHxHEIGHT (default 1600x1600)")
+    p.add_argument("--view", default="front", help="view: front, right, left, three-quarter, top, back")
+    p.add_argument("--show-landmarks", action="store_true", help="draw the landmarks on the picture")
+    p.add_argument("--turntable", metavar="OUT", help="a turntable video of the head (.mp4 or .gif)")
+    p.add_argument("--age-video", metavar="OUT", help="a video through the case's ages (.mp4 or .gif)")
+    p.set_defaults(func=run)
+
+
+def load_case(spec: str):
+    from workbench.document.case import Case
+    from workbench.document.casefile import open_case
+
+    if spec == "reference" or spec.startswith("reference:"):
+        from workbench.core.resources import load_head_or_reference
+
+        return Case.from_head(load_head_or_reference(spec), spec)
+    return open_case(spec)
+
+
+def choose_head(case, which: str):
+    from workbench.core.errors import InputError
+
+    if which == "current":
+        head = case.head
+    elif which == "fitted":
+        head = case.fitted
+    else:
+        try:
+            age = float(which)
+        except ValueError:
+            raise InputError(f"--head {which!r}: use current, fitted or one of the case's target ages.") from None
+        head = case.aged.get(age)
+        if head is None:
+            ages = ", ".join(f"{a:g}" for a in sorted(case.aged)) or "none"
+            raise InputError(f"the case has no head aged to {age:g} (aged heads: {ages}).")
+    if head is None:
+        raise InputError(f"the case has no {which} head.")
+    return head
+
+
+def age_heads(case) -> list:
+    """[(age, head)]: the current head at the case's age, then each aged head by age."""
+    base = case.fitted if case.fitted is not None else case.head
+    start = case.age if case.age is not None else (base.age if base is not None else 0.0)
+    return ([(start, base)] if base is not None else []) + sorted(case.aged.items())
+
+
+def run(args) -> int:
+    from workbench.core.errors import InputError
+    from workbench.report import export_media, export_meshes, export_tables
+
+    case = load_case(args.case)
+    head = choose_head(case, args.head)
+    written = []
+    if args.meshes:
+        written += export_meshes.write_meshes(head, args.meshes, export_meshes.parse_parts(args.parts))
+    if args.age_series:
+        written += export_meshes.write_age_series_glb(age_heads(case), args.age_series,
+                                                      export_meshes.parse_parts(args.parts))
+    if args.landmarks:
+        written.append(export_tables.write_landmark_file(export_tables.head_landmark_file(head), args.landmarks))
+    if args.scan_landmarks:
+        written.append(export_tables.write_landmark_file(export_tables.scan_landmark_file(case), args.scan_landmarks))
+    if args.measurements:
+        written.append(export_tables.write_measurements_csv(case, args.measurements))
+    if args.png:
+        written.append(export_media.write_png(head, args.png, export_media.parse_size(args.size), args.view,
+                                              args.show_landmarks))
+    if args.turntable:
+        written.append(export_media.write_turntable(head, args.turntable))
+    if args.age_video:
+        written.append(export_media.write_age_video(age_heads(case), args.age_video))
+    if not written:
+        raise InputError("nothing to export: give --meshes, --age-series, --landmarks, --scan-landmarks, "
+                         "--measurements, --png, --turntable or --age-video.")
+    for path in written:
+        print(f"wrote {path}")
+    return 0

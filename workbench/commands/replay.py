@@ -1,0 +1,28 @@
+"""`headshop replay CASE [--json OUT]`: re-run the case's logged operations and say whether they reproduce.
+
+Exit status 0 when every replayable operation gives an identical result, 3 when one differs or cannot be re-run.
+"""
+from __future__ import annotations
+
+import json
+
+
+def register(sub) -> None:
+    p = sub.add_parser("replay", help="re-run a case's audit log and compare the results (SHA-256, mm)")
+    p.add_argument("case", help="a case file (.hcase)")
+    p.add_argument("--json", metavar="OUT", help="also write the replay report as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from workbench.core.atomic import atomic_open
+    from workbench.document.casefile import open_case
+    from workbench.document.replay import replay
+
+    case = open_case(args.case)
+    report = replay(case)
+    print(report.summary())
+    if args.json:
+        with atomic_open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(report.to_json(), fh, indent=1)
+    return 0 if report.identical or not report.operations else 3

@@ -1,0 +1,285 @@
+"""What a report says, gathered from a case without drawing anything: identification, inputs with SHA-256,
+method and citations, landmark, measurement and fit tables, audit log, and what is missing."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+from workbench.core.errors import HeadShopError
+from workbench.document.audit import file_sha256, head_sha256, software_version
+from workbench.document.case import Case
+
+KAHLER_2002 = ("Kähler K, Haber J, Yamauchi H, Seidel H-P (2002). Head shop: Generating animated head models "
+               "with anatomical structure. Proceedings of the ACM SIGGRAPH/Eurographics Symposium on Computer "
+               "Animation (SCA 2002), San Antonio, 55–63.")
+FARKAS_1994 = "Farkas LG (ed.) (1994). Anthropometry of the Head and Face, 2nd ed. Raven Press, New York."
+
+METHOD = [
+    "The head is modelled as in Kähler et al. (2002): a reference head with anatomical structure (skin, skull, "
+    "mandible, eyes, teeth, tongue and virtual facial muscles) is deformed as a whole by a smooth "
+    "thin-plate-spline warp defined by pairs of corresponding landmarks (Farkas 1994 anthropometric points on "
+    "the skin, craniometric points on the bone).",
+    "Fitting to a scan: the examiner places a few landmarks on the scan; the others are predicted by warping "
+    "the reference landmarks and are shown as predicted or, where the scan has no surface, as mid-air. The "
+    "warp is then refined by subdividing the landmark triangulation (the feature mesh) and projecting the new "
+    "points onto the scan, three times by default, so that the reference skin follows the scan closely while "
+    "skull and muscles follow the skin at the paired landmarks.",
+    "Age change: each anthropometric measurement of the head is placed in the distribution of its age and sex "
+    "(z-score) in the selected norm tables and moved to the same position in the distribution of the target "
+    "age, d_t = μ_t + (σ_t / σ_c)(d_c − μ_c). New landmark positions satisfying these distances are solved for, "
+    "and the whole head is warped to them. This keeps the individual's deviations from the norm unchanged, "
+    "which may preserve a face's character more strongly than real growth does; the uncertainty map shows how "
+    "far plausible faces spread around the one shown.",
+    "Every operation is recorded in the audit log below with its parameters and the SHA-256 of its inputs and "
+    "outputs; `headshop replay CASE` re-runs the log and reports whether the results are identical.",
+]
+
+
+@dataclass
+class Section:
+    """A table of text cells with a title; ``missing`` explains why it is empty."""
+
+    title: str
+    header: list = field(default_factory=list)
+    rows: list = field(default_factory=list)
+    missing: str = ""
+    note: str = ""
+
+
+@dataclass
+class ReportContent:
+    title: str
+    identification: list                       # (label, value)
+    inputs: Section
+    method: list
+    citations: list
+    landmarks: Section
+    head_landmarks: Section
+    measurements: list                         # Section per age step (or one for the current head)
+    fit: Section
+    audit: Section
+    missing: list                              # plain sentences: what the case does not have yet
+    generated: str = ""
+
+
+def _fmt(x, digits: int = 2) -> str:
+    if x is None:
+        return "—"
+    if isinstance(x, (float, np.floating)):
+        return "—" if not np.isfinite(x) else f"{x:.{digits}f}"
+    return str(x)
+
+
+def identification(case: Case) -> list:
+    i = case.info
+    return [("Case number", i.case_number or "(not entered)"), ("Examiner", i.examiner or "(not entered)"),
+            ("Date", i.date or "(not entered)"), ("Case file", str(case.path) if case.path else "(not saved)"),
+            ("Sex", {"f": "female", "m": "male"}.get(case.sex, case.sex)),
+            ("Current age", f"{case.age:g} years" if case.age is not None else "(not entered)"),
+            ("Target ages", ", ".join(f"{a:g}" for a in case.target_ages) or "(none)"),
+            ("Norm table", case.norm_table or "default bundled tables"), ("Software", software_version()),
+            ("Notes", i.notes or "(none)")]
+
+
+def inputs_section(case: Case) -> Section:
+    rows = [["scan", s.path, s.sha256] for s in case.scans]
+    rows += [["input file", s.path, s.sha256] for s in case.sources]
+    if case.path and Path(case.path).is_file():
+        rows.append(["case file (as saved)", str(case.path), file_sha256(case.path)])
+    if case.norm_table and Path(case.norm_table).is_file():
+        rows.append(["norm table", case.norm_table, file_sha256(case.norm_table)])
+    for role, head in case.heads().items():
+        rows.append([f"head: {role}", "geometry hash (see file-formats.md)", head_sha256(head)])
+    return Section("Inputs and their SHA-256", ["role", "file", "SHA-256"], rows,
+                   missing="" if rows else "no input files are recorded in this case.")
+
+
+def landmark_section(case: Case) -> Section:
+    rows = [[lm.name, *(_fmt(float(c)) for c in lm.position), lm.state]
+            for lm in sorted(case.landmarks.values(), key=lambda lm: lm.name)]
+    return Section("Landmarks placed on the scan (scan frame)", ["name", "x", "y", "z", "status"], rows,
+                   missing="" if rows else "no landmarks were placed on a scan in this case.")
+
+
+def head_landmark_section(case: Case) -> Section:
+    head = case.head
+    if head is None:
+        return Section("Landmarks of the current head", missing="the case has no head yet.")
+    pos = head.landmark_positions()
+    skin = set(head.skin_landmarks.names)
+    rows = [[n, "skin" if n in skin else "skull", *(_fmt(float(c)) for c in pos[n]),
+             head.landmark_status.get(n, "reference")] for n in head.skin_landmarks.names + head.skull_landmarks.names]
+    return Section("Landmarks of the current head (standard frame, mm)", ["name", "layer", "x", "y", "z", "status"],
+                   rows)
+
+
+MEASURE_HEADER = ["measurement", "kind", "value", "norm mean", "norm SD", "z", "target", "achieved", "error"]
+RECORD_FIELDS = ("step", "to_age", "id", "kind", "landmarks", "hard", "source", "value", "norm_mean", "norm_sd",
+                 "z", "mu_to", "sd_to", "target", "achieved", "error", "skipped")
+
+
+def _aging_records(age: float, metrics: dict, from_age) -> list[dict]:
+    out = []
+    for m in metrics.get("measurements", []):
+        cur, mu, sd = m.get("current"), m.get("mu_from"), m.get("sd_from")
+        tgt, ach = m.get("target"), m.get("achieved")
+        out.append({"step": f"{from_age:g} -> {age:g}" if isinstance(from_age, (int, float)) else f"-> {age:g}",
+                    "to_age": age, "id": m.get("id", ""), "kind": m.get("kind", ""),
+                    "landmarks": " ".join(m.get("landmarks", [])), "hard": m.get("hard"), "source": m.get("source", ""),
+                    "value": cur, "norm_mean": mu, "norm_sd": sd,
+                    "z": m["z_from"] if m.get("z_from") is not None
+                    else (cur - mu) / sd if None not in (cur, mu, sd) and sd else None,
+                    "mu_to": m.get("mu_to"), "sd_to": m.get("sd_to"), "target": tgt, "achieved": ach,
+                    "error": ach - tgt if None not in (tgt, ach) else None, "skipped": m.get("skipped", "")})
+    return out
+
+
+def current_records(case: Case) -> tuple[list[dict], str]:
+    """Measurements of the current head at the case's age and sex, and why there are none ('' if there are)."""
+    if case.head is None:
+        return [], "the case has no head to measure."
+    age = case.age if case.age is not None else case.head.age
+    try:
+        from workbench.core.anthropometry import load_norms
+        from workbench.core.anthropometry.measure import measure_head
+
+        values = measure_head(case.head, load_norms([case.norm_table] if case.norm_table else None), case.sex, age)
+    except (ImportError, HeadShopError) as exc:
+        return [], f"measurements are not available ({exc})."
+    return [{"step": f"current ({age:g} y)", "to_age": None, "id": v.id, "kind": v.kind,
+             "landmarks": " ".join(v.landmarks), "hard": None, "source": v.source, "value": v.value,
+             "norm_mean": v.mean, "norm_sd": v.sd, "z": v.z, "mu_to": None, "sd_to": None, "target": None,
+             "achieved": None, "error": None, "skipped": v.skipped} for v in values], ""
+
+
+def measurement_records(case: Case) -> list[dict]:
+    """Every measurement row of the case (RECORD_FIELDS): per aging step, or of the current head without one."""
+    out = []
+    for age in sorted(case.aged):
+        frm = case.age if case.age is not None else case.aged[age].metadata.get("from_age", "?")
+        out += _aging_records(age, case.aging_metrics.get(age, {}), frm)
+    return out if case.aged else current_records(case)[0]
+
+
+def measurement_sections(case: Case) -> list:
+    if not case.aged:
+        records, why = current_records(case)
+        age = case.age if case.age is not None else (case.head.age if case.head is not None else 0)
+        title = f"Measurements of the current head (age {age:g}, sex {case.sex})"
+        return [_measure_section(title, records, why or "no tabulated measurement could be taken on this head.",
+                                 "no aging step: target, achieved and error are empty.")]
+    out = []
+    for age in sorted(case.aged):
+        records = [r for r in measurement_records(case) if r["to_age"] == age]
+        step = records[0]["step"] if records else f"-> {age:g}"
+        out.append(_measure_section(f"Measurements, age {step.replace('->', '→')} years", records,
+                                    "the aging step recorded no measurement table.",
+                                    "value, norm and z at the current age; target and achieved at the target age "
+                                    "(mm); hard = tabulated constraint."))
+    return out
+
+
+def _measure_section(title: str, records: list, missing: str, note: str) -> Section:
+    rows = [[r["id"], r["kind"], _fmt(r["value"]), _fmt(r["norm_mean"]), _fmt(r["norm_sd"]), _fmt(r["z"]),
+             _fmt(r["target"]), _fmt(r["achieved"]), _fmt(r["error"])] for r in records if r["value"] is not None]
+    return Section(title, MEASURE_HEADER, rows, missing="" if rows else missing, note=note)
+
+
+def fit_distances(case: Case) -> np.ndarray | None:
+    """Per-vertex scan-to-skin distance (mm) of the fitted head, if the fit recorded it."""
+    head = case.fitted
+    if head is None:
+        return None
+    for key in ("fit_distance", "scan_distance", "distance"):
+        if key in head.skin_fields:
+            return np.asarray(head.skin_fields[key], dtype=float).reshape(-1)
+    return None
+
+
+def fit_section(case: Case) -> Section:
+    if case.fitted is None:
+        return Section("Fit quality", missing="no fit: this case has no head fitted to a scan, so there is no "
+                                              "scan-to-skin distance to report.")
+    rows = []
+    d = fit_distances(case)
+    if d is not None and np.isfinite(d).any():
+        d = np.abs(d[np.isfinite(d)])
+        rows += [["skin vertices with a scan counterpart", str(len(d))],
+                 ["median distance (mm)", _fmt(np.median(d), 3)], ["mean distance (mm)", _fmt(d.mean(), 3)],
+                 ["95th percentile (mm)", _fmt(np.percentile(d, 95), 3)], ["maximum (mm)", _fmt(d.max(), 3)]]
+    for k, v in sorted(case.fit_metrics.items()):
+        if isinstance(v, (int, float, str, bool)):
+            rows.append([k.replace("_", " "), _fmt(v, 3)])
+    return Section("Fit quality", ["statistic", "value"], rows,
+                   missing="" if rows else "the fit recorded no distance statistics.")
+
+
+def audit_section(case: Case) -> Section:
+    rows = []
+    for e in case.audit:
+        params = ", ".join(f"{k}={_short(v)}" for k, v in e.parameters.items())
+        if e.undoes is not None:
+            params = f"reverts #{e.undoes}"
+        hashes = "; ".join(f"{k} {v[:12]}" for k, v in {**e.inputs, **{f'→{k}': v for k, v in e.outputs.items()}}
+                           .items())
+        rows.append([str(e.id), e.time, e.operation, params, hashes])
+    return Section("Audit log", ["#", "time (UTC)", "operation", "parameters", "SHA-256 (first 12)"], rows,
+                   missing="" if rows else "the audit log is empty.",
+                   note="reproduce the result with: headshop replay CASE")
+
+
+def _short(v) -> str:
+    text = str(v) if not isinstance(v, dict) else f"{{{len(v)} items}}"
+    return text if len(text) <= 48 else text[:45] + "…"
+
+
+def citations(case: Case) -> list:
+    out = [KAHLER_2002, FARKAS_1994]
+    for metrics in case.aging_metrics.values():
+        for m in metrics.get("measurements", []):
+            src = m.get("source")
+            if src and src not in out:
+                out.append(src)
+    if len(out) == 2:
+        out += norm_table_sources(case)
+    return out
+
+
+def norm_table_sources(case: Case) -> list:
+    try:
+        from workbench.core.anthropometry import load_norms
+
+        norms = load_norms([case.norm_table] if case.norm_table else None)
+    except (ImportError, HeadShopError):
+        return []
+    out = []
+    for table in norms.tables:
+        for _, row in table.rows:
+            src = row.get("source", "").split(";")[0].strip()
+            if src and src not in out:
+                out.append(src)
+    return out
+
+
+def missing_steps(case: Case) -> list:
+    out = []
+    if not case.scans:
+        out.append("No scan: this case was not made from a scan (it starts from a head file or the reference).")
+    if case.fitted is None:
+        out.append("No fit: no head has been fitted to a scan; fit quality is not reported.")
+    if not case.aged:
+        out.append("No aging: no age change has been computed; only the current age is shown and there is no "
+                   "uncertainty map.")
+    return out
+
+
+def gather(case: Case, title: str = "Head Shop case report") -> ReportContent:
+    return ReportContent(
+        title=title, identification=identification(case), inputs=inputs_section(case), method=METHOD,
+        citations=citations(case), landmarks=landmark_section(case), head_landmarks=head_landmark_section(case),
+        measurements=measurement_sections(case), fit=fit_section(case), audit=audit_section(case),
+        missing=missing_steps(case),
+        generated=datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"))

@@ -1,0 +1,100 @@
+"""Offscreen pictures for a report: the head at each age (frontal and profile), the fit and uncertainty maps.
+
+Drawing is done by workbench.render; this module only decides what to draw, names it and keeps the colour range.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from workbench.core.errors import HeadShopError
+from workbench.document.case import Case
+
+from .content import fit_distances
+
+UNCERTAINTY_FIELDS = ("age_spread_mm", "aging_spread", "uncertainty", "spread", "age_spread")
+VIEW_NAMES = {"front": "frontal", "right": "right profile", "left": "left profile"}
+
+
+@dataclass
+class Picture:
+    path: Path
+    caption: str
+    group: str                          # ages | fit | uncertainty
+    scale: tuple | None = None          # (low, high, unit) of a colour map
+
+
+def uncertainty_field(head) -> np.ndarray | None:
+    """Per-skin-vertex spread (mm) of the plausible aged faces, if the aging step stored one."""
+    for key in UNCERTAINTY_FIELDS:
+        if key in head.skin_fields:
+            return np.asarray(head.skin_fields[key], dtype=float).reshape(len(head.skin.vertices), -1).max(axis=1)
+    return None
+
+
+def _renderer():
+    try:
+        from workbench.render import pictures
+    except ImportError as exc:
+        raise HeadShopError(f"offscreen rendering is not available ({exc}).") from exc
+    return pictures
+
+
+def render_ages(head, folder: Path, stem: str, views, landmarks: bool, size) -> list[Path]:
+    """One PNG per view of ``head``, from one offscreen scene."""
+    from PIL import Image
+
+    images = _renderer().render_views(head, views=tuple(views), size=size, landmarks=landmarks)
+    paths = []
+    for view, image in zip(views, images):
+        path = folder / f"{stem}-{view}.png"
+        Image.fromarray(image).save(path)
+        paths.append(path)
+    return paths
+
+
+def render_map(head, path: Path, values: np.ndarray, size) -> tuple[float, float]:
+    """The skin coloured by ``values`` (mm), clipped at the 99th percentile; returns the colour range used."""
+    v = np.asarray(values, dtype=float)
+    finite = v[np.isfinite(v)]
+    hi = float(np.percentile(finite, 99)) if len(finite) else 1.0
+    v = np.clip(v, 0.0, max(hi, 1e-6))
+    _renderer().render_head(head, path, view="front", size=size, scalars=v, scalar_title="mm")
+    finite = v[np.isfinite(v)]
+    return (float(finite.min()), float(finite.max())) if len(finite) else (0.0, 1.0)
+
+
+def report_pictures(case: Case, folder: Path, landmarks: bool = True, views=("front", "right"),
+                    size=(640, 640), progress=None) -> tuple[list[Picture], list[str]]:
+    """(pictures, problems): every picture the case allows; each one that failed is named in ``problems``."""
+    folder = Path(folder)
+    jobs = []                                    # (head, label, group, scalars)
+    if case.head is not None:
+        age = case.age if case.age is not None else case.head.age
+        jobs.append((case.head, f"current age {age:g} y", "ages", None))
+    for a, head in sorted(case.aged.items()):
+        jobs.append((head, f"age {a:g} y", "ages", None))
+    d = fit_distances(case)
+    if d is not None:
+        jobs.append((case.fitted, "scan-to-skin distance", "fit", np.abs(d)))
+    for a, head in sorted(case.aged.items()):
+        u = uncertainty_field(head)
+        if u is not None:
+            jobs.append((head, f"uncertainty at age {a:g} y", "uncertainty", u))
+    pictures, problems = [], []
+    for k, (head, label, group, scalars) in enumerate(jobs):
+        if progress:
+            progress(k / max(len(jobs), 1), f"rendering {label}")
+        try:
+            if scalars is None:
+                paths = render_ages(head, folder, f"{k:02d}-ages", views, landmarks, size)
+                pictures += [Picture(p, f"{label}, {VIEW_NAMES.get(v, v)}", group) for p, v in zip(paths, views)]
+            else:
+                path = folder / f"{k:02d}-{group}.png"
+                low, high = render_map(head, path, scalars, size)
+                pictures.append(Picture(path, f"{label}, frontal", group, (low, high, "mm")))
+        except HeadShopError as exc:
+            problems.append(f"{label}: {exc}")
+    return pictures, problems
