@@ -1,0 +1,519 @@
+"""The main window: the case as a document, the 3D view in the middle, dockable panels around it."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from PySide6.QtCore import Qt, QTimer
+from PySide6.QtGui import QAction, QKeySequence, QUndoStack
+from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox,
+                               QProgressBar)
+
+from workbench import SOFTWARE_NAME, __version__
+from workbench.core.errors import HeadShopError
+from workbench.document import autosave as autosave_mod
+from workbench.document import recent as recent_mod
+from workbench.document.case import Case, PlacedLandmark
+from workbench.document.casefile import is_case_file, open_case, save_case
+from workbench.document.commands import (ApplyOutcome, DeleteLandmark, LockLandmark, MoveLandmark,
+                                         PlaceLandmark, SetLandmarks)
+
+from .undo import CaseUndoCommand
+from .viewer import STATE_COLOURS, HeadViewer
+
+MESH_FILTER = "Scans and meshes (*.obj *.ply *.stl *.off *.glb *.gltf *.vtk *.vtp);;All files (*)"
+CASE_FILTER = "Head Shop cases and heads (*.hcase *.head);;All files (*)"
+AUTOSAVE_MS = 60_000
+HEAD_PARTS = ("skin", "skull", "mandible", "eyes", "upper_teeth", "lower_teeth", "tongue")
+
+
+class MainWindow(QMainWindow):
+    def __init__(self):
+        super().__init__()
+        self.case = Case()
+        self.scan_mesh = None             # the scan as a Mesh (scan frame)
+        self.undo_stack = QUndoStack(self)
+        self.viewer = HeadViewer(self)
+        self.setCentralWidget(self.viewer.widget)
+        self.viewer.picked.connect(self._on_pick)
+        self.status_label = QLabel()
+        self.progress = QProgressBar()
+        self.progress.setMaximumWidth(260)
+        self.progress.setVisible(False)
+        self.statusBar().addWidget(self.status_label, 1)
+        self.statusBar().addPermanentWidget(self.progress)
+        self._build_panels()
+        self._build_menus()
+        self._attach_case(self.case)
+        self._autosave_timer = QTimer(self, interval=AUTOSAVE_MS, timeout=self._autosave)
+        self._autosave_timer.start()
+        self.undo_stack.cleanChanged.connect(lambda _: self._update_title())
+
+    # -- construction -----------------------------------------------------------------------------
+    def _build_panels(self) -> None:
+        from .panels.aging import AgingPanel
+        from .panels.landmarks import LandmarkPanel
+        from .panels.norms import NormsPanel
+        from .panels.refinement import RefinementPanel
+        from .panels.simulation import SimulationPanel
+
+        self.landmark_panel = LandmarkPanel(self)
+        self.refinement_panel = RefinementPanel(self)
+        self.norms_panel = NormsPanel(self)
+        self.aging_panel = AgingPanel(self)
+        self.simulation_panel = SimulationPanel(self)
+        self.docks = {}
+        specs = [("landmarks", "Landmarking", self.landmark_panel, Qt.LeftDockWidgetArea),
+                 ("refinement", "Refinement", self.refinement_panel, Qt.LeftDockWidgetArea),
+                 ("norms", "Anthropometry", self.norms_panel, Qt.RightDockWidgetArea),
+                 ("aging", "Age prediction", self.aging_panel, Qt.RightDockWidgetArea),
+                 ("simulation", "Simulation", self.simulation_panel, Qt.RightDockWidgetArea)]
+        for key, title, widget, area in specs:
+            dock = QDockWidget(title, self)
+            dock.setObjectName(f"dock-{key}")
+            dock.setWidget(widget)
+            dock.setMinimumWidth(380)
+            self.addDockWidget(area, dock)
+            self.docks[key] = dock
+        self.tabifyDockWidget(self.docks["landmarks"], self.docks["refinement"])
+        self.tabifyDockWidget(self.docks["norms"], self.docks["aging"])
+        self.tabifyDockWidget(self.docks["aging"], self.docks["simulation"])
+        self.docks["landmarks"].raise_()
+        self.docks["norms"].raise_()
+
+    def _action(self, menu, text, slot, shortcut=None, checkable=False, checked=False):
+        act = QAction(text, self)
+        if shortcut:
+            act.setShortcut(QKeySequence(shortcut))
+        act.setCheckable(checkable)
+        if checkable:
+            act.setChecked(checked)
+            act.toggled.connect(slot)
+        else:
+            act.triggered.connect(slot)
+        menu.addAction(act)
+        return act
+
+    def _build_menus(self) -> None:
+        bar = self.menuBar()
+        file_menu = bar.addMenu("&File")
+        self._action(file_menu, "New case from scan…", self.new_case_dialog, QKeySequence.New)
+        self._action(file_menu, "Open…", self.open_dialog, QKeySequence.Open)
+        self.recent_menu = file_menu.addMenu("Open recent")
+        self.recent_menu.aboutToShow.connect(self._fill_recent)
+        self._action(file_menu, "Open reference head", self.open_reference)
+        file_menu.addSeparator()
+        self._action(file_menu, "Save", self.save, QKeySequence.Save)
+        self._action(file_menu, "Save as…", self.save_as, QKeySequence.SaveAs)
+        file_menu.addSeparator()
+        self._action(file_menu, "Save screenshot…", self._screenshot_dialog)
+        self._action(file_menu, "Quit", self.close, QKeySequence.Quit)
+        edit = bar.addMenu("&Edit")
+        undo = self.undo_stack.createUndoAction(self, "Undo")
+        undo.setShortcut(QKeySequence.Undo)
+        redo = self.undo_stack.createRedoAction(self, "Redo")
+        redo.setShortcut(QKeySequence.Redo)
+        edit.addAction(undo)
+        edit.addAction(redo)
+        view = bar.addMenu("&View")
+        self.toggle_actions = {}
+        for part, on in (("scan", True), ("skin", True), ("skull", False), ("mandible", False),
+                         ("muscles", False), ("eyes", True), ("teeth", True), ("tongue", True),
+                         ("landmarks", True), ("skull_landmarks", False), ("labels", False),
+                         ("feature_mesh", False)):
+            self.viewer.visible[part] = on
+            self.toggle_actions[part] = self._action(
+                view, f"Show {part.replace('_', ' ')}", lambda v, p=part: self.set_part_visible(p, v),
+                checkable=True, checked=on)
+        view.addSeparator()
+        self._action(view, "Translucent skin", lambda v: self.viewer.set_skin_opacity(0.35 if v else 1.0),
+                     checkable=True)
+        self._action(view, "Orthographic projection", self.viewer.set_orthographic, checkable=True)
+        self.shader_action = self._action(view, "Skin shader (off: plain shading)", self._set_skin_shader,
+                                          checkable=True, checked=True)
+        view.addSeparator()
+        for key, label, sc in (("front", "Frontal", "1"), ("profile_right", "Profile (right side)", "2"),
+                               ("profile_left", "Profile (left side)", "3"),
+                               ("three_quarter", "Three-quarter", "4"), ("top", "Vertex (from above)", "5")):
+            self._action(view, label, lambda _=False, k=key: self.viewer.view(k), f"Ctrl+{sc}")
+        panels = bar.addMenu("&Panels")
+        for key, dock in self.docks.items():
+            panels.addAction(dock.toggleViewAction())
+        help_menu = bar.addMenu("&Help")
+        self._action(help_menu, "About Head Shop", lambda: QMessageBox.about(
+            self, "About Head Shop", f"{SOFTWARE_NAME} {__version__}\nAnatomical head models from scans, aged with "
+            "anthropometric norms and animated with muscles.\nMethod: Kähler, Haber, Yamauchi, Seidel (2002)."))
+
+    # -- the case ---------------------------------------------------------------------------------
+    def _attach_case(self, case: Case) -> None:
+        if self.case is not None:
+            self.case.events.disconnect(self._on_case_event)
+        self.case = case
+        case.events.connect(self._on_case_event)
+        self.undo_stack.clear()
+        self.viewer.clear()
+        self.scan_mesh = None
+        if case.scan is not None:
+            self._load_scan_mesh()
+        self.refresh_view()
+        for panel in (self.landmark_panel, self.refinement_panel, self.norms_panel, self.aging_panel,
+                      self.simulation_panel):
+            if hasattr(panel, "case_changed"):
+                panel.case_changed()
+        self._update_title()
+
+    def _on_case_event(self, event) -> None:
+        if event.kind == "landmarks":
+            self.refresh_landmarks()
+        elif event.kind == "head":
+            self.refresh_view()
+            for panel in (self.norms_panel, self.aging_panel, self.simulation_panel):
+                if hasattr(panel, "head_changed"):
+                    panel.head_changed()
+        elif event.kind in ("dirty", "path"):
+            self._update_title()
+        elif event.kind == "parameters":
+            for panel in (self.norms_panel, self.aging_panel):
+                if hasattr(panel, "parameters_changed"):
+                    panel.parameters_changed()
+
+    def push(self, command) -> bool:
+        """Apply a document command through the undo stack; a refused edit is shown, not raised."""
+        wrapper = CaseUndoCommand(self, command)
+        self.undo_stack.push(wrapper)
+        if wrapper.failed is not None:
+            self.show_error("That edit was refused", wrapper.failed)
+            return False
+        return True
+
+    def _update_title(self) -> None:
+        self.setWindowTitle(f"{self.case.title} — {SOFTWARE_NAME} {__version__}")
+
+    # -- opening and saving -----------------------------------------------------------------------
+    def confirm_discard(self) -> bool:
+        if not self.case.dirty:
+            return True
+        answer = QMessageBox.question(self, "Unsaved changes", f"Save the changes to {self.case.title.rstrip(' *')}?",
+                                      QMessageBox.Save | QMessageBox.Discard | QMessageBox.Cancel, QMessageBox.Save)
+        if answer == QMessageBox.Save:
+            return self.save()
+        return answer == QMessageBox.Discard
+
+    def open_reference(self, sex: str = "f") -> None:
+        from workbench.core.resources import load_reference
+
+        try:
+            head = load_reference(sex)
+        except HeadShopError as exc:
+            self.show_error("The reference head cannot be opened", exc)
+            return
+        case = Case.from_head(head, source=f"reference:{sex}")
+        case.dirty = False
+        self._attach_case(case)
+        self.status(f"Reference head ({'female' if sex == 'f' else 'male'}, {head.age:g} years)")
+
+    def open_path(self, path) -> bool:
+        """Open a case, a head file or a scan; on failure the current case stays as it is."""
+        path = Path(path)
+        try:
+            if not path.is_file():
+                raise HeadShopError(f"{path}: no such file.")
+            if is_case_file(path):
+                recovery = autosave_mod.find_recovery(path)
+                if recovery is not None and QMessageBox.question(
+                        self, "Recover unsaved work?", f"An autosave newer than {path.name} exists. Recover it?"
+                ) == QMessageBox.Yes:
+                    case = autosave_mod.recover(path)
+                else:
+                    case = open_case(path)
+            else:
+                case = self._case_from_scan(path)
+        except Exception as exc:
+            self.show_error(f"Cannot open {path.name}", exc)
+            return False
+        self._attach_case(case)
+        if case.path is not None:
+            recent_mod.add_recent(case.path)
+        self.status(f"Opened {path.name}")
+        return True
+
+    def _case_from_scan(self, path: Path) -> Case:
+        from workbench.document.operations import read_scan
+
+        result = read_scan(path)
+        mesh, report = result if isinstance(result, tuple) else (result, None)
+        report_dict = report.to_dict() if hasattr(report, "to_dict") else (vars(report) if report else {})
+        case = Case.from_scan(path, {k: v for k, v in report_dict.items() if _jsonable(v)})
+        case.dirty = True
+        self._pending_scan = mesh
+        return case
+
+    def _load_scan_mesh(self) -> None:
+        mesh = getattr(self, "_pending_scan", None)
+        self._pending_scan = None
+        if mesh is None:
+            from workbench.document.operations import read_scan
+
+            try:
+                result = read_scan(self.case.scan.path)
+                mesh = result[0] if isinstance(result, tuple) else result
+            except Exception as exc:
+                self.show_error("The case's scan cannot be read", exc)
+                return
+        self.scan_mesh = mesh
+        self.viewer.enable_picking()
+
+    def new_case_dialog(self) -> None:
+        if not self.confirm_discard():
+            return
+        path, _ = QFileDialog.getOpenFileName(self, "New case from scan", "", MESH_FILTER)
+        if path:
+            self.open_path(path)
+
+    def open_dialog(self) -> None:
+        if not self.confirm_discard():
+            return
+        path, _ = QFileDialog.getOpenFileName(self, "Open case or head", "", CASE_FILTER)
+        if path:
+            self.open_path(path)
+
+    def _fill_recent(self) -> None:
+        self.recent_menu.clear()
+        for p in recent_mod.recent_files():
+            self.recent_menu.addAction(str(p), lambda p=p: self.confirm_discard() and self.open_path(p))
+        if not self.recent_menu.actions():
+            self.recent_menu.addAction("(none)").setEnabled(False)
+
+    def save(self) -> bool:
+        if self.case.path is None:
+            return self.save_as()
+        return self.save_to(self.case.path)
+
+    def save_as(self) -> bool:
+        path, _ = QFileDialog.getSaveFileName(self, "Save case", "case.hcase", CASE_FILTER)
+        return bool(path) and self.save_to(Path(path))
+
+    def save_to(self, path) -> bool:
+        try:
+            save_case(self.case, Path(path))
+        except Exception as exc:
+            self.show_error("The case was not saved", exc)
+            return False
+        autosave_mod.discard_autosave(self.case.path)
+        recent_mod.add_recent(self.case.path)
+        self.undo_stack.setClean()
+        self.status(f"Saved {Path(path).name}")
+        self._update_title()
+        return True
+
+    def _autosave(self) -> None:
+        try:
+            autosave_mod.autosave(self.case)
+        except Exception as exc:  # autosave must never interrupt work; say so in the status bar
+            self.status(f"Autosave failed: {exc}")
+
+    def closeEvent(self, event) -> None:
+        if getattr(self, "_force_close", False) or self.confirm_discard():
+            for panel in (self.refinement_panel, self.aging_panel, self.simulation_panel):
+                if hasattr(panel, "shutdown"):
+                    panel.shutdown()
+            self._autosave_timer.stop()
+            if not getattr(self, "_force_close", False):
+                autosave_mod.discard_autosave(self.case.path)
+            self.viewer.close()
+            event.accept()
+        else:
+            event.ignore()
+
+    def discard_changes_and_close(self) -> None:
+        """Close without asking (automation: --exit)."""
+        self._force_close = True
+        self.close()
+        QApplication.instance().quit()
+
+    # -- the 3D view ------------------------------------------------------------------------------
+    def refresh_view(self) -> None:
+        head = self.case.head
+        if self.scan_mesh is not None:
+            self.viewer.set_mesh("scan", self.scan_mesh, opacity=0.85 if head is not None else 1.0)
+        if head is not None:
+            # Over a scan the head is shown in the scan's frame and units.
+            shown = _to_scan_frame(head) if self.scan_mesh is not None else head
+            try:
+                self.viewer.show_head(shown, shading="skin" if self.shader_action.isChecked() else "plain")
+            except Exception as exc:  # a head that cannot be drawn is reported, the case is kept
+                self.show_error("The head cannot be drawn", exc)
+        else:
+            self.viewer.remove_head()
+        self.refresh_landmarks()
+
+    def refresh_landmarks(self) -> None:
+        states = {n: (lm.position, lm.state) for n, lm in self.case.landmarks.items()}
+        if self.scan_mesh is not None:
+            names = list(states)
+            self.viewer.set_points("landmarks:scan", np.array([states[n][0] for n in names]).reshape(-1, 3),
+                                   [STATE_COLOURS.get(states[n][1], "#ffffff") for n in names],
+                                   radius=_marker_radius(self.scan_mesh), labels=names)
+        self.landmark_panel.refresh(states)
+
+    def set_part_visible(self, part: str, on: bool) -> None:
+        self.viewer.set_visible(part, on)
+        if part == "landmarks":
+            self.viewer.set_visible("landmarks:scan", on)
+        if part == "feature_mesh" and self.viewer.scene is not None:
+            self.viewer.scene.set_visible("feature_target", on)
+
+    def _set_skin_shader(self, on: bool) -> None:
+        if self.viewer.scene is not None:
+            try:
+                self.viewer.scene.set_shading("skin" if on else "plain")
+            except Exception as exc:  # a driver without the shader keeps plain shading
+                self.show_error("The skin shader is not available", exc)
+            self.viewer.plotter.render()
+
+    # -- landmarking ------------------------------------------------------------------------------
+    def _on_pick(self, point) -> None:
+        if self.scan_mesh is None or not self.landmark_panel.place_mode.isChecked():
+            return
+        name = self.landmark_panel.current_name()
+        if name:
+            self.place_landmark(name, point)
+
+    def place_landmark(self, name: str, point) -> bool:
+        """Place (or move) ``name`` at the scan surface point nearest to ``point``."""
+        from workbench.core.mesh import closest_points
+
+        if self.scan_mesh is None:
+            return False
+        _, _, pos = closest_points(self.scan_mesh, np.asarray(point, dtype=float)[None])
+        existing = self.case.landmarks.get(name)
+        cmd = MoveLandmark(name, pos[0]) if existing is not None else PlaceLandmark(name, pos[0])
+        ok = self.push(cmd)
+        if ok:
+            self.landmark_panel.next_unplaced({n: (lm.position, lm.state) for n, lm in self.case.landmarks.items()})
+            placed = [lm for lm in self.case.landmarks.values() if lm.status == "placed"]
+            if len(placed) >= 3 and self.landmark_panel.auto_predict.isChecked():
+                self.predict_landmarks()
+        return ok
+
+    def toggle_lock(self, name: str) -> None:
+        lm = self.case.landmarks.get(name)
+        if lm is not None:
+            self.push(LockLandmark(name, not lm.locked))
+
+    def remove_landmark(self, name: str) -> None:
+        if name in self.case.landmarks:
+            self.push(DeleteLandmark(name))
+
+    def accept_predicted(self) -> None:
+        predicted = {n: lm.position for n, lm in self.case.landmarks.items() if lm.status == "predicted"}
+        if predicted:
+            self.push(SetLandmarks([PlacedLandmark(n, p, "placed") for n, p in predicted.items()],
+                                   source="accept predicted"))
+
+    def predict_landmarks(self) -> None:
+        from . import adapters
+
+        placed = {n: lm.position for n, lm in self.case.landmarks.items() if lm.status == "placed" or lm.locked}
+        if self.scan_mesh is None:
+            self.show_error("No scan", HeadShopError("open a scan first (File ▸ New case from scan)."))
+            return
+        try:
+            predicted = adapters.predict_landmarks(self.case, self.scan_mesh, placed)
+        except Exception as exc:
+            self.show_error("The landmarks cannot be predicted", exc)
+            return
+        new = [lm for n, lm in predicted.items() if n not in placed]
+        if new:
+            self.push(SetLandmarks(new, source="warp prediction"))
+            self.status(f"Predicted {len(new)} landmarks from {len(placed)} placed")
+
+    def auto_initialise(self) -> None:
+        from . import adapters
+
+        if self.scan_mesh is None:
+            self.show_error("No scan", HeadShopError("open a scan first (File ▸ New case from scan)."))
+            return
+        try:
+            proposed = adapters.auto_landmarks(self.case, self.scan_mesh)
+        except Exception as exc:
+            self.show_error("Automatic initialisation failed", exc)
+            return
+        keep = {n for n, lm in self.case.landmarks.items() if lm.status == "placed" or lm.locked}
+        self.push(SetLandmarks([lm for n, lm in proposed.items() if n not in keep], source="automatic initialisation"))
+        self.status(f"Automatic initialisation proposed {len(proposed)} landmarks; check and correct them")
+
+    # -- long operations --------------------------------------------------------------------------
+    def apply_outcome(self, outcome, make_current=None) -> None:
+        self.push(ApplyOutcome(outcome, make_current=make_current))
+
+    def show_progress(self, fraction: float | None, message: str = "") -> None:
+        self.progress.setVisible(fraction is not None)
+        if fraction is not None:
+            self.progress.setValue(int(round(100 * max(0.0, min(1.0, fraction)))))
+        if message:
+            self.status(message)
+
+    # -- messages and pictures --------------------------------------------------------------------
+    def status(self, text: str) -> None:
+        self.status_label.setText(text)
+
+    def show_error(self, title: str, exc) -> None:
+        text = str(exc) or type(exc).__name__
+        self.status(f"{title}: {text.splitlines()[0]}")
+        if getattr(self, "_force_close", False):
+            return
+        box = QMessageBox(QMessageBox.Warning, title, text, QMessageBox.Ok, self)
+        box.setWindowModality(Qt.WindowModal)
+        self.last_error = (title, text)
+        box.open()
+        self._error_box = box
+
+    def raise_panel(self, key: str) -> None:
+        dock = self.docks.get(key)
+        if dock is None:
+            raise HeadShopError(f"unknown panel {key!r}; panels are {', '.join(self.docks)}")
+        dock.show()
+        dock.raise_()
+
+    def save_screenshot(self, path: Path) -> Path:
+        from workbench.core.atomic import atomic_path
+
+        self.viewer.plotter.render()
+        QApplication.processEvents()
+        image = self.grab()
+        with atomic_path(path, suffix=".png") as tmp:
+            if not image.save(str(tmp), "PNG"):
+                raise HeadShopError(f"cannot write the screenshot {path}")
+        return path
+
+    def _screenshot_dialog(self) -> None:
+        path, _ = QFileDialog.getSaveFileName(self, "Save screenshot", "headshop.png", "PNG (*.png)")
+        if path:
+            try:
+                self.save_screenshot(Path(path))
+            except Exception as exc:
+                self.show_error("The screenshot was not saved", exc)
+
+
+def _jsonable(v) -> bool:
+    return isinstance(v, (str, int, float, bool, type(None), list, dict))
+
+
+def _marker_radius(mesh) -> float:
+    return float(max(mesh.extent()) * 0.008) if len(mesh.vertices) else 1.0
+
+
+def _to_scan_frame(head):
+    """The head in the scan's frame and units (its ``standard_to_scan`` similarity)."""
+    m = np.asarray(head.standard_to_scan, dtype=float)
+    if np.allclose(m, np.eye(4)):
+        return head
+    out = head.copy()
+    for part in HEAD_PARTS:
+        mesh = out.part(part)
+        setattr(out, part, mesh.with_vertices(mesh.vertices @ m[:3, :3].T + m[:3, 3]))
+    for mu in out.muscles:
+        if mu.fibres.size:
+            mu.fibres = mu.fibres @ m[:3, :3].T + m[:3, 3]
+    return out

@@ -1,0 +1,255 @@
+"""Age prediction panel: sex, current and target age, puffiness, uncertainty; preview, compare, apply, export."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from PySide6.QtCore import Qt
+from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFileDialog, QFormLayout, QHBoxLayout,
+                               QLabel, QProgressBar, QPushButton, QSlider, QSpinBox, QVBoxLayout, QWidget)
+
+from workbench.document.commands import SetParameter
+
+from ..workers import WorkerHandle
+
+
+class AgingPanel(QWidget):
+    def __init__(self, window, parent=None):
+        super().__init__(parent)
+        self.window = window
+        self.handle = None
+        self.previews: dict[float, object] = {}   # target age -> Outcome (computed, not yet applied)
+        layout = QVBoxLayout(self)
+        form = QFormLayout()
+        self.sex = QComboBox()
+        self.sex.addItem("female", "f")
+        self.sex.addItem("male", "m")
+        self.sex.activated.connect(self._sex_edited)
+        form.addRow("Sex", self.sex)
+        self.current_age = QDoubleSpinBox(minimum=0.5, maximum=90.0, value=25.0, decimals=1, suffix=" years")
+        self.current_age.editingFinished.connect(self._age_edited)
+        form.addRow("Current age", self.current_age)
+        self.target = QSlider(Qt.Horizontal)
+        self.target.setRange(1, 25)
+        self.target.setValue(5)
+        self.target.setTickPosition(QSlider.TicksBelow)
+        self.target.valueChanged.connect(self._target_moved)
+        self.target_label = QLabel()
+        row = QHBoxLayout()
+        row.addWidget(self.target, 1)
+        row.addWidget(self.target_label)
+        form.addRow("Target age", row)
+        self.puffiness = QDoubleSpinBox(minimum=0.0, maximum=0.10, singleStep=0.01, value=0.05, decimals=2)
+        self.puffiness.setToolTip("Extra arc length for young children (paper §8), up to 10 %")
+        form.addRow("Puffiness", self.puffiness)
+        self.samples = QSpinBox(minimum=0, maximum=200, value=0)
+        self.samples.setToolTip("Plausible targets sampled for the uncertainty map (0: none)")
+        form.addRow("Uncertainty samples", self.samples)
+        self.series_step = QSpinBox(minimum=1, maximum=10, value=4, suffix=" years")
+        form.addRow("Series step", self.series_step)
+        layout.addLayout(form)
+        buttons = QHBoxLayout()
+        self.compute_button = QPushButton("Compute")
+        self.compute_button.clicked.connect(lambda: self.compute([float(self.target.value())]))
+        self.series_button = QPushButton("Compute series")
+        self.series_button.setToolTip("Every age from 1 to 25 in the series step: the slider then previews live")
+        self.series_button.clicked.connect(self.compute_series)
+        self.cancel_button = QPushButton("Cancel")
+        self.cancel_button.setEnabled(False)
+        self.cancel_button.clicked.connect(lambda: self.handle and self.handle.cancel())
+        for b in (self.compute_button, self.series_button, self.cancel_button):
+            buttons.addWidget(b)
+        layout.addLayout(buttons)
+        self.progress = QProgressBar()
+        layout.addWidget(self.progress)
+        display = QFormLayout()
+        self.mode = QComboBox()
+        for text, key in (("After only", "after"), ("Side by side", "side"), ("Overlay (before translucent)",
+                                                                                "overlay")):
+            self.mode.addItem(text, key)
+        self.mode.currentIndexChanged.connect(lambda _: self.show_preview())
+        display.addRow("Compare", self.mode)
+        self.uncertainty = QCheckBox("Colour by uncertainty (spread of positions, mm)")
+        self.uncertainty.toggled.connect(lambda _: self.show_preview())
+        display.addRow(self.uncertainty)
+        layout.addLayout(display)
+        self.message = QLabel()
+        self.message.setWordWrap(True)
+        layout.addWidget(self.message)
+        actions = QHBoxLayout()
+        self.apply_button = QPushButton("Apply to case")
+        self.apply_button.clicked.connect(self.apply)
+        self.export_button = QPushButton("Export age series…")
+        self.export_button.clicked.connect(self.export_series)
+        actions.addWidget(self.apply_button)
+        actions.addWidget(self.export_button)
+        layout.addLayout(actions)
+        layout.addStretch(1)
+        self._target_moved(self.target.value())
+
+    # -- parameters -------------------------------------------------------------------------------
+    def case_changed(self) -> None:
+        case = self.window.case
+        self.previews.clear()
+        self.sex.setCurrentIndex(0 if case.sex == "f" else 1)
+        age = case.age if case.age is not None else (case.head.age if case.head is not None else 25.0)
+        self.current_age.setValue(float(age))
+        self.message.setText("Set the subject's sex and current age, choose a target age and compute.")
+
+    def parameters_changed(self) -> None:
+        case = self.window.case
+        self.sex.setCurrentIndex(0 if case.sex == "f" else 1)
+        if case.age is not None:
+            self.current_age.setValue(float(case.age))
+
+    def head_changed(self) -> None:
+        self.previews.clear()
+
+    def _sex_edited(self) -> None:
+        if self.sex.currentData() != self.window.case.sex:
+            self.window.push(SetParameter("sex", self.sex.currentData()))
+            self.previews.clear()
+
+    def _age_edited(self) -> None:
+        if self.window.case.age is None or abs(self.current_age.value() - self.window.case.age) > 1e-9:
+            self.window.push(SetParameter("age", float(self.current_age.value())))
+            self.previews.clear()
+
+    def _target_moved(self, value: int) -> None:
+        self.target_label.setText(f"{value} years")
+        if float(value) in self.previews:
+            self.show_preview()
+
+    def _sync_settings(self) -> None:
+        case = self.window.case
+        for key, value in (("aging.puffiness", float(self.puffiness.value())),
+                           ("aging.samples", int(self.samples.value()))):
+            section, field = key.split(".")
+            if getattr(getattr(case, section), field) != value:
+                self.window.push(SetParameter(key, value))
+
+    # -- computing --------------------------------------------------------------------------------
+    def compute_series(self) -> None:
+        step = self.series_step.value()
+        ages = sorted(set(list(range(1, 26, step)) + [25]))
+        self.compute([float(a) for a in ages])
+
+    def compute(self, ages: list[float]) -> None:
+        from .. import adapters
+
+        if self.handle is not None and self.handle.is_running():
+            return
+        if self.window.case.head is None:
+            self.window.show_error("Nothing to age", Exception("open a head or fit a scan first."))
+            return
+        self._age_edited()
+        self._sync_settings()
+        self.compute_button.setEnabled(False)
+        self.series_button.setEnabled(False)
+        self.cancel_button.setEnabled(True)
+        self.handle = WorkerHandle(adapters.run_ages, self, case=self.window.case, ages=ages)
+        w = self.handle.worker
+        w.progress.connect(lambda f, m: (self.progress.setValue(int(100 * f)), self.message.setText(m)))
+        w.finished.connect(self._finished)
+        w.failed.connect(self._failed)
+        w.cancelled.connect(lambda: (self._idle(), self.message.setText("Cancelled; the case is unchanged.")))
+        self.handle.start()
+
+    def _idle(self) -> None:
+        self.compute_button.setEnabled(True)
+        self.series_button.setEnabled(True)
+        self.cancel_button.setEnabled(False)
+
+    def _failed(self, text: str) -> None:
+        self._idle()
+        self.message.setText("Aging failed; the case is unchanged.")
+        self.window.show_error("Aging failed", Exception(text))
+
+    def _finished(self, outcomes: dict) -> None:
+        self._idle()
+        self.progress.setValue(100)
+        self.previews.update(outcomes)
+        ages = ", ".join(f"{a:g}" for a in sorted(outcomes))
+        self.message.setText(f"Computed ages {ages}. Move the slider to preview; apply to keep one in the case.")
+        if float(self.target.value()) not in self.previews and outcomes:
+            self.target.setValue(int(sorted(outcomes)[0]))
+        self.show_preview()
+
+    def shutdown(self) -> None:
+        if self.handle is not None and self.handle.is_running():
+            self.handle.cancel()
+            self.handle.wait(20000)
+
+    # -- showing ----------------------------------------------------------------------------------
+    def current_preview(self):
+        return self.previews.get(float(self.target.value()))
+
+    def show_preview(self) -> None:
+        outcome = self.current_preview()
+        if outcome is None:
+            return
+        v = self.window.viewer
+        before, after = self.window.case.head, outcome.head
+        if v.scene is None:
+            return
+        mode = self.mode.currentData()
+        spread = after.skin_fields.get("age_spread_mm")
+        scalars = np.asarray(spread, float) if (self.uncertainty.isChecked() and spread is not None) else None
+        shown = _in_view_frame(self.window, after)
+        for part in ("skin", "skull", "mandible", "eyes", "upper_teeth", "lower_teeth", "tongue"):
+            v.scene.set_part_vertices(part, shown.part(part).vertices)
+        if scalars is not None:
+            v.scene.set_scalars(scalars, title="uncertainty (mm)", cmap="magma",
+                                clim=(0.0, max(float(np.nanmax(scalars)), 0.1)))
+        else:
+            v.scene.clear_scalars()
+        base = _in_view_frame(self.window, before)
+        if mode in ("side", "overlay"):
+            shift = np.zeros(3)
+            if mode == "side":
+                shift[0] = -1.15 * float(np.ptp(base.skin.vertices[:, 0]))
+            v.set_mesh("before", base.skin.with_vertices(base.skin.vertices + shift),
+                       opacity=0.3 if mode == "overlay" else 1.0, style={"color": "#b0c4de"})
+        else:
+            v.remove("before")
+        self.message.setText(f"Preview: {self.window.case.age or before.age:g} → {self.target.value()} years"
+                             + (f", spread up to {np.nanmax(scalars):.1f} mm" if scalars is not None else ""))
+        v.plotter.render()
+
+    def restore_view(self) -> None:
+        """Show the case's own head again (after previews)."""
+        self.window.viewer.remove("before")
+        self.window.refresh_view()
+
+    def apply(self) -> None:
+        outcome = self.current_preview()
+        if outcome is None:
+            self.window.show_error("Nothing to apply", Exception("compute the target age first."))
+            return
+        self.window.viewer.remove("before")
+        self.window.apply_outcome(outcome, make_current=True)
+        self.message.setText(f"Aged head ({self.target.value()} years) is now the case's current head.")
+
+    def export_series(self) -> None:
+        if not self.previews:
+            self.window.show_error("No age series", Exception("compute a series first."))
+            return
+        path, _ = QFileDialog.getSaveFileName(self, "Export age series", "age-series.glb",
+                                              "glTF binary (*.glb);;Video (*.mp4 *.gif)")
+        if path:
+            self.export_to(Path(path))
+
+    def export_to(self, path: Path) -> Path:
+        from .. import adapters
+
+        try:
+            return adapters.export_age_series({a: o.head for a, o in self.previews.items()}, path)
+        except Exception as exc:
+            self.window.show_error("The age series was not exported", exc)
+            raise
+
+
+def _in_view_frame(window, head):
+    from ..main_window import _to_scan_frame
+
+    return _to_scan_frame(head) if window.scan_mesh is not None else head

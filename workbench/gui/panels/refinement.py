@@ -1,0 +1,198 @@
+"""Refinement panel: run the fit in a worker thread, step through its iterations, accept or revert."""
+from __future__ import annotations
+
+from PySide6.QtWidgets import (QCheckBox, QFormLayout, QHBoxLayout, QLabel, QProgressBar, QPushButton, QSlider,
+                               QSpinBox, QVBoxLayout, QWidget)
+from PySide6.QtCore import Qt
+
+from ..workers import WorkerHandle
+
+
+class RefinementPanel(QWidget):
+    def __init__(self, window, parent=None):
+        super().__init__(parent)
+        self.window = window
+        self.handle = None
+        self.result = None          # (Outcome, FitResult) of the last finished fit, until accepted/reverted
+        layout = QVBoxLayout(self)
+        form = QFormLayout()
+        self.iterations = QSpinBox(minimum=0, maximum=8, value=3)
+        self.iterations.setToolTip("Feature-mesh refinement iterations (paper §6.2; 3 is the default)")
+        form.addRow("Iterations", self.iterations)
+        layout.addLayout(form)
+        row = QHBoxLayout()
+        self.run_button = QPushButton("Fit head to scan")
+        self.run_button.clicked.connect(self.start_fit)
+        self.cancel_button = QPushButton("Cancel")
+        self.cancel_button.setEnabled(False)
+        self.cancel_button.clicked.connect(self.cancel)
+        row.addWidget(self.run_button)
+        row.addWidget(self.cancel_button)
+        layout.addLayout(row)
+        self.progress = QProgressBar()
+        self.progress.setRange(0, 100)
+        layout.addWidget(self.progress)
+        self.message = QLabel("Place landmarks (or run automatic initialisation), then fit.")
+        self.message.setWordWrap(True)
+        layout.addWidget(self.message)
+        layout.addWidget(QLabel("Iteration shown:"))
+        self.step = QSlider(Qt.Horizontal)
+        self.step.setRange(0, 0)
+        self.step.setEnabled(False)
+        self.step.valueChanged.connect(self.show_iteration)
+        layout.addWidget(self.step)
+        self.step_label = QLabel()
+        self.step_label.setWordWrap(True)
+        layout.addWidget(self.step_label)
+        self.show_features = QCheckBox("Show feature meshes F (reference) and F* (scan)")
+        self.show_features.setChecked(True)
+        self.show_features.toggled.connect(lambda _: self.show_iteration(self.step.value()))
+        self.show_distance = QCheckBox("Colour the skin by scan-to-skin distance (mm)")
+        self.show_distance.setChecked(True)
+        self.show_distance.toggled.connect(lambda _: self.show_iteration(self.step.value()))
+        layout.addWidget(self.show_features)
+        layout.addWidget(self.show_distance)
+        row2 = QHBoxLayout()
+        self.accept_button = QPushButton("Accept fit")
+        self.accept_button.clicked.connect(self.accept)
+        self.revert_button = QPushButton("Revert")
+        self.revert_button.clicked.connect(self.revert)
+        for b in (self.accept_button, self.revert_button):
+            b.setEnabled(False)
+            row2.addWidget(b)
+        layout.addLayout(row2)
+        layout.addStretch(1)
+
+    # -- running ----------------------------------------------------------------------------------
+    def start_fit(self) -> None:
+        from .. import adapters
+
+        if self.handle is not None and self.handle.is_running():
+            return
+        if self.window.case.scan is None:
+            self.window.show_error("No scan", Exception("open a scan first (File ▸ New case from scan)."))
+            return
+        self.run_button.setEnabled(False)
+        self.cancel_button.setEnabled(True)
+        self.progress.setValue(0)
+        self.message.setText("Fitting…")
+        self.handle = WorkerHandle(adapters.run_fit, self, case=self.window.case,
+                                   scan=self.window.scan_mesh, iterations=self.iterations.value())
+        w = self.handle.worker
+        w.progress.connect(self._on_progress)
+        w.finished.connect(self._on_finished)
+        w.failed.connect(self._on_failed)
+        w.cancelled.connect(self._on_cancelled)
+        self.handle.start()
+
+    def cancel(self) -> None:
+        if self.handle is not None:
+            self.handle.cancel()
+            self.message.setText("Cancelling…")
+
+    def shutdown(self) -> None:
+        if self.handle is not None and self.handle.is_running():
+            self.handle.cancel()
+            self.handle.wait(20000)
+
+    def _done(self) -> None:
+        self.run_button.setEnabled(True)
+        self.cancel_button.setEnabled(False)
+        self.window.show_progress(None)
+
+    def _on_progress(self, fraction: float, message: str) -> None:
+        self.progress.setValue(int(round(100 * fraction)))
+        self.message.setText(message or "Fitting…")
+        self.window.show_progress(fraction, message)
+
+    def _on_failed(self, text: str) -> None:
+        self._done()
+        self.message.setText("The fit failed; the case is unchanged.")
+        self.window.show_error("The fit failed", Exception(text))
+
+    def _on_cancelled(self) -> None:
+        self._done()
+        self.message.setText("Fit cancelled; the case is unchanged.")
+
+    def _on_finished(self, result) -> None:
+        self._done()
+        self.progress.setValue(100)
+        self.result = result
+        outcome, fit = result
+        n = len(getattr(fit, "iterations", []) or [])
+        self.step.setRange(0, max(n - 1, 0))
+        self.step.setEnabled(n > 0)
+        self.step.setValue(max(n - 1, 0))
+        self.accept_button.setEnabled(True)
+        self.revert_button.setEnabled(True)
+        m = outcome.metrics
+        med, p95 = m.get("distance_median_mm"), m.get("distance_p95_mm")
+        stats = f"scan-to-skin median {med:.2f} mm, 95th percentile {p95:.2f} mm" if med is not None else ""
+        self.message.setText(f"Fit finished in {n} iterations. {stats} Accept to use it, or revert.")
+        self.show_iteration(self.step.value())
+
+    # -- stepping through iterations ---------------------------------------------------------------
+    def show_iteration(self, k: int) -> None:
+        from .. import adapters
+
+        if self.result is None:
+            return
+        outcome, fit = self.result
+        view = adapters.fit_iteration_view(fit, k, self.window.scan_mesh is not None)
+        v = self.window.viewer
+        if v.scene is None:
+            return
+        v.scene.set_skin_vertices(view["skin"])
+        if self.show_distance.isChecked():
+            v.scene.set_scalars(view["distance"], title="scan-to-skin distance (mm)",
+                                clim=(0.0, view["distance_max"]))
+        else:
+            v.scene.clear_scalars()
+        for layer in ("feature_mesh", "feature_target"):
+            if layer in v.scene.actors:
+                v.plotter.remove_actor(v.scene.actors.pop(layer), reset_camera=False)
+        if self.show_features.isChecked() and view["F"] is not None:
+            v.scene.set_feature_mesh(view["F"][0], view["F*"][0], view["F"][1])
+        added = view["added"]
+        v.set_points("refined", added, ["#00c8c8"] * len(added), radius=view["marker"])
+        self.step_label.setText(view["text"])
+        v.plotter.render()
+
+    def accept(self) -> None:
+        if self.result is None:
+            return
+        outcome, _ = self.result
+        self._clear_overlays()
+        self.window.apply_outcome(outcome)
+        self.result = None
+        self.accept_button.setEnabled(False)
+        self.revert_button.setEnabled(False)
+        self.message.setText("Fit accepted: the fitted head is the case's current head (undo reverts it).")
+
+    def revert(self) -> None:
+        self.result = None
+        self._clear_overlays()
+        self.window.refresh_view()
+        self.accept_button.setEnabled(False)
+        self.revert_button.setEnabled(False)
+        self.step.setEnabled(False)
+        self.message.setText("Fit discarded; the case is unchanged.")
+
+    def _clear_overlays(self) -> None:
+        self.window.viewer.remove("refined")
+        scene = self.window.viewer.scene
+        if scene is not None:
+            scene.clear_scalars()
+            for layer in ("feature_mesh", "feature_target"):
+                if layer in scene.actors:
+                    self.window.viewer.plotter.remove_actor(scene.actors.pop(layer), reset_camera=False)
+
+    def case_changed(self) -> None:
+        self.result = None
+        self.accept_button.setEnabled(False)
+        self.revert_button.setEnabled(False)
+        self.progress.setValue(0)
+        has_scan = self.window.case.scan is not None
+        self.run_button.setEnabled(has_scan)
+        self.message.setText("Place landmarks (or run automatic initialisation), then fit." if has_scan
+                             else "Open a scan (File ▸ New case from scan) to fit the reference head to it.")
