@@ -165,7 +165,16 @@ def _trimesh_export(mesh: Mesh, path, file_type: str) -> None:
 
 
 def write_ply(mesh: Mesh, path) -> None:
-    _trimesh_export(mesh, path, "ply")
+    """Binary little-endian PLY with double coordinates, so mm positions survive exactly."""
+    header = (f"ply\nformat binary_little_endian 1.0\ncomment Head Shop mesh {mesh.name}, units: mm\n"
+              f"element vertex {mesh.n_vertices}\nproperty double x\nproperty double y\nproperty double z\n"
+              f"element face {mesh.n_faces}\nproperty list uchar int vertex_indices\nend_header\n")
+    faces = np.zeros(mesh.n_faces, dtype=[("n", "u1"), ("i", "<i4", (3,))])
+    faces["n"], faces["i"] = 3, mesh.faces
+    with open(path, "wb") as fh:
+        fh.write(header.encode("ascii"))
+        fh.write(mesh.vertices.astype("<f8").tobytes())
+        fh.write(faces.tobytes())
 
 
 def write_stl(mesh: Mesh, path) -> None:

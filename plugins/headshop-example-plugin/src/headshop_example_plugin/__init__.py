@@ -1,0 +1,1 @@
+"""An example Head Shop plugin: the XYZF plain-text mesh format (see README.md)."""
