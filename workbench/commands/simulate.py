@@ -1,0 +1,111 @@
+"""`headshop simulate HEAD --expression smile [--seconds 1.0] [--fps 30] [--export-skin OUT.ply]
+[--export-landmarks OUT.csv] [--export-animation OUT.glb] [--video OUT.mp4|gif] [--jaw DEG] [--muscle NAME=VALUE]`."""
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from workbench.core.errors import InputError
+
+EXPORTS = {"export_skin": (".ply", ".obj", ".stl", ".off"), "export_landmarks": (".csv",),
+           "export_animation": (".glb",), "video": (".mp4", ".gif")}
+
+
+def _assignment(text: str, flag: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    try:
+        if not sep or not name.strip():
+            raise ValueError
+        return name.strip(), float(value)
+    except ValueError:
+        raise InputError(f"{flag} {text!r} is not NAME=VALUE (for example {flag} zygomaticus_major_r=0.8).") \
+            from None
+
+
+def register(sub) -> None:
+    p = sub.add_parser("simulate", help="animate a head with its muscles (mass-spring physics) and export it",
+                       description="Run the muscle-driven mass-spring face (paper §4) from rest into an "
+                       "expression and export the last frame (skin, landmarks) and the sequence (GLB, video).")
+    p.add_argument("head", metavar="HEAD", help="a .head file or 'reference' ('reference:m')")
+    p.add_argument("--expression", default="neutral", help="library expression (smile, broad_smile, surprise, "
+                   "anger, sadness, disgust, fear, jaw_open, neutral, viseme_a/e/i/o/u/mbp/fv) or a .json file")
+    p.add_argument("--seconds", type=float, default=1.0, help="simulated time in s (default 1.0)")
+    p.add_argument("--fps", type=float, default=30.0, help="frames kept per simulated second (default 30)")
+    p.add_argument("--jaw", type=float, default=None, metavar="DEGREES", help="jaw opening, overrides the expression's")
+    p.add_argument("--muscle", action="append", default=[], metavar="NAME=VALUE",
+                   help="set one muscle's contraction in [0, 1] (repeatable), over the expression")
+    p.add_argument("--lip-centre", action="append", default=[], metavar="NAME=SHIFT",
+                   help="move a lip sphincter's centre along its line, SHIFT in [-1, 1] (protrusion > 0)")
+    p.add_argument("--dt", type=float, default=None, metavar="SECONDS",
+                   help="time step (default 0.002 s; refused above the stability limit)")
+    p.add_argument("--stiffness", type=float, default=1.0, metavar="SCALE",
+                   help="scale every tissue stiffness (0.25..4, on top of the age scaling)")
+    p.add_argument("--export-skin", metavar="OUT.ply", help="last frame's skin (.ply/.obj/.stl/.off), head vertex order")
+    p.add_argument("--export-landmarks", metavar="OUT.csv", help="last frame's landmarks (name,layer,x,y,z)")
+    p.add_argument("--export-animation", metavar="OUT.glb", help="the sequence as glTF morph-target animation")
+    p.add_argument("--video", metavar="OUT.mp4|gif", help="the sequence rendered offscreen")
+    p.add_argument("--view", default="front", help="camera for --video (front, right, three-quarter, ...)")
+    p.add_argument("--size", default="480x480", metavar="WxH", help="--video frame size (default 480x480)")
+    p.set_defaults(func=run)
+
+
+def _check_outputs(args) -> None:
+    """Refuse bad output names before any work, so a failed run writes nothing."""
+    for key, suffixes in EXPORTS.items():
+        value = getattr(args, key)
+        if value is None:
+            continue
+        path = Path(value)
+        flag = "--" + key.replace("_", "-")
+        if path.suffix.lower() not in suffixes:
+            raise InputError(f"{flag} {value}: use a file name ending in {' or '.join(suffixes)}.")
+        parent = path.parent if str(path.parent) else Path(".")
+        if not parent.is_dir() or not os.access(parent, os.W_OK):
+            raise InputError(f"{flag} {value}: folder {parent} does not exist or is not writable.")
+
+
+def run(args) -> int:
+    from workbench.core.resources import load_head_or_reference
+    from workbench.core.simulation import Timeline, load_expression, parameters_for_head, simulate
+    from workbench.core.simulation.export import write_animation, write_landmarks, write_skin
+
+    _check_outputs(args)
+    size = None
+    if args.video:
+        from workbench.commands.render import parse_size
+
+        size = parse_size(args.size)
+    pose = load_expression(args.expression)
+    muscles = dict(_assignment(t, "--muscle") for t in args.muscle)
+    centres = dict(_assignment(t, "--lip-centre") for t in args.lip_centre)
+    pose = pose.overridden(muscles, args.jaw, centres)
+    head = load_head_or_reference(args.head)
+    pose.validate([m.name for m in head.muscles])
+    params = parameters_for_head(head)
+    params = params.with_changes(stiffness_scale=params.stiffness_scale * args.stiffness)
+    timeline = Timeline.expression(pose, args.seconds)
+    start = time.perf_counter()
+    anim = simulate(head, timeline, seconds=args.seconds, fps=args.fps, dt=args.dt, params=params)
+    wall = time.perf_counter() - start
+    written = []
+    if args.export_skin:
+        written.append(str(write_skin(head, anim, args.export_skin)))
+    if args.export_landmarks:
+        written.append(str(write_landmarks(head, anim, args.export_landmarks)))
+    if args.export_animation:
+        n = write_animation(head, anim, args.export_animation)
+        written.append(f"{args.export_animation} ({n} morph targets)")
+    if args.video:
+        from workbench.render.animation import render_animation
+
+        written.append(str(render_animation(head, anim, args.video, view=args.view, size=size)))
+    moved = np.linalg.norm(anim.skin[-1] - anim.skin[0], axis=1)
+    print(f"simulated {anim.times[-1]:.2f} s of '{pose.name}' on {head.skin.n_vertices} skin vertices in "
+          f"{wall:.2f} s ({anim.times[-1] / max(wall, 1e-9):.1f}x real time; dt {anim.dt * 1000:.2f} ms, "
+          f"stable up to {anim.largest_stable_dt * 1000:.2f} ms); largest skin displacement {moved.max():.2f} mm")
+    for item in written:
+        print(f"wrote {item}")
+    return 0

@@ -1,0 +1,15 @@
+"""Muscle-driven, physics-based facial animation (paper §3, §4): a mass-spring face integrated by Verlet leapfrog.
+
+``simulate(head, Timeline.expression(load_expression("smile"), 1.0))`` gives an ``Animation`` (skin per frame).
+"""
+from .expressions import list_expressions, load_expression, pose_from_dict
+from .integrator import Simulator
+from .jaw import jaw_rotation, rotate_mandible
+from .keyframes import Pose, Timeline
+from .parameters import DEFAULT_DT, TissueParameters, age_scales, parameters_for_head
+from .run import Animation, frame_times, simulate
+from .tissue import SpringSystem, build_system
+
+__all__ = ["Animation", "DEFAULT_DT", "Pose", "Simulator", "SpringSystem", "Timeline", "TissueParameters",
+           "age_scales", "build_system", "frame_times", "jaw_rotation", "list_expressions", "load_expression",
+           "parameters_for_head", "pose_from_dict", "rotate_mandible", "simulate"]

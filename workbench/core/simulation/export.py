@@ -1,0 +1,56 @@
+"""Write simulated frames: the skin as a mesh (head vertex order kept), the landmarks as CSV, a GLB animation."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..atomic import atomic_path
+from ..errors import InputError
+from .gltf import write_glb
+from .run import Animation
+
+MESH_SUFFIXES = (".ply", ".obj", ".stl", ".off")
+
+
+def write_skin(head, animation: Animation, path, frame: int = -1) -> Path:
+    """The skin of one frame, same vertices and triangles (order included) as the head's skin."""
+    path = Path(path)
+    if path.suffix.lower() not in MESH_SUFFIXES:
+        raise InputError(f"cannot write the skin as {path.name}: use one of {', '.join(MESH_SUFFIXES)}.")
+    mesh = head.skin.with_vertices(animation.skin[frame])
+    try:
+        from ..meshio import write_mesh
+    except ImportError:       # the mesh I/O module is optional here; trimesh writes the same formats
+        write_mesh = None
+    if write_mesh is not None:
+        return write_mesh(mesh, path)
+    with atomic_path(path) as tmp:
+        mesh.to_trimesh().export(tmp, file_type=path.suffix.lower().lstrip("."))
+    return path
+
+
+def write_landmarks(head, animation: Animation, path, frame: int = -1) -> Path:
+    """Skin and skull landmarks of one frame as CSV (name, layer, x, y, z in mm); mandible ones follow the jaw."""
+    from ..landmark_io import LandmarkFile, write_csv
+
+    path = Path(path)
+    if path.suffix.lower() != ".csv":
+        raise InputError(f"landmarks are exported as CSV; {path.name} does not end in .csv.")
+    moved = animation.head_at(head, frame)
+    skin = moved.skin_landmark_positions()
+    bone = moved.skull_landmark_positions()
+    names = list(head.skin_landmarks.names) + list(head.skull_landmarks.names)
+    pos = np.array([skin[n] for n in head.skin_landmarks.names] + [bone[n] for n in head.skull_landmarks.names])
+    layers = ["skin"] * len(head.skin_landmarks.names) + ["skull"] * len(head.skull_landmarks.names)
+    with atomic_path(path) as tmp:
+        write_csv(LandmarkFile(names, pos, layers), tmp)
+    return path
+
+
+def write_animation(head, animation: Animation, path) -> int:
+    """The whole sequence as a GLB with one morph target per frame; returns the number of targets."""
+    path = Path(path)
+    if path.suffix.lower() != ".glb":
+        raise InputError(f"animations are exported as glTF binary; {path.name} does not end in .glb.")
+    return write_glb(path, head.skin.faces, animation.skin, animation.times, name="skin")

@@ -1,0 +1,85 @@
+"""Run a timeline on a head: frames of deformed skin at a chosen frame rate (the simulation's output)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import Cancelled, InputError
+from .integrator import Simulator
+from .jaw import jaw_rotation
+from .keyframes import Timeline
+from .parameters import TissueParameters, parameters_for_head
+from .tissue import build_system
+
+CONTROL_INTERVAL = 0.004    # s: controls are re-sampled from the keyframes at 250 Hz
+
+
+@dataclass
+class Animation:
+    """``skin[k]`` is the skin (V, 3) at ``times[k]``, in the head's vertex order; frame 0 is the rest state."""
+
+    times: np.ndarray            # (F,)
+    skin: np.ndarray             # (F, V, 3)
+    contraction: np.ndarray      # (F, n_muscles)
+    jaw: np.ndarray              # (F,)
+    muscle_names: list
+    dt: float
+    largest_stable_dt: float
+
+    def head_at(self, head, frame: int = -1):
+        """The head with frame ``frame``'s skin and the mandible, lower teeth and tongue turned by the jaw."""
+        out = head.with_skin_vertices(self.skin[frame])
+        rot, t = jaw_rotation(head.jaw_hinge, float(self.jaw[frame]))
+        for part in ("mandible", "lower_teeth", "tongue"):
+            mesh = head.part(part)
+            if mesh.n_vertices:
+                setattr(out, part, mesh.with_vertices(mesh.vertices @ rot.T + t))
+        return out
+
+
+def frame_times(seconds: float, fps: float) -> np.ndarray:
+    if not np.isfinite(seconds) or seconds <= 0 or seconds > 600:
+        raise InputError(f"--seconds {seconds} must be a simulated time in (0, 600] s.")
+    if not np.isfinite(fps) or not 1 <= fps <= 240:
+        raise InputError(f"--fps {fps} must lie in [1, 240].")
+    n = max(1, int(round(seconds * fps)))
+    return np.linspace(0.0, n / fps, n + 1)
+
+
+def simulate(head, timeline: Timeline, seconds: float = 1.0, fps: float = 30.0, dt: float | None = None,
+             params: TissueParameters | None = None, progress=None, cancel=None) -> Animation:
+    """Integrate ``timeline`` on ``head`` for ``seconds`` of simulated time and keep a frame every 1/fps s.
+
+    ``params`` default to the head's age-scaled defaults. The step is ``dt`` (default 2 ms), shortened so a
+    whole number of steps fits a control interval; a ``dt`` beyond the stability limit is refused.
+    """
+    times = frame_times(float(seconds), float(fps))
+    system = build_system(head, params or parameters_for_head(head))
+    sim = Simulator(system, dt)                                   # validates dt against the stable limit
+    names = system.layer.names
+    timeline.sample(times[:1], names)                             # validates names and values up front
+    frame_dt = times[1] - times[0] if len(times) > 1 else float(seconds)
+    ticks_per_frame = max(1, int(np.ceil(frame_dt / CONTROL_INTERVAL - 1e-9)))
+    tick = frame_dt / ticks_per_frame
+    steps_per_tick = max(1, int(np.ceil(tick / sim.dt - 1e-9)))
+    sim.dt = tick / steps_per_tick
+    n_ticks = (len(times) - 1) * ticks_per_frame
+    tick_times = np.arange(n_ticks) * tick + tick / 2            # controls at the middle of each tick
+    contraction, jaw, shift = timeline.sample(tick_times, names)
+    frames = np.empty((len(times), system.n_skin, 3))
+    frames[0] = sim.skin
+    c0, j0, _ = timeline.sample(times[:1], names)
+    rec_c, rec_j = [c0[0]], [j0[0]]
+    for k in range(n_ticks):
+        if cancel is not None and cancel():
+            raise Cancelled("simulation cancelled; no output was written.")
+        sim.set_controls(contraction[k], float(jaw[k]), shift[k])
+        sim.step(steps_per_tick)
+        if (k + 1) % ticks_per_frame == 0:
+            f = (k + 1) // ticks_per_frame
+            frames[f] = sim.skin
+            rec_c.append(contraction[k]); rec_j.append(jaw[k])
+            if progress is not None:
+                progress(f / (len(times) - 1), f"simulated {times[f]:.2f} of {times[-1]:.2f} s")
+    return Animation(times, frames, np.array(rec_c), np.array(rec_j), names, sim.dt, sim.largest_stable_dt)

@@ -1,0 +1,184 @@
+"""The mass-spring tissue (paper §3, §4.2): skin point masses, edge springs, skull anchors, volume springs,
+muscle drive and attachment springs, the muscle axis springs, and the skull non-penetration constraint data.
+
+State: dynamic particles X = [skin vertices (V); muscle nodes (M)]. Kinematic points (moved by the controls,
+not by forces) Kin = [bone anchors (V); tether targets (V); linear-muscle origins (O); drive targets (M)].
+Two spring families, each as a sparse incidence over X plus one over Kin:
+  * length springs (skin edges, muscle axes, merged-muscle couplings): f = k (1 - L0/|d|) d, d = Dx X + Dk Kin;
+  * zero-length springs with a rest offset (skull tethers, skin-to-muscle attachments):
+    f = k (Dx X + Dk Kin - O); linear, so their force is one sparse product A X + r.
+Two per-particle terms need no matrix: the volume springs along each skin vertex's bone normal (they keep the
+tissue thickness, and so its volume) and the drive springs pulling each muscle node to its contracted shape
+with a stiffness that grows with the activation (a relaxed muscle is soft and follows the skin).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import InputError
+from ..mesh import closest_points
+from .jaw import hinge_axis
+from .muscle_layer import MAX_ACTIVATION, MuscleLayer, build_muscle_layer
+from .parameters import TissueParameters
+
+
+@dataclass
+class SpringSystem:
+    n_skin: int
+    n_dyn: int
+    layer: MuscleLayer
+    params: TissueParameters
+    rest: np.ndarray             # (N, 3) dynamic particles at rest
+    mass: np.ndarray             # (N,)
+    kin_rest: np.ndarray         # (K, 3)
+    kin_mandible: np.ndarray     # (K,) bool: follows the jaw
+    drive_slice: slice           # where the drive targets sit in Kin
+    # length springs
+    dx1: sp.csr_matrix
+    dx1_t: sp.csr_matrix
+    dk1: sp.csr_matrix
+    k1: np.ndarray
+    len1: np.ndarray             # rest lengths at zero contraction
+    axis_slice: slice            # rows of the muscle axis springs (their rest length contracts)
+    # zero-length springs with offsets
+    dx2: sp.csr_matrix
+    dk2: sp.csr_matrix
+    k2: np.ndarray
+    off2: np.ndarray             # (E2, 3) rest offsets
+    off2_mandible: np.ndarray    # (E2,) offsets that turn with the jaw
+    a2: sp.csr_matrix            # Dx2ᵀ K2 Dx2
+    # skull non-penetration: skin vertex i stays `clearance[i]` above its bone anchor along `normal[i]`
+    normal: np.ndarray           # (V, 3)
+    depth: np.ndarray            # (V,) rest tissue depth along the normal (volume springs keep it)
+    clearance: np.ndarray        # (V,)
+    skin_on_mandible: np.ndarray  # (V,) bool
+    jaw_hinge: np.ndarray
+
+    def largest_stable_dt(self) -> float:
+        """2/ω_max of the leapfrog scheme, ω_max² bounded by Gershgorin on M⁻¹K (K ≤ Σ k c cᵀ ⊗ I)."""
+        rows = np.zeros(self.n_dyn)
+        for dx, k in ((self.dx1, self.k1), (self.dx2, self.k2)):
+            ab = abs(dx)
+            rows += ab.T @ (k * np.asarray(ab.sum(axis=1)).ravel())
+        rows[: self.n_skin] += self.params.stiffness("volume_stiffness")
+        rows[self.n_skin:] += self.params.stiffness("muscle_drive_stiffness") * MAX_ACTIVATION
+        lam = float((rows / self.mass).max())
+        return 2.0 / np.sqrt(lam) if lam > 0 else np.inf
+
+
+def _incidence(n_rows: int, n_cols: int, entries) -> sp.csr_matrix:
+    """Sparse matrix from a list of (row ids, column ids, coefficients) triples."""
+    r = np.concatenate([np.asarray(e[0]).ravel() for e in entries]) if entries else np.zeros(0, np.int64)
+    c = np.concatenate([np.asarray(e[1]).ravel() for e in entries]) if entries else np.zeros(0, np.int64)
+    v = np.concatenate([np.broadcast_to(e[2], np.shape(e[0])).ravel() for e in entries]) if entries \
+        else np.zeros(0)
+    return sp.csr_matrix((v.astype(float), (r, c)), shape=(n_rows, n_cols))
+
+
+def skin_edges(faces: np.ndarray) -> np.ndarray:
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    return np.unique(e, axis=0)
+
+
+def bone_anchors(head):
+    """Per skin vertex: closest point on the skull or the mandible (whichever is nearer) and which one."""
+    for part in ("skull", "mandible"):
+        mesh = head.part(part)
+        if mesh.n_vertices == 0 or mesh.n_faces == 0:
+            raise InputError(f"the head has an empty {part} mesh; the skin cannot be attached to bone.")
+    skin = head.skin.vertices
+    _, _, on_skull = closest_points(head.skull, skin)
+    _, _, on_jaw = closest_points(head.mandible, skin)
+    d_skull = np.linalg.norm(skin - on_skull, axis=1)
+    d_jaw = np.linalg.norm(skin - on_jaw, axis=1)
+    mandible = d_jaw < d_skull
+    return np.where(mandible[:, None], on_jaw, on_skull), mandible
+
+
+def _size_scale(head) -> float:
+    """The head's breadth relative to the muscle table's reference face (1.0 when it cannot be measured)."""
+    try:
+        from ..muscles import head_scale
+
+        return float(head_scale(head))
+    except (ImportError, AttributeError, InputError):   # a head without landmarks: no scaling
+        return 1.0
+
+
+def build_system(head, params: TissueParameters | None = None) -> SpringSystem:
+    """Assemble the springs, masses and constraints of ``head`` (kept fixed while it is animated)."""
+    params = (params or TissueParameters()).validated()
+    head.skin.validate("the head's skin")
+    hinge_axis(head.jaw_hinge)
+    skin = head.skin.vertices
+    V = len(skin)
+    layer = build_muscle_layer(head.muscles, skin, params, _size_scale(head))
+    M, O = layer.n_nodes, len(layer.origins)
+    N = V + M
+    anchors, on_mandible = bone_anchors(head)
+    # Kinematic points.
+    kin_rest = np.concatenate([anchors, skin, layer.origins, layer.rest])
+    org_jaw = np.asarray([head.muscles[k].bone == "mandible" for k in layer.origin_muscle], bool)
+    kin_mandible = np.concatenate([on_mandible, on_mandible, org_jaw, layer.node_mandible])
+    K = len(kin_rest)
+    k_bone, k_home, k_drive = 0, V, 2 * V + O        # offsets of the blocks in Kin
+    tether = np.arange(V)
+
+    def dyn_or_origin(ref):
+        """Muscle refs: node j ≥ 0 → dynamic V+j; origin -1-o → kinematic 2V+o."""
+        ref = np.asarray(ref)
+        return ref >= 0, np.where(ref >= 0, V + ref, 2 * V + (-1 - ref))
+
+    # ---- length springs -----------------------------------------------------------------------
+    edges = skin_edges(head.skin.faces)
+    E_e, n_axis, n_cpl = len(edges), len(layer.axis_a), len(layer.couple_a)
+    E1 = E_e + n_axis + n_cpl
+    rows_e = np.arange(E_e)
+    rows_a = E_e + np.arange(n_axis)
+    rows_c = E_e + n_axis + np.arange(n_cpl)
+    dyn1 = [(rows_e, edges[:, 0], 1.0), (rows_e, edges[:, 1], -1.0),
+            (rows_c, V + layer.couple_a, 1.0), (rows_c, V + layer.couple_b, -1.0)]
+    kin1 = []
+    for end, sign in ((layer.axis_a, 1.0), (layer.axis_b, -1.0)):
+        is_dyn, idx = dyn_or_origin(end)
+        dyn1.append((rows_a[is_dyn], idx[is_dyn], sign))
+        kin1.append((rows_a[~is_dyn], idx[~is_dyn], sign))
+    dx1, dk1 = _incidence(E1, N, dyn1), _incidence(E1, K, kin1)
+    k1 = np.concatenate([np.full(E_e, params.stiffness("edge_stiffness")),
+                         np.full(n_axis + n_cpl, params.stiffness("muscle_axis_stiffness"))])
+    rest_dyn = np.concatenate([skin, layer.rest])
+    len1 = np.linalg.norm(dx1 @ rest_dyn + dk1 @ kin_rest, axis=1)
+    # ---- zero-length springs with offsets ------------------------------------------------------
+    A = len(layer.att_skin)
+    E2 = V + A
+    rows_t, rows_s = np.arange(V), V + np.arange(A)
+    dyn2 = [(rows_t, tether, 1.0), (rows_s, layer.att_skin, 1.0)]
+    kin2 = [(rows_t, k_home + tether, -1.0)]
+    for end, coef in ((layer.att_a, 1.0 - layer.att_u), (layer.att_b, layer.att_u)):
+        is_dyn, idx = dyn_or_origin(end)
+        dyn2.append((rows_s[is_dyn], idx[is_dyn], -coef[is_dyn]))
+        kin2.append((rows_s[~is_dyn], idx[~is_dyn], -coef[~is_dyn]))
+    dx2, dk2 = _incidence(E2, N, dyn2), _incidence(E2, K, kin2)
+    k2 = np.concatenate([np.full(V, params.stiffness("anchor_stiffness")),
+                         params.stiffness("attachment_stiffness") * layer.att_w])
+    off2 = dx2 @ rest_dyn + dk2 @ kin_rest
+    off2_mandible = np.concatenate([np.zeros(V, bool), np.array(
+        [head.muscles[k].bone == "mandible" for k in layer.att_muscle], bool).reshape(-1)])
+    a2 = (dx2.T @ sp.diags(k2) @ dx2).tocsr()
+    # ---- masses and the non-penetration constraint ---------------------------------------------
+    mass = np.concatenate([np.full(V, params.vertex_mass), np.full(M, params.muscle_node_mass)])
+    depth_vec = skin - anchors
+    dist = np.linalg.norm(depth_vec, axis=1)
+    normal = np.where((dist > 1e-6)[:, None], depth_vec / np.maximum(dist, 1e-6)[:, None],
+                      head.skin.vertex_normals())
+    depth = np.einsum("ij,ij->i", depth_vec, normal)
+    clearance = np.minimum(params.skin_thickness + params.muscle_layer_thickness, 0.999 * dist)
+    return SpringSystem(
+        n_skin=V, n_dyn=N, layer=layer, params=params, rest=rest_dyn, mass=mass, kin_rest=kin_rest,
+        kin_mandible=kin_mandible, drive_slice=slice(k_drive, k_drive + M), dx1=dx1, dx1_t=dx1.T.tocsr(),
+        dk1=dk1, k1=k1, len1=len1, axis_slice=slice(E_e, E_e + n_axis), dx2=dx2, dk2=dk2, k2=k2,
+        off2=off2, off2_mandible=off2_mandible, a2=a2, normal=normal, depth=depth, clearance=clearance,
+        skin_on_mandible=on_mandible, jaw_hinge=np.asarray(head.jaw_hinge, float))
