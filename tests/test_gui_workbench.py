@@ -1,0 +1,258 @@
+"""The workbench in a real window under Xvfb (pytest-xvfb): landmarking, fit, aging, undo, save, reopen."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pytestqt")
+pytestmark = pytest.mark.gui
+
+from PySide6.QtCore import QPoint, Qt, QTimer  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def _config_dir(tmp_path, monkeypatch):
+    """Recent files and autosaves of the tests go to a temporary folder, not the user's."""
+    monkeypatch.setenv("HEADSHOP_CONFIG_DIR", str(tmp_path / "config"))
+
+
+@pytest.fixture()
+def window(qtbot):
+    from workbench.gui.main_window import MainWindow
+
+    w = MainWindow()
+    qtbot.addWidget(w)
+    w.resize(1500, 950)
+    w.show()
+    qtbot.waitExposed(w)
+    yield w
+    w._force_close = True
+    w.close()
+
+
+def _image_array(widget) -> np.ndarray:
+    from PySide6.QtGui import QImage
+
+    img = widget.grab().toImage().convertToFormat(QImage.Format.Format_RGB888)
+    ptr = img.constBits()
+    arr = np.frombuffer(ptr, dtype=np.uint8, count=img.sizeInBytes()).copy()   # copy while the image lives
+    return arr.reshape(img.height(), img.bytesPerLine())[:, : img.width() * 3].reshape(img.height(), img.width(), 3)
+
+
+def _skin_pixels(arr: np.ndarray) -> float:
+    """Fraction of pixels with a warm skin tone (r > g > b clearly), which the background never has."""
+    r, g, b = (arr[..., k].astype(int) for k in range(3))
+    return float(((r > 120) & (r - b > 40) & (r > g)).mean())
+
+
+def _heartbeat(qtbot, until, timeout_ms: int) -> float:
+    """Largest gap (s) between 10 ms timer ticks on the GUI thread while ``until()`` is false."""
+    ticks = []
+    timer = QTimer(interval=10)
+    timer.timeout.connect(lambda: ticks.append(time.perf_counter()))
+    timer.start()
+    try:
+        qtbot.waitUntil(until, timeout=timeout_ms)
+    finally:
+        timer.stop()
+    gaps = np.diff(ticks)
+    return float(gaps.max()) if len(gaps) else float("inf")
+
+
+def _display_point(window, world) -> QPoint:
+    """Widget pixel of a world point in the 3D view (VTK display y runs upwards)."""
+    ren = window.viewer.plotter.renderer
+    ren.SetWorldPoint(*world, 1.0)
+    ren.WorldToDisplay()
+    x, y, _ = ren.GetDisplayPoint()
+    h = window.viewer.widget.height()
+    return QPoint(int(round(x)), int(round(h - 1 - y)))
+
+
+def test_window_opens_on_the_reference_head_and_renders_it(window, qtbot, tmp_path):
+    window.open_reference()
+    qtbot.wait(300)
+    arr = _image_array(window.viewer.widget)
+    assert _skin_pixels(arr) > 0.05, "the 3D view shows no skin: a black or empty view"
+    shot = window.save_screenshot(tmp_path / "window.png")
+    assert shot.stat().st_size > 20_000
+    assert window.viewer.scene is not None and "skin" in window.viewer.scene.actors
+    assert "Reference head" in window.status_label.text()
+
+
+def test_views_and_toggles_change_the_picture(window, qtbot):
+    window.open_reference()
+    qtbot.wait(200)
+    front = _image_array(window.viewer.widget)
+    window.viewer.view("profile_right")
+    qtbot.wait(200)
+    profile = _image_array(window.viewer.widget)
+    assert np.abs(front.astype(int) - profile.astype(int)).mean() > 3
+    window.toggle_actions["skin"].setChecked(False)
+    qtbot.wait(200)
+    assert _skin_pixels(_image_array(window.viewer.widget)) < 0.5 * _skin_pixels(profile)
+    window.toggle_actions["skin"].setChecked(True)
+
+
+@pytest.fixture(scope="module")
+def synthetic_scan(tmp_path_factory):
+    """A scan with known truth: the reference skin warped smoothly, cropped to the face, in centimetres."""
+    from workbench.core.meshio import write_mesh
+    from workbench.core.mesh import Mesh
+    from workbench.core.resources import load_reference
+    from workbench.core.warp import ThinPlateSpline
+
+    head = load_reference("f")
+    rng = np.random.default_rng(7)
+    lms = head.skin_landmark_positions()
+    names = sorted(lms)
+    src = np.array([lms[n] for n in names])
+    warp = ThinPlateSpline(src, src * 1.04 + rng.normal(0, 1.5, src.shape))
+    v = warp.transform(head.skin.vertices)
+    keep = (head.skin.vertices[:, 2] > np.percentile(head.skin.vertices[:, 2], 35))   # the face half only
+    faces = head.skin.faces[keep[head.skin.faces].all(axis=1)]
+    used = np.unique(faces)
+    remap = -np.ones(len(v), int)
+    remap[used] = np.arange(len(used))
+    scan = Mesh(v[used] / 10.0, remap[faces])        # centimetres, as a scanner might write
+    path = tmp_path_factory.mktemp("scan") / "synthetic_face.ply"
+    write_mesh(scan, path)
+    truth = {n: warp.transform(lms[n][None])[0] / 10.0 for n in names}
+    return path, truth
+
+
+def test_landmark_clicks_prediction_fit_age_undo_save_reopen(window, qtbot, tmp_path, synthetic_scan):
+    path, truth = synthetic_scan
+    assert window.open_path(path)
+    qtbot.wait(300)
+    assert window.scan_mesh is not None and window.case.scan is not None
+    unit = window.scan_mesh.extent().max()
+    assert 120 < unit < 400, f"scan read as {unit:.0f} mm across: the cm scan was not converted to mm"
+    scale = window.scan_mesh.extent().max() / (np.ptp(np.array(list(truth.values())), axis=0).max())
+    truth_mm = {n: p * scale for n, p in truth.items()}
+    window.viewer.view("front")
+    qtbot.wait(300)
+    for name in ("prn", "en_r", "en_l"):
+        window.landmark_panel.select(name)
+        qtbot.mouseClick(window.viewer.widget, Qt.LeftButton, pos=_display_point(window, truth_mm[name]))
+        qtbot.waitUntil(lambda n=name: n in window.case.landmarks, timeout=3000)
+        placed = window.case.landmarks[name]
+        assert placed.status == "placed"
+        assert np.linalg.norm(placed.position - truth_mm[name]) < 6.0, f"{name} placed far from the click"
+    # From three placed landmarks the others are predicted by the warp.
+    predicted = [lm for lm in window.case.landmarks.values() if lm.status in ("predicted", "mid-air")]
+    assert len(predicted) >= 50
+    err = [np.linalg.norm(lm.position - truth_mm[lm.name]) for lm in predicted if lm.status == "predicted"]
+    assert np.median(err) < 10.0
+    window.accept_predicted()
+    # The fit runs in the worker: the progress bar moves and the event loop stays responsive.
+    seen = []
+    panel = window.refinement_panel
+    panel.progress.valueChanged.connect(seen.append)
+    panel.iterations.setValue(2)
+    panel.start_fit()
+    gap = _heartbeat(qtbot, lambda: panel.result is not None or not panel.cancel_button.isEnabled(), 180_000)
+    assert panel.result is not None, f"the fit did not finish: {panel.message.text()}"
+    assert any(0 < v < 100 for v in seen), "the progress bar never showed intermediate progress"
+    assert gap < 0.1, f"the event loop blocked for {gap * 1000:.0f} ms during the fit"
+    panel.accept()
+    fitted = window.case.head
+    assert fitted is not None and window.case.fitted is fitted
+    # Age the fitted head to 5 years in the worker and apply it.
+    aging = window.aging_panel
+    aging.target.setValue(5)
+    aging.compute([5.0])
+    qtbot.waitUntil(lambda: 5.0 in aging.previews, timeout=60_000)
+    aging.apply()
+    aged = window.case.head
+    assert aged is not fitted and aged.age == pytest.approx(5.0)
+    assert np.ptp(aged.skin.vertices[:, 1]) < np.ptp(fitted.skin.vertices[:, 1])
+    # Undo and redo through the window's stack.
+    window.undo_stack.undo()
+    assert window.case.head is fitted
+    window.undo_stack.redo()
+    assert window.case.head is aged
+    # Save, reopen in a fresh window, compare.
+    out = tmp_path / "case.hcase"
+    assert window.save_to(out)
+    assert not window.case.dirty
+    from workbench.gui.main_window import MainWindow
+
+    other = MainWindow()
+    qtbot.addWidget(other)
+    assert other.open_path(out)
+    np.testing.assert_allclose(other.case.head.skin.vertices, aged.skin.vertices, atol=1e-9)
+    assert set(other.case.landmarks) == set(window.case.landmarks)
+    assert other.case.head.age == pytest.approx(5.0)
+    other._force_close = True
+    other.close()
+
+
+def test_simulation_runs_in_a_thread_without_blocking_the_window(window, qtbot):
+    window.open_reference()
+    panel = window.simulation_panel
+    window.raise_panel("simulation")
+    rest = window.case.head.skin.vertices.copy()
+    panel.apply_expression("smile")
+    assert panel.loop is not None
+    start = panel.frames
+    gap = _heartbeat(qtbot, lambda: panel.frames > start + 20, 30_000)
+    assert gap < 0.1, f"the event loop blocked for {gap * 1000:.0f} ms while simulating"
+    moved = np.linalg.norm(window.viewer.scene.head.skin.vertices - rest, axis=1)
+    assert moved.max() > 1.0, "the smile did not move the skin in the view"
+    panel.stop()
+    assert panel.thread is None
+
+
+def test_unreadable_files_are_reported_and_the_case_is_kept(window, qtbot, tmp_path):
+    window.open_reference()
+    before = window.case
+    bad = tmp_path / "broken.ply"
+    bad.write_bytes(b"ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n")
+    assert not window.open_path(bad)
+    assert window.case is before
+    assert "broken.ply" in window.last_error[0]
+    newer = tmp_path / "newer.hcase"
+    import json
+    import zipfile
+
+    with zipfile.ZipFile(newer, "w") as zf:
+        zf.writestr("manifest.json", json.dumps({"format": "headshop-case", "version": 999}))
+    assert not window.open_path(newer)
+    assert "newer" in window.last_error[1]
+    assert window.case is before
+
+
+def test_norm_table_editor_refuses_a_negative_sd_naming_the_row(window, qtbot):
+    window.open_reference()
+    panel = window.norms_panel
+    assert panel.validate()
+    col = panel.model.columns.index("sd_mm")
+    panel.model.setData(panel.model.index(3, col), "-1.5")
+    assert not panel.validate()
+    assert "line 5" in panel.validation.text() or "-1.5" in panel.validation.text()
+    panel._load_selected()
+    assert panel.validate()
+    assert panel.measurements.rowCount() > 10, "the case's measurements with z-scores are missing"
+
+
+def test_landmark_undo_redo_and_lock(window, qtbot, synthetic_scan):
+    path, _truth = synthetic_scan
+    assert window.open_path(path)
+    p = window.scan_mesh.vertices[100]
+    window.landmark_panel.auto_predict.setChecked(False)
+    assert window.place_landmark("prn", p)
+    first = window.case.landmarks["prn"].position.copy()
+    assert window.place_landmark("prn", window.scan_mesh.vertices[200])
+    window.undo_stack.undo()
+    np.testing.assert_allclose(window.case.landmarks["prn"].position, first)
+    window.undo_stack.redo()
+    assert not np.allclose(window.case.landmarks["prn"].position, first)
+    window.toggle_lock("prn")
+    assert window.case.landmarks["prn"].locked
+    moved_to = window.case.landmarks["prn"].position.copy()
+    window._force_close = True   # no modal box in the test
+    assert not window.place_landmark("prn", window.scan_mesh.vertices[300])
+    np.testing.assert_allclose(window.case.landmarks["prn"].position, moved_to)
