@@ -88,6 +88,25 @@ def test_landmarks_appear_in_their_colour_only_when_asked(head):
     assert colour_pixels(without, colour).sum() < 5
 
 
+def test_labels_name_only_the_landmarks_the_camera_sees(head):
+    plotter = offscreen_plotter(SIZE)
+    try:
+        scene = build_scene(plotter, head, landmarks=True, labels=True)
+        scene.set_view("front")
+        front = set(scene.label_names)
+        with_labels = snapshot(plotter)
+        scene.set_view("right")
+        right = set(scene.label_names)
+        scene.set_visible("labels", False)
+        scene.set_view("front")
+        without = snapshot(plotter)
+    finally:
+        plotter.close()
+    assert {"zy_r", "zy_l", "prn", "n"} <= front
+    assert {"zy_r", "prn"} <= right and "zy_l" not in right and "ex_l" not in right
+    assert np.abs(with_labels.astype(int) - without.astype(int)).sum(axis=2).astype(bool).sum() > 200
+
+
 def test_translucent_skin_shows_the_skull(head):
     opaque = render_head(head, size=SIZE)
     see_through = render_head(head, size=SIZE, skull=True)

@@ -79,12 +79,32 @@ def test_skin_shading_differs_from_plain_shading(frames):
     plain, skin = frames["plain"], frames["skin"]
     mask = plain.astype(int).sum(axis=2) < 3 * 245
     assert _diff(skin, plain)[mask].mean() > 10.0
-    # Micro-structure: the skin shader adds fine-scale variation (high-pass energy) that plain shading lacks.
+
+
+def test_micro_structure_shows_in_a_close_up_and_follows_its_depth(head):
+    """Close to the cheek (about 0.1 mm a pixel) the procedural relief adds fine-scale contrast."""
+    from dataclasses import replace
+
+    from workbench.render.views import frame_camera
+
+    lm = head.skin_landmark_positions()
+    cheek = 0.5 * (lm["zy_r"] + lm["al_r"])
+    near = head.skin.vertices[np.linalg.norm(head.skin.vertices - cheek, axis=1) < 12.0]
+    plotter = offscreen_plotter((300, 300))
+    try:
+        scene = build_scene(plotter, head)
+        frame_camera(plotter, near, view="three-quarter", margin=1.0)
+        relief = snapshot(plotter)
+        scene.set_shader_params(replace(scene.params, micro_depth=0.0))
+        smooth = snapshot(plotter)
+    finally:
+        plotter.close()
+
     def roughness(im):
         g = im.astype(float).mean(axis=2)
-        lap = np.abs(4 * g[1:-1, 1:-1] - g[:-2, 1:-1] - g[2:, 1:-1] - g[1:-1, :-2] - g[1:-1, 2:])
-        return lap[mask[1:-1, 1:-1] & (lap < 40)].mean()
-    assert roughness(skin) > 1.1 * roughness(plain)
+        return np.abs(4 * g[1:-1, 1:-1] - g[:-2, 1:-1] - g[2:, 1:-1] - g[1:-1, :-2] - g[1:-1, 2:]).mean()
+
+    assert roughness(relief) > 2.0 * roughness(smooth)
 
 
 def test_zero_wrinkles_restore_the_relaxed_picture(frames):
@@ -153,3 +173,24 @@ def test_shader_sources_have_the_sections_vtk_needs():
     assert "dFdx" in frag["//VTK::UniformFlow::Impl"] and "dFdx" not in frag["//VTK::Normal::Impl"]
     for uniform in skin_shader.UNIFORMS.values():                 # VTK declares these; we must not
         assert f"uniform float {uniform}" not in frag["//VTK::Normal::Dec"]
+
+
+def test_shader_installs_on_a_plain_pyvista_actor_as_the_gui_makes_them(head, vtk_messages):
+    from workbench.render.scene import polydata
+
+    plotter = offscreen_plotter((200, 200))
+    try:
+        actor = plotter.add_mesh(polydata(head.skin.vertices, head.skin.faces), color="#e8b89a",
+                                 smooth_shading=True)
+        plotter.view_xy()
+        before = snapshot(plotter)
+        skin_shader.apply_skin_shader(actor, head=head)
+        skin_shader.set_wrinkles(actor, (1.0, 1.0, 1.0))
+        after = snapshot(plotter)
+        skin_shader.remove_skin_shader(actor)
+        back = snapshot(plotter)
+    finally:
+        plotter.close()
+    assert "error" not in vtk_messages.GetOutput().lower()
+    assert _diff(after, before).mean() > 3.0
+    assert _diff(back, before).mean() < 0.5 * _diff(after, before).mean()

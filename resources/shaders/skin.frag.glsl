@@ -28,9 +28,8 @@ float skinNoise(vec3 x)
                  mix(skinHash(i + vec3(0,1,1)), skinHash(i + vec3(1,1,1)), f.x), f.y), f.z);
 }
 
-// Cellular skin relief after Ishii et al. 1993: plateaus separated by furrows along the cell borders (F2 - F1
-// of a jittered grid), plus fine noise for the pores.
-float skinMicroHeight(vec3 x)
+// Distance to the nearest cell border of a jittered grid (F2 - F1 of Worley noise).
+float skinCellBorder(vec3 x)
 {
   vec3 i = floor(x);
   vec3 f = fract(x);
@@ -46,8 +45,16 @@ float skinMicroHeight(vec3 x)
     f2 = min(max(d, f1), f2);
     f1 = min(d, f1);
   }
-  float furrow = smoothstep(0.0, 0.25, f2 - f1);
-  return 0.75 * furrow + 0.25 * skinNoise(x * 3.7);
+  return f2 - f1;
+}
+
+// Skin relief after Ishii et al. 1993: rounded plateaus between primary furrows (cells of microScale), finer
+// secondary furrows inside them, and a little noise for pores; 0 in the furrows, about 1 on the plateaus.
+float skinMicroHeight(vec3 x)
+{
+  float primary = sqrt(smoothstep(0.0, 0.22, skinCellBorder(x)));
+  float secondary = smoothstep(0.0, 0.15, skinCellBorder(x * 2.3 + 17.0));
+  return 0.65 * primary + 0.2 * secondary + 0.15 * skinNoise(x * 4.1);
 }
 
 // Wrinkle relief in mm-free units (-1..1) for the three wrinkle kinds at strengths c (0..1).

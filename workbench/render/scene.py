@@ -82,6 +82,7 @@ class HeadScene:
         self.muscle_tubes = muscle_tubes
         height = float(np.ptp(head.skin.vertices[:, 1])) if head.skin.n_vertices else 200.0
         self.landmark_radius = landmark_radius or max(1.0, 0.011 * height)
+        self.label_names: list = []
         self._skin_poly = None
         self._part_polys: dict = {}
         self._maps = None
@@ -90,8 +91,11 @@ class HeadScene:
         self._add_landmarks()
         self._add_muscles()
         self.set_shading(shading)
+        wanted = {key for name in visible for key in GROUPS.get(name, (name,))}
         for name in list(self.actors):
-            self.set_visible(name, name in visible)
+            self.set_visible(name, name in wanted)
+        if "labels" in wanted:
+            self.set_visible("labels", True)
         plotter.ren_win.SetMultiSamples(0)        # depth peeling for translucent skin fails with multisampling
 
     # -- building -------------------------------------------------------------------------------------
@@ -163,17 +167,51 @@ class HeadScene:
         return name in self.actors and bool(self.actors[name].GetVisibility())
 
     def show_labels(self, font_size: int = 11) -> None:
-        """Landmark names beside the skin landmarks (and the skull ones when those are visible)."""
+        """Names beside the landmarks the camera sees (skin ones; skull ones too when those are visible).
+
+        Which landmarks are seen is decided by casting a ray from the camera to each one (open3d), so call it
+        again after moving the camera (``set_view`` does).
+        """
+        if "labels" in self.actors:
+            self.plotter.remove_actor(self.actors.pop("labels"))
         names, pts = [], []
-        for layer, lms in (("landmarks", self.head.skin_landmarks), ("skull_landmarks", self.head.skull_landmarks)):
-            if len(lms.names) and (layer == "landmarks" or self.is_visible(layer)):
-                names += list(lms.names)
-                pts.append(lms.array(self.head))
+        for layer, lms, parts in (("landmarks", self.head.skin_landmarks, ("skin",)),
+                                  ("skull_landmarks", self.head.skull_landmarks, ("skull", "mandible"))):
+            if not len(lms.names) or not (layer == "landmarks" or self.is_visible(layer)):
+                continue
+            pos = lms.array(self.head)
+            seen = self._unoccluded(pos, parts)
+            names += [n for n, ok in zip(lms.names, seen) if ok]
+            pts.append(pos[seen])
+        self.label_names = names
         if not names:
             return
         self.actors["labels"] = self.plotter.add_point_labels(
             np.vstack(pts), names, font_size=font_size, point_size=0, shape_opacity=0.55, shape_color="white",
-            always_visible=False, name="labels", reset_camera=False)
+            always_visible=True, name="labels", reset_camera=False, show_points=False)
+
+    def _unoccluded(self, points: np.ndarray, parts) -> np.ndarray:
+        """Which points the camera sees: no surface of ``parts`` between it and them (1 mm tolerance)."""
+        import open3d as o3d
+
+        scene = o3d.t.geometry.RaycastingScene()
+        for part in parts:
+            mesh = self.head.part(part)
+            if mesh.n_faces:
+                scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),
+                                    o3d.core.Tensor(mesh.faces.astype(np.uint32)))
+        camera = self.plotter.camera
+        eye = np.asarray(camera.position, dtype=float)
+        if camera.parallel_projection:
+            towards = np.asarray(camera.focal_point) - eye
+            origins = points - towards / np.linalg.norm(towards) * 10.0 * np.ptp(self.head.skin.vertices, 0).max()
+        else:
+            origins = np.broadcast_to(eye, points.shape)
+        ray = points - origins
+        length = np.linalg.norm(ray, axis=1)
+        rays = np.hstack([origins, ray / length[:, None]]).astype(np.float32)
+        hit = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
+        return hit >= length - 1.0
 
     # -- skin appearance ------------------------------------------------------------------------------
     @property
@@ -191,11 +229,18 @@ class HeadScene:
         if shading == "skin":
             if self._maps is None:
                 self._maps = compute_skin_maps(self.head)
-            skin_shader.apply_skin_shader(actor, self._skin_poly, self._maps, self.head.skin.vertices, self.params)
+            skin_shader.apply_skin_shader(actor, polydata=self._skin_poly, maps=self._maps,
+                                          rest_vertices=self.head.skin.vertices, params=self.params)
         else:
             skin_shader.remove_skin_shader(actor)
             actor.prop.specular = 0.25
             actor.prop.specular_power = 20.0
+
+    def set_shader_params(self, params: skin_shader.SkinShaderParams) -> None:
+        """New skin shader constants (bump depths, gloss, ...) without rebuilding."""
+        self.params = params
+        if self._shading == "skin" and "skin" in self.actors:
+            skin_shader.set_params(self.actors["skin"], params)
 
     def set_wrinkles(self, right, left=None) -> None:
         """Wrinkle strengths 0..1 (forehead, crow's feet, nasolabial) directly."""
@@ -292,3 +337,5 @@ class HeadScene:
 
     def set_view(self, view="front", parallel: bool = False, margin: float = 1.08) -> None:
         frame_camera(self.plotter, self.visible_points(), view, parallel=parallel, margin=margin)
+        if self.is_visible("labels"):
+            self.show_labels()

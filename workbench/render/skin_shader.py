@@ -63,11 +63,50 @@ def attach_maps(polydata, maps: SkinMaps, rest_vertices: np.ndarray) -> None:
         polydata.point_data[glsl] = np.ascontiguousarray(arrays[name], dtype=np.float32)
 
 
-def apply_skin_shader(actor, polydata, maps: SkinMaps, rest_vertices: np.ndarray,
-                      params: SkinShaderParams | None = None) -> None:
-    """Install the skin shader on ``actor`` (a vtkActor with a vtkOpenGLPolyDataMapper of ``polydata``)."""
-    attach_maps(polydata, maps, rest_vertices)
+def uniform_maps(n_vertices: int) -> SkinMaps:
+    """Maps for a skin without landmarks: even gloss and bump, no wrinkle regions."""
+    maps = np.zeros((n_vertices, 4), np.float32)
+    maps[:, 0], maps[:, 1] = 0.4, 0.7
+    zeros = np.zeros((n_vertices, 3), np.float32)
+    return SkinMaps(maps, zeros, zeros.copy())
+
+
+def ensure_polydata_mapper(actor):
+    """The actor's vtkPolyDataMapper; a pyvista DataSetMapper is swapped for one (it cannot map attributes)."""
     mapper = actor.GetMapper()
+    if hasattr(mapper, "MapDataArrayToVertexAttribute"):
+        return mapper
+    data = mapper.GetInput()
+    if not isinstance(data, vtk.vtkPolyData):
+        raise HeadShopError(f"the skin shader needs a triangle surface (vtkPolyData), not {type(data).__name__}.")
+    poly_mapper = vtk.vtkPolyDataMapper()
+    poly_mapper.SetInputData(data)
+    poly_mapper.ScalarVisibilityOff()
+    actor.SetMapper(poly_mapper)
+    return poly_mapper
+
+
+def apply_skin_shader(actor, polydata=None, maps: SkinMaps | None = None, rest_vertices=None,
+                      params: SkinShaderParams | None = None, head=None) -> None:
+    """Install the skin shader on ``actor`` (any surface actor; its polydata gets the map arrays).
+
+    ``maps`` default to ``compute_skin_maps(head)`` when a head (with landmarks) is given, else to even
+    maps without wrinkles; ``rest_vertices`` (where the procedural pattern is fixed) to the current points.
+    """
+    import pyvista as pv
+
+    mapper = ensure_polydata_mapper(actor)
+    polydata = pv.wrap(mapper.GetInput() if polydata is None else polydata)
+    if rest_vertices is None:
+        rest_vertices = np.asarray(polydata.points)
+    if maps is None:
+        if head is not None and head.skin.n_vertices == polydata.n_points:
+            from .skin_maps import compute_skin_maps
+
+            maps = compute_skin_maps(head)
+        else:
+            maps = uniform_maps(polydata.n_points)
+    attach_maps(polydata, maps, rest_vertices)
     mapper.RemoveAllVertexAttributeMappings()
     for glsl in ATTRIBUTES:
         mapper.MapDataArrayToVertexAttribute(glsl, glsl, vtk.vtkDataObject.FIELD_ASSOCIATION_POINTS, -1)
@@ -104,7 +143,9 @@ def remove_skin_shader(actor) -> None:
     """Back to VTK's own (plain Phong) shading."""
     actor.GetShaderProperty().ClearAllShaderReplacements()
     actor.GetShaderProperty().GetFragmentCustomUniforms().RemoveAllUniforms()
-    actor.GetMapper().RemoveAllVertexAttributeMappings()
+    mapper = actor.GetMapper()
+    if hasattr(mapper, "RemoveAllVertexAttributeMappings"):
+        mapper.RemoveAllVertexAttributeMappings()
 
 
 def has_skin_shader(actor) -> bool:
