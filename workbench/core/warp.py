@@ -104,9 +104,9 @@ class ThinPlateSpline:
         self.coefficients = x[:n]          # cᵢ, (n, 3)
         self.linear = x[n:n + 3].T         # R, (3, 3), acting on centred points
         self.translation = x[n + 3]        # t, (3,)
-        self._tree = cKDTree(p)
         # Beyond this distance from every landmark the expanded formula is accurate to ~1e-12 of the head size.
-        self._near_radius = 1e-3 * max(float(np.ptp(p, axis=0).max()), 1e-9)
+        self._cell = 1e-3 * max(float(np.ptp(p, axis=0).max()), 1e-9)
+        self._near_keys = _neighbour_keys(p, self._cell)
         # Rows [−2p, ‖p‖², 1] against a block's [x, 1, ‖x‖²] give ‖x − p‖² in one GEMM.
         self._p_aug_t = np.ascontiguousarray(np.hstack([-2.0 * p, (p * p).sum(1, keepdims=True), np.ones((n, 1))]).T)
 
@@ -135,7 +135,9 @@ class ThinPlateSpline:
             else:
                 self._evaluate(q, out, 0, len(q))
         # Close to a landmark the expanded ‖x−p‖² loses its digits (or turns negative): redo those rows exactly.
-        near = np.isfinite(self._tree.query(q, distance_upper_bound=self._near_radius, workers=-1)[0])
+        keys = _cell_keys(q, self._cell)
+        pos = np.searchsorted(self._near_keys, keys).clip(max=len(self._near_keys) - 1)
+        near = self._near_keys[pos] == keys
         redo = np.flatnonzero(near | ~np.isfinite(out).all(axis=1))
         p = self.source - self._centre
         for s in range(0, len(redo), 1024):
@@ -219,3 +221,21 @@ def landmark_warp(source, target, smoothing: float = 0.0, names=None, fallback: 
         if fallback == "similarity" and degenerate:
             return SimilarityWarp(source, target, names=names)
         raise
+
+
+# Cell index range per axis (21 bits each, packed into one int64 key); farther points cannot be near a landmark.
+_CELL_LIMIT = (1 << 20) - 2
+
+
+def _cell_keys(points: np.ndarray, cell: float) -> np.ndarray:
+    """One int64 per point naming its grid cell of size ``cell`` (clamped far away: a cell no landmark uses)."""
+    idx = np.clip(np.floor(points / cell), -_CELL_LIMIT - 1, _CELL_LIMIT + 1).astype(np.int64) + (1 << 20)
+    return (idx[:, 0] << 42) | (idx[:, 1] << 21) | idx[:, 2]
+
+
+def _neighbour_keys(landmarks: np.ndarray, cell: float) -> np.ndarray:
+    """Sorted keys of every cell touching a landmark's cell: points there are within 2√3 cells of it."""
+    base = np.clip(np.floor(landmarks / cell), -_CELL_LIMIT, _CELL_LIMIT)
+    offsets = np.stack(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij"), -1).reshape(-1, 3)
+    cells = (base[:, None, :] + offsets[None]).reshape(-1, 3)
+    return np.unique(_cell_keys((cells + 0.5) * cell, cell))
