@@ -161,8 +161,12 @@ def head_from_payload(manifest: dict, zf: zipfile.ZipFile, where: str = "head fi
             info = manifest[f"{layer}_landmarks"]
             pts = SurfacePoints(arr(f"landmarks.{layer}.triangles"), arr(f"landmarks.{layer}.barycentric"))
             sets[layer] = LandmarkSet(list(info["names"]), pts, list(info["meshes"]))
+            labels = np.asarray(sets[layer].meshes)
             for part in set(sets[layer].meshes):
-                if len(pts) and pts.triangles.max() >= len(meshes[part].faces):
+                if part not in meshes:
+                    raise HeadFileError(f"{where} is damaged: {layer} landmarks lie on unknown part {part!r}.")
+                on_part = pts.triangles[labels == part]
+                if len(on_part) and (on_part.min() < 0 or on_part.max() >= len(meshes[part].faces)):
                     raise HeadFileError(f"{where} is damaged: {layer} landmarks refer to missing triangles.")
         muscles = []
         for i, m in enumerate(manifest["muscles"]):

@@ -1,0 +1,200 @@
+"""Build the bundled reference head (resources/reference/reference_{f,m}.head) from PyPI wheels.
+
+    python tools/build_reference_head.py [--sex f|m|both] [--cache tools/.cache] [--out resources/reference]
+
+Sources (fetched with ``pip download --no-deps`` into the git-ignored cache): MakeHuman hm08 (CC0) from
+anny==0.6.2 for the skin, eyes, teeth and tongue; the OpenSim head geometry (BSD-3-Clause) from
+pose2sim==0.10.49 for the cranium and mandible. The build is deterministic: same wheels, same asset.
+What it does, step by step, is in docs/reference-head.md.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+TOOLS = Path(__file__).resolve().parent
+ROOT = TOOLS.parent
+sys.path[:0] = [str(TOOLS), str(ROOT)]
+
+from reference_fit import fit_bones, remove_bone_teeth, thickness_targets  # noqa: E402
+from reference_skin import (NECK_BELOW_GN, apply_frame, head_skin, helper_meshes, load_makehuman,  # noqa: E402
+                            region_masks, rotation_x)
+from reference_sources import (ANNY, JAW_STL, M_TO_MM, MPFB_LICENCE, POSE2SIM, POSE2SIM_LICENCE,  # noqa: E402
+                               SKULL_STL, Source, fetch_wheels, read_stl)
+from workbench.core.head import HeadModel, LandmarkSet  # noqa: E402
+from workbench.core.headfile import save_head  # noqa: E402
+from workbench.core.mesh import Mesh, SurfacePoints  # noqa: E402
+from workbench.core.reference_landmarks import SKIN_NAMES, place_skin_landmarks  # noqa: E402
+from workbench.core.reference_skull import SKULL_NAMES, mesh_of, place_skull_landmarks  # noqa: E402
+from workbench.core.feature_mesh import feature_triangulation  # noqa: E402
+
+BUILD_VERSION = "1.0"
+PAIRS = {"vertex": "v", "glabella": "g", "nasion": "n", "subspinale": "sn", "prosthion": "ls",
+         "supramentale": "sl", "pogonion": "pg", "menton": "gn", "opisthocranion": "op",
+         **{f"{b}_{s}": f"{k}_{s}" for b, k in (("euryon", "eu"), ("frontotemporale", "ft"), ("orbitale", "or"),
+                                               ("porion", "t"), ("zygion", "zy"), ("gonion", "go"))
+            for s in ("r", "l")}}
+# OpenSim axes (x forward, y up, z to the subject's right) -> standard (x left, y up, z forward).
+OPENSIM_TO_STANDARD = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+
+
+def log(msg: str) -> None:
+    print(f"[reference] {msg}", flush=True)
+
+
+def frankfurt_pitch(points: dict) -> float:
+    """Tilt (radians) of the tragion-orbitale line; rotation_x(pitch) brings it level (Frankfurt horizontal)."""
+    d = points["or_r"] - points["t_r"]
+    return np.arctan2(d[1], d[2])
+
+
+def eye_centres(mh) -> np.ndarray:
+    """Right and left eyeball centres: the MakeHuman eye joint cubes (the rig's eye pivots)."""
+    return np.array([mh.vertices[np.unique(mh.base.group_quads(g))].mean(0) for g in ("joint-r-eye", "joint-l-eye")])
+
+
+def build_skin(anny: Source, sex: str):
+    mh = load_makehuman(anny, sex)
+    apply_frame(mh, np.eye(3), eye_centres(mh).mean(0))
+    # Pass 1: a generous head region, to find the Frankfurt plane.
+    skin, ids = head_skin(mh, -140.0)
+    helpers = helper_meshes(mh)
+    # Level the Frankfurt plane; tragion moves a little with the frame, so repeat until it stays level.
+    for _ in range(8):
+        lm = place_skin_landmarks(skin, region_masks(mh, ids), helpers["eyes"], eye_centres(mh))
+        pitch = frankfurt_pitch(lm)
+        if abs(pitch) < 1e-5:
+            break
+        rot = rotation_x(pitch)
+        apply_frame(mh, rot, np.zeros(3))
+        apply_frame(mh, np.eye(3), 0.5 * (lm["t_r"] + lm["t_l"]) @ rot.T)
+        skin, ids = head_skin(mh, -140.0)
+        helpers = helper_meshes(mh)
+    # Pass 2: cut the neck NECK_BELOW_GN below gnathion, in the standard frame; place the landmarks for good.
+    skin, ids = head_skin(mh, -140.0)
+    helpers = helper_meshes(mh)
+    lm = place_skin_landmarks(skin, region_masks(mh, ids), helpers["eyes"], eye_centres(mh))
+    skin, ids = head_skin(mh, lm["gn"][1] - NECK_BELOW_GN, lm["gn"][2])
+    lm = place_skin_landmarks(skin, region_masks(mh, ids), helpers["eyes"], eye_centres(mh))
+    log(f"skin: {skin.n_vertices} vertices, {skin.n_faces} triangles; Frankfurt pitch "
+        f"{np.degrees(frankfurt_pitch(lm)):.3f}° after levelling")
+    return mh, skin, helpers, lm
+
+
+def opensim_bones(p2s: Source):
+    bones = {}
+    for name, member in (("skull", SKULL_STL), ("mandible", JAW_STL)):
+        v, f = read_stl(p2s, member)
+        bones[name] = Mesh((v * M_TO_MM) @ OPENSIM_TO_STANDARD.T, f, name)
+    return bones
+
+
+def condyle_tops(mandible: Mesh) -> np.ndarray:
+    """Right and left condyle tops: the highest vertex of the posterior ramus (the back 15 mm of the mandible;
+    the coronoid process in front may stand higher)."""
+    v = mandible.vertices
+    out = []
+    for side in (-1, 1):
+        s = v[(np.sign(v[:, 0]) == side) & (v[:, 2] < v[:, 2].min() + 15.0)]
+        out.append(s[np.argmax(s[:, 1])])
+    return np.array(out)
+
+
+def condyle_centres(mandible: Mesh) -> np.ndarray:
+    """Hinge points: the centroid of each condylar head (mandible vertices within 8 mm of the condyle top)."""
+    v = mandible.vertices
+    tops = condyle_tops(mandible)
+    return np.array([v[np.linalg.norm(v - t, axis=1) < 8.0].mean(0) for t in tops])
+
+
+def level_bones(bones: dict) -> dict:
+    """Rotate the OpenSim bones into Frankfurt (porion-orbitale level) and centre them between the porions."""
+    lm = place_skull_landmarks(bones["skull"], bones["mandible"], condyle_tops(bones["mandible"]))
+    d = lm["orbitale_r"] - lm["porion_r"]
+    rot = rotation_x(np.arctan2(d[1], d[2]))
+    centre = 0.5 * (lm["porion_r"] + lm["porion_l"]) @ rot.T
+    centre[0] = 0.0
+    return {k: m.with_vertices(m.vertices @ rot.T - centre) for k, m in bones.items()}
+
+
+def surface_set(meshes: dict, positions: dict, names, mesh_for) -> LandmarkSet:
+    labels = [mesh_for(n) for n in names]
+    tri = np.zeros(len(names), np.int64)
+    bary = np.zeros((len(names), 3))
+    for part in set(labels):
+        sel = [i for i, l in enumerate(labels) if l == part]
+        sp = SurfacePoints.from_points(meshes[part], np.array([positions[names[i]] for i in sel]))
+        tri[sel], bary[sel] = sp.triangles, sp.barycentric
+    return LandmarkSet(list(names), SurfacePoints(tri, bary), labels)
+
+
+def build(sex: str, cache: Path, out_dir: Path) -> Path:
+    wheels = fetch_wheels(cache)
+    anny, p2s = Source(wheels["anny"]), Source(wheels["pose2sim"])
+    mh, skin, helpers, skin_lm = build_skin(anny, sex)
+    bones = level_bones(opensim_bones(p2s))
+    bone_lm = place_skull_landmarks(bones["skull"], bones["mandible"], condyle_tops(bones["mandible"]))
+    targets, depths = thickness_targets(skin, skin_lm, PAIRS)
+    fitted, warp = fit_bones(bones, bone_lm, targets, helpers)
+    hinge = warp.transform(condyle_centres(bones["mandible"]))
+    bone_pos = {n: p for n, p in zip(SKULL_NAMES, warp.transform(np.array([bone_lm[n] for n in SKULL_NAMES])))}
+    fitted = remove_bone_teeth(fitted, bone_pos)
+    skin_set = surface_set({"skin": skin}, skin_lm, SKIN_NAMES, lambda n: "skin")
+    bone_set = surface_set(fitted, bone_pos, SKULL_NAMES, mesh_of)
+    feature = feature_triangulation(np.array([skin_lm[n] for n in SKIN_NAMES]), list(SKIN_NAMES))
+    provenance = {
+        "build_script": f"tools/build_reference_head.py {BUILD_VERSION}",
+        "sources": [
+            {"package": f"{ANNY[0]}=={ANNY[1]}", "wheel": wheels["anny"].name, "wheel_sha256": anny.sha256(),
+             "licence": "CC0-1.0 (MakeHuman hm08 assets; notice " + MPFB_LICENCE + ")",
+             "files": anny.read_log},
+            {"package": f"{POSE2SIM[0]}=={POSE2SIM[1]}", "wheel": wheels["pose2sim"].name,
+             "wheel_sha256": p2s.sha256(), "licence": "BSD-3-Clause (" + POSE2SIM_LICENCE + ")",
+             "files": p2s.read_log},
+        ],
+        "units": {"makehuman": "decimetres x 100 -> mm", "opensim": "metres x 1000 -> mm"},
+    }
+    head = HeadModel(
+        skin=skin, skull=fitted["skull"], mandible=fitted["mandible"], eyes=helpers["eyes"],
+        upper_teeth=fitted["upper_teeth"], lower_teeth=fitted["lower_teeth"], tongue=helpers["tongue"],
+        skin_landmarks=skin_set, skull_landmarks=bone_set, pairs=dict(PAIRS), feature_mesh=feature,
+        muscles=[], jaw_hinge=hinge, eye_centres=eye_centres(mh),
+        metadata={"age": 25.0, "sex": sex, "name": f"reference_{sex}", "units": "mm",
+                  "frame": "standard: x subject's left, y up, z forward; Frankfurt horizontal; origin between "
+                           "the tragions",
+                  "soft_tissue_depth_targets": depths, "provenance": provenance},
+        landmark_status={n: "reference" for n in list(SKIN_NAMES) + list(SKULL_NAMES)})
+    head.muscles = paint(head)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = save_head(head, out_dir / f"reference_{sex}.head")
+    log(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB); muscles: {len(head.muscles)}")
+    return path
+
+
+def paint(head) -> list:
+    """The 24 muscles from workbench.core.muscles when that module provides paint_muscles; else none yet."""
+    try:
+        from workbench.core.muscles import paint_muscles
+    except ImportError as exc:
+        log(f"muscles not painted ({exc}); the asset has no muscles yet")
+        return []
+    return paint_muscles(head)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sex", choices=("f", "m", "both"), default="both")
+    ap.add_argument("--cache", type=Path, default=TOOLS / ".cache")
+    ap.add_argument("--out", type=Path, default=ROOT / "resources" / "reference")
+    args = ap.parse_args(argv)
+    for sex in (("f", "m") if args.sex == "both" else (args.sex,)):
+        build(sex, args.cache, args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,122 @@
+"""The reference skin, eyes, teeth and tongue from the MakeHuman hm08 base mesh, in the standard frame."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from reference_sources import DM_TO_MM, MPFB, BaseMesh, Source, read_base_mesh, read_mirror, read_target, target_vertices
+from workbench.core.mesh import Mesh
+
+MACRO = MPFB + "targets/macrodetails/"
+RACES = ("african", "asian", "caucasian")
+NECK_BELOW_GN = 25.0     # mm: the skin is cut this far below gnathion (a short neck, the jaw line complete)
+HELPERS = {"eye_r": "helper-r-eye", "eye_l": "helper-l-eye", "upper_teeth": "helper-upper-teeth",
+           "lower_teeth": "helper-lower-teeth", "tongue": "helper-tongue"}
+# Feature regions: vertices a MakeHuman translation target moves (almost) rigidly, and the fraction used.
+REGION_TARGETS = {
+    "ear": (["targets/ears/r-ear-trans-up.target.gz", "targets/ears/l-ear-trans-up.target.gz"], 0.99),
+    "nose": (["targets/nose/nose-trans-up.target.gz"], 0.9),
+}
+MOUTH_WIDTH_TARGET = "targets/mouth/mouth-scale-horiz-incr.target.gz"
+
+
+@dataclass
+class MakeHumanHead:
+    vertices: np.ndarray          # all base-mesh vertices, mm, symmetric, standard frame
+    base: BaseMesh
+    mirror: np.ndarray
+    regions: dict                 # name -> base vertex indices
+    mouth_width: np.ndarray       # (V, 3) offsets of the mouth-width target, mm
+
+
+def sex_targets(sex: str) -> list[str]:
+    """The macrodetail targets that make a young (25-year-old) adult of ``sex`` from the neutral base mesh.
+
+    MakeHuman's base mesh is the 50/50 blend; a fully female (male) young adult adds the three ethnic
+    ``{race}-{sex}-young`` targets with weight 1/3 each (the 'universal' young targets are empty).
+    """
+    word = {"f": "female", "m": "male"}[sex]
+    return [f"{MACRO}{race}-{word}-young.target.gz" for race in RACES]
+
+
+def load_makehuman(src: Source, sex: str) -> MakeHumanHead:
+    base = read_base_mesh(src)
+    n = len(base.vertices)
+    v = base.vertices.copy()
+    for member in sex_targets(sex):
+        v += read_target(src, member, n) / len(RACES)
+    mirror = read_mirror(src, n)
+    # Exact left-right symmetry: average every vertex with the mirror image of its partner.
+    v = 0.5 * (v + v[mirror] * np.array([-1.0, 1.0, 1.0]))
+    regions = {k: target_vertices(src, [MPFB + m for m in members], n, frac)
+               for k, (members, frac) in REGION_TARGETS.items()}
+    width = read_target(src, MPFB + MOUTH_WIDTH_TARGET, n) * DM_TO_MM
+    return MakeHumanHead(v * DM_TO_MM, base, mirror, regions, width)
+
+
+def quads_to_triangles(vertices: np.ndarray, quads: np.ndarray) -> np.ndarray:
+    """Split each quad along its shorter diagonal (keeps the feature-following edge loops, avoids slivers)."""
+    d02 = np.linalg.norm(vertices[quads[:, 0]] - vertices[quads[:, 2]], axis=1)
+    d13 = np.linalg.norm(vertices[quads[:, 1]] - vertices[quads[:, 3]], axis=1)
+    a = np.stack([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]], axis=1)
+    b = np.stack([quads[:, [0, 1, 3]], quads[:, [1, 2, 3]]], axis=1)
+    return np.where((d02 <= d13 + 1e-9)[:, None, None], a, b).reshape(-1, 3)
+
+
+def submesh(vertices: np.ndarray, quads: np.ndarray, name: str) -> tuple[Mesh, np.ndarray]:
+    """Mesh of the given quads with compact vertex numbering, and the base index of each vertex."""
+    ids, inv = np.unique(quads, return_inverse=True)
+    local = inv.reshape(quads.shape)
+    return Mesh(vertices[ids], quads_to_triangles(vertices[ids], local), name), ids
+
+
+def rotation_x(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def neck_axis(mh: MakeHumanHead) -> np.ndarray:
+    """Unit vector up the neck: from the MakeHuman neck joint to the head joint (their rig cubes)."""
+    a, b = (mh.vertices[np.unique(mh.base.group_quads(g))].mean(0) for g in ("joint-neck", "joint-head"))
+    axis = (b - a) * np.array([0.0, 1.0, 1.0])
+    return axis / np.linalg.norm(axis)
+
+
+def head_skin(mh: MakeHumanHead, y_cut: float, z_cut: float = 0.0) -> tuple[Mesh, np.ndarray]:
+    """Body quads entirely above the plane across the neck through (0, y_cut, z_cut) perpendicular to the neck
+    axis: head and neck, cut along the neck's own edge rings (they run across the neck axis)."""
+    quads = mh.base.group_quads("body")
+    height = (mh.vertices - np.array([0.0, y_cut, z_cut])) @ neck_axis(mh)
+    keep = (height[quads] > 0).all(axis=1)
+    mesh, ids = submesh(mh.vertices, quads[keep], "skin")
+    mesh.vertex_data["hm08_index"] = ids
+    return mesh, ids
+
+
+def helper_meshes(mh: MakeHumanHead) -> dict:
+    """Eyes (both, side 0 = right, 1 = left), teeth and tongue from the helper groups."""
+    out = {}
+    for key, group in HELPERS.items():
+        mesh, ids = submesh(mh.vertices, mh.base.group_quads(group), key)
+        mesh.vertex_data["hm08_index"] = ids
+        out[key] = mesh
+    r, l = out.pop("eye_r"), out.pop("eye_l")
+    eyes = Mesh(np.vstack([r.vertices, l.vertices]), np.vstack([r.faces, l.faces + len(r.vertices)]), "eyes",
+                {"side": np.r_[np.zeros(len(r.vertices), np.int64), np.ones(len(l.vertices), np.int64)],
+                 "hm08_index": np.r_[r.vertex_data["hm08_index"], l.vertex_data["hm08_index"]]})
+    out["eyes"] = eyes
+    return out
+
+
+def region_masks(mh: MakeHumanHead, skin_ids: np.ndarray) -> dict:
+    """Boolean masks over the skin vertices for the feature regions, plus the mouth-width offsets."""
+    masks = {k: np.isin(skin_ids, ids) for k, ids in mh.regions.items()}
+    masks["mouth_width"] = mh.mouth_width[skin_ids]
+    return masks
+
+
+def apply_frame(mh: MakeHumanHead, rotation: np.ndarray, origin: np.ndarray) -> None:
+    """Move every base vertex (and target offsets) into the frame p' = R (p − origin)."""
+    mh.vertices = (mh.vertices - origin) @ rotation.T
+    mh.mouth_width = mh.mouth_width @ rotation.T

@@ -1,0 +1,234 @@
+"""Rule-based placement of the 60 skin landmarks on the reference head (standard frame, Frankfurt horizontal).
+
+Every landmark comes from an explicit geometric rule (an extreme point, a profile extremum, a ray probe, a
+feature region of the MakeHuman topology), never from typed coordinates; docs/reference-head.md lists the rules.
+Rules are evaluated on the subject's right side; the left landmark is the mirror image, snapped to the
+(symmetric) skin, so pairs are mirror images by construction. Midline landmarks are placed on x = 0.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import LandmarkError
+from .mesh import Mesh, SurfacePoints, closest_points
+from .surface_probe import Probe, front_profile, local_extrema
+
+MIDLINE = ("v", "g", "n", "se", "prn", "c'", "sn", "ls", "sto", "li", "sl", "pg", "gn", "op")
+BILATERAL = ("eu", "ft", "sci", "os", "en", "ex", "ps", "pi", "or", "pu", "zy", "go", "al", "ac", "sbal",
+             "cph", "ch", "t", "sa", "sba", "pra", "pa", "mf")
+SKIN_NAMES = MIDLINE + tuple(f"{c}_{s}" for c in BILATERAL for s in ("r", "l"))
+
+# Documented judgement where the surface alone does not fix a point (see docs/reference-head.md).
+NASION_FRACTION = 0.35      # n lies this far from se towards g along the profile height (n over the suture)
+ORBITALE_BELOW_PI = 9.0     # mm: the infraorbital rim lies about 9 mm below the lower lid margin
+MF_X_FRACTION = 0.55        # mf lies at 55 % of en's distance from the midline (mf-mf ≈ 0.55 en-en)
+MF_ABOVE_EN = 5.0           # mm above the endocanthion level
+FT_ABOVE_G = 20.0           # mm: frontotemporale is sought on the horizontal section this far above glabella
+CPH_X_FRACTION = 0.22       # philtrum column at 22 % of the mouth half-width
+CPH_ABOVE_LS = 1.0          # mm: Cupid's bow peak slightly above ls
+SCI_ABOVE_OS = 8.0          # mm: the eyebrow's upper edge above the supraorbital rim (no brows on the mesh)
+GO_IN_FRONT_OF_SBA = 10.0   # mm: the jaw angle lies a little in front of the ear lobe's lowest point
+
+
+def _right(points: np.ndarray) -> np.ndarray:
+    return points[:, 0] < 0
+
+
+def _argbest(points: np.ndarray, score: np.ndarray, what: str) -> np.ndarray:
+    ok = np.isfinite(score)
+    if not ok.any():
+        raise LandmarkError(f"reference landmark rule for {what} found no candidate points.")
+    return points[np.flatnonzero(ok)[np.argmax(score[ok])]]
+
+
+def midline_landmarks(probe: Probe, skin: Mesh, mouth_y: float) -> dict:
+    """The 14 midline landmarks from the midline profile (seen from the front) and extreme points.
+    ``mouth_y``: height of the mouth corners (cheilion), which fixes the band searched for stomion."""
+    v = skin.vertices
+    mid = np.abs(v[:, 0]) < 1e-6
+    top = v[mid][np.argmax(v[mid, 1])]
+    out = {"v": probe.from_above([[0.0, top[2]]])[0]}
+    prof = front_profile(probe, v[:, 1].min() + 5.0, top[1] - 5.0)        # y descending, front-most surface
+    y, z = prof[:, 1], prof[:, 2]
+    i_prn = int(np.argmax(np.where(y < out["v"][1] - 80, z, -np.inf)))   # nose tip: most anterior below the brow
+    out["prn"] = prof[i_prn]
+    above = np.flatnonzero((y > y[i_prn]) & (y < y[i_prn] + 50))
+    i_se = above[np.argmin(z[above])]
+    out["se"] = prof[i_se]
+    brow = np.flatnonzero((y > y[i_se]) & (y < y[i_se] + 40))
+    i_g = brow[np.argmax(z[brow])]
+    out["g"] = prof[i_g]
+    out["n"] = prof[np.argmin(np.abs(y - (y[i_se] + NASION_FRACTION * (y[i_g] - y[i_se]))))]
+    # Below the nose, by bands: sn deepest within 25 mm under the tip; sto at the mouth corners' height (the
+    # deepest sample there, or the middle of the oral fissure where frontal rays pass between the lips);
+    # ls most forward between sn and sto; li most forward within 15 mm under sto; sl deepest within 20 mm
+    # under li; pg most forward within 20 mm under sl.
+    def band(lo, hi):
+        return np.flatnonzero((y >= lo) & (y <= hi))
+
+    def best(idx, kind, what):
+        if not len(idx):
+            raise LandmarkError(f"reference landmark rule for {what} found no profile samples.")
+        return int(idx[np.argmax(z[idx]) if kind == "max" else np.argmin(z[idx])])
+
+    i_sn = best(band(y[i_prn] - 25, y[i_prn] - 1), "min", "sn")
+    face_z = z[i_sn] - 15.0
+    mouth = band(mouth_y - 4, mouth_y + 4)
+    fissure = mouth[z[mouth] < face_z]
+    lips = mouth[z[mouth] >= face_z]
+    if len(fissure):
+        edge = [max(fissure.min() - 1, 0), min(fissure.max() + 1, len(y) - 1)]
+        out["sto"] = np.array([0.0, y[fissure].mean(), z[edge].mean()])
+        sto_y = y[fissure].mean()
+    else:
+        out["sto"] = prof[best(lips, "min", "sto")]
+        sto_y = out["sto"][1]
+    solid = z >= face_z
+    i_ls = best(band(sto_y + 1, y[i_sn])[solid[band(sto_y + 1, y[i_sn])]], "max", "ls")
+    i_li = best(band(sto_y - 15, sto_y - 1)[solid[band(sto_y - 15, sto_y - 1)]], "max", "li")
+    i_sl = best(band(y[i_li] - 20, y[i_li] - 1), "min", "sl")
+    i_pg = best(band(y[i_sl] - 20, y[i_sl] - 1), "max", "pg")
+    for name, i in (("sn", i_sn), ("ls", i_ls), ("li", i_li), ("sl", i_sl), ("pg", i_pg)):
+        out[name] = prof[i]
+    # c': on the columella crest halfway (in height) between subnasale and pronasale, seen from below.
+    y_c = 0.5 * (out["sn"][1] + out["prn"][1])
+    cands = prof[(y < y[i_prn]) & (y > out["sn"][1])]
+    out["c'"] = cands[np.argmin(np.abs(cands[:, 1] - y_c))]
+    # gn: lowest midline point of the chin within 15 mm behind pogonion.
+    chin = mid & (v[:, 2] > out["pg"][2] - 15) & (v[:, 1] < out["pg"][1])
+    low = v[chin][np.argmin(v[chin, 1])]
+    out["gn"] = probe.from_below([[0.0, low[2]]])[0]
+    # op: midline point farthest from glabella.
+    back = v[mid & (v[:, 2] < out["prn"][2] - 120) & (v[:, 1] > out["prn"][1])]   # occiput, above the nose tip
+    out["op"] = back[np.argmax(np.linalg.norm(back - out["g"], axis=1))]
+    for k2 in out:
+        out[k2] = np.array([0.0, out[k2][1], out[k2][2]])
+    return out
+
+
+def eye_landmarks(probe: Probe, eyes: Mesh, centre: np.ndarray, skin_pos) -> dict:
+    """en, ex, ps, pi, pu of the right eye from the palpebral fissure: where a frontal ray meets the eyeball first."""
+    eye_probe = Probe(eyes)
+    r = 16.0
+    gx, gy = np.meshgrid(np.arange(centre[0] - r, centre[0] + r, 0.2), np.arange(centre[1] - r, centre[1] + r, 0.2))
+    xy = np.column_stack([gx.ravel(), gy.ravel()])
+    origins = np.column_stack([xy, np.full(len(xy), 500.0)])
+    t_skin, _ = probe.cast(origins, np.broadcast_to([0, 0, -1.0], origins.shape))
+    t_eye, hit_eye = eye_probe.cast(origins, np.broadcast_to([0, 0, -1.0], origins.shape))
+    open_ = np.isfinite(t_eye) & (t_eye < t_skin)
+    if open_.sum() < 20:
+        raise LandmarkError("the palpebral fissure of the reference eye could not be found (no visible eyeball).")
+    fis = hit_eye[open_]
+    out = {"en": fis[np.argmax(fis[:, 0])], "ex": fis[np.argmin(fis[:, 0])],
+           "ps": fis[np.argmax(fis[:, 1])], "pi": fis[np.argmin(fis[:, 1])]}
+    used = np.unique(eyes.faces)
+    out["pu"] = eyes.vertices[used[np.argmax(eyes.vertices[used, 2])]]     # corneal apex of this eye
+    # Lid points lie on the skin next to the fissure's extreme: snap each to the closest skin point.
+    return {k: skin_pos(p) for k, p in out.items()}
+
+
+def right_landmarks(probe: Probe, skin: Mesh, regions: dict, eyes_r: Mesh, eye_centre_r: np.ndarray,
+                    mid: dict) -> dict:
+    """The 23 bilateral landmarks on the subject's right side."""
+    v = skin.vertices
+    snap = lambda p: closest_points(skin, np.asarray(p)[None])[2][0]      # noqa: E731
+    out = eye_landmarks(probe, eyes_r, eye_centre_r, snap)
+    pu_x = out["pu"][0]
+    # or: front surface below the pupil, ORBITALE_BELOW_PI under the lower lid margin.
+    out["or"] = probe.from_front([[pu_x, out["pi"][1] - ORBITALE_BELOW_PI]])[0]
+    # os: the most forward point of the brow above the pupil (the skin over the supraorbital rim).
+    col = front_profile(probe, out["ps"][1] + 3, out["ps"][1] + 25, x=pu_x)
+    out["os"] = col[np.argmax(col[:, 2])]
+    # sci: the eyebrow's upper edge above its middle: SCI_ABOVE_OS above os on the same vertical (bald mesh).
+    out["sci"] = probe.from_front([[pu_x, out["os"][1] + SCI_ABOVE_OS]])[0]
+    # mf: beside the nasal root, medial and a little above the endocanthion.
+    out["mf"] = probe.from_front([[MF_X_FRACTION * out["en"][0], out["en"][1] + MF_ABOVE_EN]])[0]
+    ear = regions["ear"] & _right(v)
+    ev = v[ear]
+    out["sa"] = ev[np.argmax(ev[:, 1])]
+    out["sba"] = ev[np.argmin(ev[:, 1])]
+    out["pa"] = ev[np.argmin(ev[:, 2])]
+    # pra: front of the ear's attachment: the most anterior ear-region point.
+    out["pra"] = ev[np.argmax(ev[:, 2])]
+    # t: tragal notch: the most medial ear point in the front third of the ear at 45-65 % of its height.
+    h = (ev[:, 1] - out["sba"][1]) / (out["sa"][1] - out["sba"][1])
+    front = ev[:, 2] > out["pra"][2] - (out["pra"][2] - out["pa"][2]) / 3
+    cand = front & (h > 0.45) & (h < 0.65)
+    far = cand & (np.linalg.norm(ev - out["pra"], axis=1) > 3.0)
+    out["t"] = ev[far][np.argmax(ev[far, 0])]
+    # eu: most lateral point of the head above the ears.
+    above = _right(v) & (v[:, 1] > out["sa"][1] + 5)
+    out["eu"] = v[above][np.argmin(v[above, 0])]
+    # zy: most lateral point of the face between the tragus and the outer eye corner, 0-25 mm below orbitale.
+    cheek = _right(v) & ~regions["ear"] & (v[:, 2] > out["t"][2] + 8) & (v[:, 2] < out["ex"][2]) \
+        & (v[:, 1] < out["or"][1] + 2) & (v[:, 1] > out["or"][1] - 25)
+    out["zy"] = v[cheek][np.argmin(v[cheek, 0])]
+    # ft: on the horizontal section FT_ABOVE_G above glabella, where the surface turns 45° from front to side.
+    out["ft"] = _turning_point(skin, mid["g"][1] + FT_ABOVE_G)
+    # Nose: the nose region of the MakeHuman nose targets.
+    nose = regions["nose"] & _right(v) & (v[:, 1] < mid["prn"][1] + 5) & (v[:, 1] > mid["sn"][1] - 3)
+    nv = v[nose]
+    out["al"] = nv[np.argmin(nv[:, 0])]
+    # ac: the most posterior point of the alar crease, on the cheek-side outline below alare.
+    wing = nv[(nv[:, 1] < out["al"][1]) & (nv[:, 0] < 0.7 * out["al"][0])]
+    out["ac"] = wing[np.argmin(wing[:, 2])]
+    # sbal: the lowest point of the alar base between the columella and the wing.
+    base = nv[(nv[:, 0] < 0.4 * out["al"][0]) & (nv[:, 0] > 0.8 * out["al"][0])]
+    out["sbal"] = base[np.argmin(base[:, 1])]
+    # ch: mouth corner: the mouth-region vertex the MakeHuman mouth-width target moves furthest sideways.
+    out["ch"] = _corner(skin, regions["mouth_width"])
+    out["cph"] = probe.from_front([[CPH_X_FRACTION * out["ch"][0], mid["ls"][1] + CPH_ABOVE_LS]])[0]
+    # go: the lateral surface (seen from the side) halfway in height between subaurale and gnathion,
+    # GO_IN_FRONT_OF_SBA in front of subaurale: over the mandibular angle.
+    go = probe.from_side([[0.5 * (out["sba"][1] + mid["gn"][1]), out["sba"][2] + GO_IN_FRONT_OF_SBA]], side=-1.0)[0]
+    if not np.isfinite(go).all():
+        raise LandmarkError("no skin found at the jaw angle for gonion.")
+    out["go"] = go
+    return out
+
+
+def _corner(skin: Mesh, width_offsets: np.ndarray) -> np.ndarray:
+    """Right mouth corner: vertex with the largest sideways (−x) displacement in the mouth-width target."""
+    dx = np.where(skin.vertices[:, 0] < 0, -width_offsets[:, 0], -np.inf)
+    return skin.vertices[int(np.argmax(dx))]
+
+
+def _turning_point(skin: Mesh, y: float) -> np.ndarray:
+    """On the right front of the horizontal section at height y, the point whose normal is 45° off forward."""
+    import trimesh
+
+    tm = trimesh.Trimesh(skin.vertices, skin.faces, process=False)
+    sec = tm.section(plane_origin=[0, y, 0], plane_normal=[0, 1, 0])
+    if sec is None:
+        raise LandmarkError(f"no skin section at height {y:.1f} mm for frontotemporale.")
+    pts = np.asarray(sec.vertices)
+    pts = pts[(pts[:, 0] < 0) & (pts[:, 2] > np.median(pts[:, 2]))]
+    order = np.argsort(pts[:, 0])[::-1]            # from the midline outwards
+    pts = pts[order]
+    d = np.gradient(pts, axis=0)
+    # Slope dz/dx along the contour: −1 where the contour runs at 45° between forward and lateral.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slope = d[:, 2] / -d[:, 0]
+    i = np.flatnonzero(np.isfinite(slope) & (slope < -1.0))
+    return pts[i[0]] if len(i) else pts[-1]
+
+
+def place_skin_landmarks(skin: Mesh, regions: dict, eyes: Mesh, eye_centres: np.ndarray) -> dict:
+    """name -> (3,) position for all 60 skin landmarks (snapped onto the skin)."""
+    probe = Probe(skin)
+    mid = midline_landmarks(probe, skin, _corner(skin, regions["mouth_width"])[1])
+    side = eyes.vertex_data["side"]
+    eyes_r = Mesh(eyes.vertices, eyes.faces[np.all(side[eyes.faces] == 0, axis=1)], "eye_r")
+    right = right_landmarks(probe, skin, regions, eyes_r, eye_centres[0], mid)
+    out = {k: p for k, p in mid.items()}
+    for k, p in right.items():
+        out[f"{k}_r"] = p
+        out[f"{k}_l"] = p * np.array([-1.0, 1.0, 1.0])
+    names = list(SKIN_NAMES)
+    pts = np.array([out[n] for n in names])
+    _, _, snapped = closest_points(skin, pts)
+    return dict(zip(names, snapped))
+
+
+def surface_points(mesh: Mesh, positions: dict, names) -> SurfacePoints:
+    return SurfacePoints.from_points(mesh, np.array([positions[n] for n in names]))
