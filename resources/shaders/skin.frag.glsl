@@ -98,10 +98,10 @@ float skinDhdy = dFdy(skinHeight);
   float gloss = skinMapsVS.x;
   vec3 albedo = mix(diffuseColor, lipColor * diffuseIntensity, lipTint * skinMapsVS.z);
   vec3 lightDir[3];
-  lightDir[0] = normalize(vec3(-0.45, 0.55, 0.75));
-  lightDir[1] = normalize(vec3(0.7, 0.05, 0.7));
+  lightDir[0] = normalize(vec3(-0.6, 0.5, 0.62));
+  lightDir[1] = normalize(vec3(0.75, 0.0, 0.6));
   lightDir[2] = normalize(vec3(0.0, 0.9, -0.2));
-  vec3 lightPower = vec3(0.72, 0.28, 0.16);
+  vec3 lightPower = vec3(0.82, 0.22, 0.15);
   vec3 colour = skinAmbient * albedo;
   float shininess = mix(shininessMin, shininessMax, gloss);
   for (int k = 0; k < 3; ++k)

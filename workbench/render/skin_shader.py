@@ -33,8 +33,8 @@ class SkinShaderParams:
     specular_strength: float = 0.35     # specular coefficient at gloss 1
     shininess_min: float = 12.0         # Blinn-Phong exponent at gloss 0 (matte cheeks)
     shininess_max: float = 60.0         # exponent at gloss 1 (oily nose, moist lips)
-    diffuse_wrap: float = 0.2           # light wrapping past the terminator, mimics subsurface scattering
-    ambient: float = 0.10
+    diffuse_wrap: float = 0.12          # light wrapping past the terminator, mimics subsurface scattering
+    ambient: float = 0.08
     lip_tint: float = 0.55              # how far lips move towards lip_colour
     lip_colour: tuple = (0.72, 0.36, 0.36)
 

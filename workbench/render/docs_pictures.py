@@ -1,0 +1,81 @@
+"""The pictures of docs/rendering.md: ``python -m workbench.render.docs_pictures [OUT_DIR]`` (default docs/images)."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .pictures import _write_png, build_scene, offscreen_plotter, render_head, render_sheet, snapshot
+from .views import frame_camera
+
+SIZE = (900, 900)
+
+
+def _side_by_side(images, path, captions):
+    from PIL import Image, ImageDraw
+
+    sheet = Image.fromarray(np.hstack(images))
+    draw = ImageDraw.Draw(sheet)
+    for k, text in enumerate(captions):
+        draw.text((k * images[0].shape[1] + 12, 10), text, fill=(30, 30, 30))
+    _write_png(np.asarray(sheet), path)
+
+
+def make_pictures(head, out: Path) -> list[Path]:
+    out.mkdir(parents=True, exist_ok=True)
+    made = []
+    for view, name in (("front", "front"), ("right", "profile"), ("three-quarter", "three-quarter")):
+        made.append(out / f"render-{name}.png")
+        render_head(head, made[-1], view=view, size=SIZE)
+    made.append(out / "render-landmarks.png")
+    render_head(head, made[-1], view="three-quarter", size=(1100, 1100), landmarks=True, labels=True)
+    made.append(out / "render-skull.png")
+    render_head(head, made[-1], view="three-quarter", size=SIZE, skull=True)
+    made.append(out / "render-muscles.png")
+    render_head(head, made[-1], view="front", size=SIZE, muscles=True)
+    made.append(out / "render-views.png")
+    render_sheet(head, made[-1], views=("front", "right", "left", "three-quarter", "top"), size=(400, 400))
+
+    plotter = offscreen_plotter((700, 700))
+    try:
+        scene = build_scene(plotter, head, shading="plain")
+        scene.set_view("three-quarter")
+        plain = snapshot(plotter)
+        scene.set_shading("skin")
+        skin = snapshot(plotter)
+        made.append(out / "render-shader-vs-plain.png")
+        _side_by_side([plain, skin], made[-1], ["plain (VTK Phong)", "skin shader (paper 4.4)"])
+        scene.set_view("front")
+        relaxed = snapshot(plotter)
+        scene.set_wrinkles((1.0, 1.0, 1.0))
+        wrinkled = snapshot(plotter)
+        made.append(out / "render-wrinkles.png")
+        _side_by_side([relaxed, wrinkled], made[-1], ["relaxed", "frontalis, orbicularis oculi, zygomaticus contracted"])
+        scene.set_wrinkles((0.0, 0.0, 0.0))
+        lm = head.skin_landmark_positions()
+        cheek = 0.5 * (lm["zy_r"] + lm["al_r"])
+        near = head.skin.vertices[np.linalg.norm(head.skin.vertices - cheek, axis=1) < 15.0]
+        frame_camera(plotter, near, view="three-quarter", margin=1.0)
+        close = snapshot(plotter)
+        scene.set_shading("plain")
+        close_plain = snapshot(plotter)
+        made.append(out / "render-closeup.png")
+        _side_by_side([close_plain, close], made[-1], ["cheek, plain", "cheek, skin micro-structure"])
+    finally:
+        plotter.close()
+    return made
+
+
+def main(argv=None) -> int:
+    from workbench.core.resources import load_reference
+
+    argv = sys.argv[1:] if argv is None else argv
+    out = Path(argv[0]) if argv else Path(__file__).resolve().parents[2] / "docs" / "images"
+    for path in make_pictures(load_reference("f"), out):
+        print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
