@@ -292,3 +292,24 @@ def test_arbitrary_scale_is_flagged_and_overrides_are_checked():
     # A declared unit is trusted only when it gives a head size.
     assert judge_units([0.15, 0.23, 0.19], declared="m").confidence == "high"
     assert judge_units([150, 230, 190], declared="m").unit == "mm"
+
+
+def test_info_command_reports_counts_components_and_unit(tmp_path, head, capsys):
+    from workbench.cli import main
+
+    path = write_mesh(head, tmp_path / "head.ply")
+    assert main(["info", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert f"vertices:   {head.n_vertices}" in out and f"triangles:  {head.n_faces}" in out
+    assert f"components: {count_components(head)}" in out and "unit:       mm" in out
+    assert main(["info", str(tmp_path / "nothing.obj")]) == 1
+    assert "does not exist" in capsys.readouterr().err
+
+
+def test_info_command_on_the_arbitrary_scale_scan(scans_dir, capsys):
+    from workbench.cli import main
+
+    assert main(["info", str(scans_dir / "lee-perry-smith" / "LeePerrySmith.glb"), "--json"]) == 0
+    captured = capsys.readouterr()
+    facts = json.loads(captured.out)
+    assert facts["components"] == 11 and facts["confidence"] == "low" and "arbitrary" in captured.err

@@ -8,7 +8,9 @@ register under the ``headshop.readers`` / ``headshop.writers`` entry points.
 """
 from __future__ import annotations
 
+import io
 import json
+import re
 import struct
 from pathlib import Path
 
@@ -75,12 +77,36 @@ def _check(mesh: Mesh, path: Path) -> None:
 def read_obj(path) -> Mesh:
     """Wavefront OBJ: ``v`` and ``f`` records (negative indices, ``a/b/c`` corners, polygons); colours kept."""
     text = Path(path).read_bytes().decode("utf-8", errors="replace").replace("\\\n", " ")
+    lines = text.splitlines()
+    try:
+        verts, faces = _obj_fast(lines)
+    except ValueError:  # polygons, negative indices, ragged or odd lines: the general parser decides
+        verts, faces = _obj_general(lines, path)
+    vertex_data = {"color": verts[:, 3:6].copy()} if verts.shape[1] == 6 else {}
+    return Mesh(verts[:, :3], faces, Path(path).stem, vertex_data)
+
+
+def _obj_fast(lines: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """The common case, parsed by numpy: uniform vertex rows and triangles with positive indices."""
+    v_lines = [ln for ln in lines if ln[:2] in ("v ", "v\t")]
+    f_lines = [ln[2:] for ln in lines if ln[:2] in ("f ", "f\t")]
+    if not v_lines or not f_lines:
+        raise ValueError("empty")
+    cols = (1, 2, 3, 4, 5, 6) if len(v_lines[0].split()) == 7 else (1, 2, 3)
+    verts = np.loadtxt(io.StringIO("\n".join(v_lines)), usecols=cols, ndmin=2)
+    faces = np.loadtxt(io.StringIO(re.sub(r"/\S*", "", "\n".join(f_lines))), dtype=np.int64, ndmin=2)
+    if faces.shape[1] != 3 or faces.min() < 1:
+        raise ValueError("not plain triangles")
+    return verts, faces - 1
+
+
+def _obj_general(lines: list[str], path) -> tuple[np.ndarray, np.ndarray]:
     verts: list[list[str]] = []
     polys: list[list[int]] = []
-    for line in text.splitlines():
-        if line.startswith("v ") or line.startswith("v\t"):
+    for line in lines:
+        if line[:2] in ("v ", "v\t"):
             verts.append(line.split()[1:])
-        elif line.startswith("f ") or line.startswith("f\t"):
+        elif line[:2] in ("f ", "f\t"):
             idx = [int(tok.split("/", 1)[0]) for tok in line.split()[1:]]
             # Negative indices count back from the vertices defined so far.
             polys.append([i - 1 if i > 0 else len(verts) + i for i in idx])
@@ -88,10 +114,7 @@ def read_obj(path) -> Mesh:
     if verts and min(widths) < 3:
         raise MeshReadError(f"{path}: a vertex line has fewer than 3 coordinates; the file is truncated or damaged.")
     data = np.array([v[:6] if len(widths) == 1 else v[:3] for v in verts], dtype=np.float64).reshape(len(verts), -1)
-    vertex_data = {}
-    if data.shape[1] == 6:
-        vertex_data["color"] = data[:, 3:6].copy()
-    return Mesh(data[:, :3], fan_triangulate(polys), Path(path).stem, vertex_data)
+    return data, fan_triangulate(polys)
 
 
 def fan_triangulate(polys: list[list[int]]) -> np.ndarray:

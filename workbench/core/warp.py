@@ -125,15 +125,21 @@ class ThinPlateSpline:
         if len(pts) == 0:
             return out
         q = pts - self._centre
+        # Rows [x, 1, ‖x‖²], built once for all points.
+        x_aug = np.empty((len(q), 5))
+        x_aug[:, :3] = q
+        x_aug[:, 3] = 1.0
+        np.einsum("ij,ij->i", q, q, out=x_aug[:, 4])
         workers = max(1, min(os.cpu_count() or 1, 4, len(q) // _MIN_ROWS_PER_WORKER))
         bounds = np.linspace(0, len(q), workers + 1).astype(int)
         with threadpool_limits(1):
             if workers > 1:
                 # One BLAS thread per worker: nested BLAS threads would fight over the cores.
                 with ThreadPoolExecutor(workers) as pool:
-                    list(pool.map(lambda i: self._evaluate(q, out, bounds[i], bounds[i + 1]), range(workers)))
+                    list(pool.map(lambda i: self._evaluate(x_aug, out, bounds[i], bounds[i + 1]), range(workers)))
             else:
-                self._evaluate(q, out, 0, len(q))
+                self._evaluate(x_aug, out, 0, len(q))
+        out += q @ self.linear.T + self.translation
         # Close to a landmark the expanded ‖x−p‖² loses its digits (or turns negative): redo those rows exactly.
         keys = _cell_keys(q, self._cell)
         pos = np.searchsorted(self._near_keys, keys).clip(max=len(self._near_keys) - 1)
@@ -145,23 +151,18 @@ class ThinPlateSpline:
             out[rows] = cdist(q[rows], p) @ self.coefficients + q[rows] @ self.linear.T + self.translation
         return out
 
-    def _evaluate(self, q: np.ndarray, out: np.ndarray, lo: int, hi: int) -> None:
-        """Rows lo:hi of the warp; the kernel block and its buffers are reused so they stay in cache."""
+    def _evaluate(self, x_aug: np.ndarray, out: np.ndarray, lo: int, hi: int) -> None:
+        """Kernel part of rows lo:hi; the block buffer is reused so it stays in cache."""
         n = len(self.source)
         rows = max(32, _BLOCK_BYTES // (8 * n))
         kernel = np.empty((rows, n))
-        x_aug = np.empty((rows, 5))
-        x_aug[:, 3] = 1.0
         for s in range(lo, hi, rows):
             e = min(s + rows, hi)
-            blk, x, k = q[s:e], x_aug[:e - s], kernel[:e - s]
-            x[:, :3] = blk
-            np.einsum("ij,ij->i", blk, blk, out=x[:, 4])
-            np.matmul(x, self._p_aug_t, out=k)   # ‖x‖² − 2x·p + ‖p‖² in one GEMM
+            k = kernel[:e - s]
+            np.matmul(x_aug[s:e], self._p_aug_t, out=k)   # ‖x‖² − 2x·p + ‖p‖² in one GEMM
             with np.errstate(invalid="ignore"):  # per thread, so set here in the worker
                 np.sqrt(k, out=k)
             np.matmul(k, self.coefficients, out=out[s:e])
-        out[lo:hi] += q[lo:hi] @ self.linear.T + self.translation
 
     __call__ = transform
 

@@ -1,0 +1,107 @@
+"""Benchmark: ThinPlateSpline fit + transform against VTK's vtkThinPlateSplineTransform (basis R), same input, same run.
+
+    .venv/bin/python benchmarks/bench_warp.py [--points 100000] [--sizes 60 500 2000 5000] [--vtk-fit-max 500]
+
+VTK's fit grows like n³ with a large constant (n = 1000 took 48.8 s here, see ENVIRONMENT.md), so it is run only
+up to --vtk-fit-max landmarks. Beyond that VTK's transform time is estimated from the largest measured n, scaled
+by n (its transform is a plain loop over landmarks per point, linear in n); those cells are marked "est.".
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import time
+
+import numpy as np
+
+from workbench.core.warp import ThinPlateSpline
+
+
+def head_case(n: int, m: int, seed: int = 0):
+    """n landmarks on a head-sized shell moved by a smooth field, m points filling the head's box."""
+    rng = np.random.default_rng(seed)
+    d = rng.normal(size=(n, 3))
+    src = d / np.linalg.norm(d, axis=1, keepdims=True) * [75.0, 110.0, 95.0] * rng.uniform(0.8, 1.0, (n, 1))
+    tgt = src * [1.04, 0.97, 1.0] + 3.0 * np.sin(src / 35.0) + rng.normal(scale=0.5, size=(n, 3))
+    pts = rng.uniform([-80, -120, -100], [80, 120, 100], size=(m, 3))
+    return src, tgt, pts
+
+
+def best_of(fn, repeats: int):
+    times, result = [], None
+    for _ in range(repeats):
+        t = time.perf_counter()
+        result = fn()
+        times.append(time.perf_counter() - t)
+    return min(times), result
+
+
+def vtk_points(a):
+    from vtkmodules.util.numpy_support import numpy_to_vtk
+    from vtkmodules.vtkCommonCore import vtkPoints
+
+    p = vtkPoints()
+    p.SetData(numpy_to_vtk(np.ascontiguousarray(a, dtype=np.float64), deep=True))
+    return p
+
+
+def vtk_run(src, tgt, pts):
+    """(fit s, transform s, moved points) for VTK's TPS with φ(r) = r."""
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+    from vtkmodules.vtkCommonCore import vtkPoints
+    from vtkmodules.vtkCommonTransforms import vtkThinPlateSplineTransform
+
+    tps = vtkThinPlateSplineTransform()
+    tps.SetBasisToR()
+    tps.SetSourceLandmarks(vtk_points(src))
+    tps.SetTargetLandmarks(vtk_points(tgt))
+    t = time.perf_counter()
+    tps.Update()
+    fit = time.perf_counter() - t
+    q, out = vtk_points(pts), vtkPoints()
+    t = time.perf_counter()
+    tps.TransformPoints(q, out)
+    return fit, time.perf_counter() - t, vtk_to_numpy(out.GetData())
+
+
+def machine() -> str:
+    try:
+        model = next(ln.split(":", 1)[1].strip() for ln in subprocess.run(["lscpu"], capture_output=True,
+                     text=True).stdout.splitlines() if ln.startswith("Model name"))
+    except (OSError, StopIteration):
+        model = platform.processor() or "unknown CPU"
+    return f"{model}, {os.cpu_count()} cores, numpy {np.__version__}, Python {platform.python_version()}"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--points", type=int, default=100_000)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[60, 500, 2000, 5000])
+    ap.add_argument("--vtk-fit-max", type=int, default=500, help="largest n for which VTK is fitted for real")
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    print(f"machine: {machine()}")
+    print(f"m = {args.points} points; ours: best of {args.repeats}; VTK: one run\n")
+    head = ("n", "ours fit s", "ours transform s", "ours total s", "VTK fit s", "VTK transform s",
+            "transform ratio", "total ratio", "max |ours - VTK| mm")
+    print("| " + " | ".join(head) + " |\n|" + "---|" * len(head))
+    per_nm = None  # VTK transform seconds per landmark·point, from the largest measured n
+    for n in args.sizes:
+        src, tgt, pts = head_case(n, args.points)
+        fit, tps = best_of(lambda: ThinPlateSpline(src, tgt), args.repeats)
+        move, ours = best_of(lambda: tps.transform(pts), args.repeats)
+        if n <= args.vtk_fit_max:
+            vfit, vmove, theirs = vtk_run(src, tgt, pts)
+            per_nm = vmove / (n * len(pts))
+            cells = (f"{vfit:.3f}", f"{vmove:.3f}", f"{vmove / move:.1f}×", f"{(vfit + vmove) / (fit + move):.1f}×",
+                     f"{np.abs(ours - theirs).max():.1e}")
+        else:
+            est = per_nm * n * len(pts) if per_nm else float("nan")
+            cells = ("not run (n³)", f"est. {est:.2f}", f"est. {est / move:.1f}×", "> transform ratio", "—")
+        print(f"| {n} | {fit:.3f} | {move:.3f} | {fit + move:.3f} | " + " | ".join(cells) + " |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
