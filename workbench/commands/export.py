@@ -27,17 +27,6 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def load_case(spec: str):
-    from workbench.document.case import Case
-    from workbench.document.casefile import open_case
-
-    if spec == "reference" or spec.startswith("reference:"):
-        from workbench.core.resources import load_head_or_reference
-
-        return Case.from_head(load_head_or_reference(spec), spec)
-    return open_case(spec)
-
-
 def choose_head(case, which: str):
     from workbench.core.errors import InputError
 
@@ -69,6 +58,8 @@ def age_heads(case) -> list:
 def run(args) -> int:
     from workbench.core.errors import InputError
     from workbench.report import export_media, export_meshes, export_tables
+
+    from workbench.document.casefile import load_case
 
     case = load_case(args.case)
     head = choose_head(case, args.head)

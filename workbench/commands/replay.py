@@ -16,10 +16,10 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from workbench.core.atomic import atomic_open
-    from workbench.document.casefile import open_case
+    from workbench.document.casefile import load_case
     from workbench.document.replay import replay
 
-    case = open_case(args.case)
+    case = load_case(args.case)
     report = replay(case)
     print(report.summary())
     if args.json:

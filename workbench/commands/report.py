@@ -7,7 +7,7 @@ import time
 
 def register(sub) -> None:
     p = sub.add_parser("report", help="write the PDF report of a case (or of any head file headshop wrote)")
-    p.add_argument("case", help="a case file (.hcase) or a head file (.head) written by a headshop command")
+    p.add_argument("case", help="a case file (.hcase), a head file (.head) written by a headshop command, or reference")
     p.add_argument("-o", "--output", required=True, help="the report PDF")
     p.add_argument("--template", metavar="T", help="report template: standard (default), brief, a plugin's "
                                                    "template name, or a template JSON file")
@@ -17,11 +17,11 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from workbench.document.casefile import open_case
+    from workbench.document.casefile import load_case
     from workbench.report.pdf import build_report
 
     t0 = time.perf_counter()
-    case = open_case(args.case)
+    case = load_case(args.case)
 
     def progress(fraction, message):
         if not args.quiet:

@@ -157,6 +157,16 @@ def open_case(path) -> Case:
     return case
 
 
+def load_case(spec) -> Case:
+    """``open_case`` for a path; ``reference`` / ``reference:m`` gives a new case around the bundled head."""
+    text = str(spec)
+    if text == "reference" or text.startswith("reference:"):
+        from workbench.core.resources import load_head_or_reference
+
+        return Case.from_head(load_head_or_reference(text), text)
+    return open_case(spec)
+
+
 def _case_from_head_file(head, path: Path) -> Case:
     case = Case.from_head(head, str(path))
     case.sources.append(ScanInput.from_file(path))

@@ -11,12 +11,12 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from workbench.core.errors import HeadShopError
+from workbench.core.errors import Cancelled, HeadShopError
 from workbench.core.head import PARTS
 
 from .audit import REPLAYABLE, head_sha256
 from .case import Case
-from .operations import execute
+from .operations import Unavailable, execute
 
 
 @dataclass
@@ -100,10 +100,13 @@ def replay(case: Case, progress=None, cancel=None) -> ReplayReport:
         t0 = time.perf_counter()
         try:
             head_out, _ = execute(entry.operation, head_in, entry.parameters, cancel=cancel)
-        except HeadShopError as exc:
-            if type(exc).__name__ == "Cancelled":
-                raise
-            item.status, item.message = ("skipped" if type(exc).__name__ == "Unavailable" else "failed"), str(exc)
+        except Cancelled:
+            raise
+        except Unavailable as exc:
+            item.message = str(exc)
+            continue
+        except (HeadShopError, KeyError, TypeError, ValueError) as exc:   # damaged or incomplete log entry
+            item.status, item.message = "failed", f"{type(exc).__name__}: {exc}"
             continue
         item.seconds = time.perf_counter() - t0
         item.replayed_sha256 = head_sha256(head_out)

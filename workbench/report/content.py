@@ -69,7 +69,10 @@ def _fmt(x, digits: int = 2) -> str:
     if x is None:
         return "—"
     if isinstance(x, (float, np.floating)):
-        return "—" if not np.isfinite(x) else f"{x:.{digits}f}"
+        if not np.isfinite(x):
+            return "—"
+        text = f"{x:.{digits}f}"
+        return text[1:] if text.startswith("-") and float(text) == 0 else text   # no "-0.00"
     return str(x)
 
 

@@ -9,13 +9,14 @@ import tempfile
 from pathlib import Path
 from xml.sax.saxutils import escape
 
+from reportlab import rl_config
 from reportlab.graphics.shapes import Drawing, Rect, String
 from reportlab.lib import colors
 from reportlab.lib.enums import TA_LEFT
 from reportlab.lib.pagesizes import A4
 from reportlab.lib.styles import ParagraphStyle, getSampleStyleSheet
 from reportlab.lib.units import mm
-from reportlab.platypus import (Image, KeepTogether, PageBreak, Paragraph, SimpleDocTemplate, Spacer, Table,
+from reportlab.platypus import (CondPageBreak, Image, KeepTogether, Paragraph, SimpleDocTemplate, Spacer, Table,
                                 TableStyle)
 
 from workbench.core.atomic import atomic_path
@@ -28,6 +29,7 @@ from .fonts import report_fonts
 from .pictures import Picture, report_pictures
 from .templates import Template, get_template
 
+rl_config.useA85 = 0          # binary image streams: pure-Python ASCII85 of the pictures took seconds
 COLORMAP = "viridis"           # must match the map workbench.render uses for scalar fields
 PAGE_W, PAGE_H = A4
 MARGIN = 16 * mm
@@ -56,16 +58,24 @@ def _p(text, style) -> Paragraph:
     return Paragraph(escape(str(text)), style)
 
 
-def _table(section: Section, st, widths=None, mono_cols=()) -> list:
+def _cell(text, style, wrap_at: int):
+    """Short cells as plain strings (fast to lay out), long ones as wrapping paragraphs."""
+    text = str(text)
+    return _p(text, style) if len(text) > wrap_at else text
+
+
+def _table(section: Section, st, widths=None, mono_cols=(), wrap_at: int = 24) -> list:
     out = [_p(section.title, st["h1"])]
     if section.missing and not section.rows:
         return out + [_p(section.missing, st["missing"])]
-    data = [[_p(h, st["cell"]) for h in section.header]]
+    data = [list(section.header)]
     for row in section.rows:
-        data.append([_p(c, st["mono"] if i in mono_cols else st["cell"]) for i, c in enumerate(row)])
+        data.append([_cell(c, st["mono"] if i in mono_cols else st["cell"], wrap_at) for i, c in enumerate(row)])
     table = Table(data, colWidths=widths, repeatRows=1)
+    regular, bold, _ = st["fonts"]
     table.setStyle(TableStyle([
-        ("FONTNAME", (0, 0), (-1, 0), st["fonts"][1]), ("BACKGROUND", (0, 0), (-1, 0), colors.HexColor("#dde3ea")),
+        ("FONTNAME", (0, 0), (-1, -1), regular), ("FONTSIZE", (0, 0), (-1, -1), 6.8), ("LEADING", (0, 0), (-1, -1), 8),
+        ("FONTNAME", (0, 0), (-1, 0), bold), ("BACKGROUND", (0, 0), (-1, 0), colors.HexColor("#dde3ea")),
         ("GRID", (0, 0), (-1, -1), 0.25, colors.HexColor("#9aa5b1")), ("VALIGN", (0, 0), (-1, -1), "TOP"),
         ("ROWBACKGROUNDS", (0, 1), (-1, -1), [colors.white, colors.HexColor("#f4f6f8")]),
         ("TOPPADDING", (0, 0), (-1, -1), 1.2), ("BOTTOMPADDING", (0, 0), (-1, -1), 1.2)]))
@@ -145,7 +155,7 @@ def _story(content: ReportContent, pictures: list, problems: list, template: Tem
         story.append(_p("References", st["h2"]))
         story += [_p(f"[{i + 1}] {c}", st["small"]) for i, c in enumerate(content.citations)]
     if "pictures" in sections:
-        story.append(PageBreak())
+        story.append(CondPageBreak(TEXT_W / 2 + 30 * mm))
         story.append(_p("Pictures of the head", st["h1"]))
         ages = [p for p in pictures if p.group == "ages"]
         if ages:
@@ -208,9 +218,10 @@ def build_report(case: Case, path, template=None, progress=None, cancel=None, pi
         if progress:
             progress(fraction, message)
 
-    step(0.0, "gathering the case")
-    content = gather(case, tpl.title)
-    with tempfile.TemporaryDirectory(prefix="headshop-report-") as tmp:
+    # The temporary file is made first, so an unwritable path fails before any picture is rendered.
+    with atomic_path(path, suffix=".pdf") as out, tempfile.TemporaryDirectory(prefix="headshop-report-") as tmp:
+        step(0.0, "gathering the case")
+        content = gather(case, tpl.title)
         pics, problems = [], []
         if pictures and ({"pictures", "uncertainty", "fit"} & set(tpl.sections)):
             pics, problems = report_pictures(
@@ -220,13 +231,12 @@ def build_report(case: Case, path, template=None, progress=None, cancel=None, pi
         elif not pictures:
             problems = ["pictures were switched off"]
         step(0.9, "writing the PDF")
-        with atomic_path(path, suffix=".pdf") as out:
-            doc = SimpleDocTemplate(str(out), pagesize=A4, leftMargin=MARGIN, rightMargin=MARGIN,
-                                    topMargin=MARGIN, bottomMargin=MARGIN + 4 * mm, title=content.title,
-                                    author=case.info.examiner or "Head Shop", subject=case.info.case_number,
-                                    creator=software_version())
-            decor = _page_decor(content, case.info.case_number)
-            doc.build(_story(content, pics, problems, tpl, st), onFirstPage=decor, onLaterPages=decor)
+        doc = SimpleDocTemplate(str(out), pagesize=A4, leftMargin=MARGIN, rightMargin=MARGIN,
+                                topMargin=MARGIN, bottomMargin=MARGIN + 4 * mm, title=content.title,
+                                author=case.info.examiner or "Head Shop", subject=case.info.case_number,
+                                creator=software_version())
+        decor = _page_decor(content, case.info.case_number)
+        doc.build(_story(content, pics, problems, tpl, st), onFirstPage=decor, onLaterPages=decor)
     step(1.0, "report written")
     return path
 
