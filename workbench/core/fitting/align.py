@@ -1,0 +1,144 @@
+"""Automatic pose: a robust similarity (rotation, scale, translation) from a scan onto the reference skin.
+
+Many hypotheses (60 icosahedral rotations × scan seeds × scales) run as one batched trimmed ICP: each step is
+one open3d closest-point call for all hypotheses and one batched Umeyama fit. Correspondences go both ways
+(scan → reference, and reference → scan where the scan has data) so a partial scan cannot shrink onto the
+reference. The best few are refined with more points and scored.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from . import similarity as sim
+from .surface import Surface
+
+_COS_NORMAL = 0.5           # normals within 60°: a correspondence on the same side of the surface
+# (points, ICP steps, hypotheses kept, exact closest points)
+_SCHEDULE = ((100, 10, 40, False), (400, 12, 5, False), (1500, 8, 1, True))
+_FLOOR_MM = 3.0            # distance always counted as close (mm), whatever the current median
+_TRIM = 0.6                 # keep the best 60 % of scan→reference pairs (shoulders, hair, specks drop out)
+
+
+@dataclass
+class Alignment:
+    scan_to_std: np.ndarray          # 4×4 similarity from the scan's coordinates (its own units) to the standard frame
+    median_mm: float                 # median scan→reference distance of the inlier scan points (mm, reference frame)
+    inlier_fraction: float           # scan samples with a close, agreeing reference point
+    coverage: float                  # reference face samples with scan data close by
+    hypotheses: int
+
+    @property
+    def scale(self) -> float:
+        return sim.scale_of(self.scan_to_std)
+
+
+def _axes(pts: np.ndarray) -> np.ndarray:
+    """Principal axes as the columns of a rotation matrix."""
+    _, vec = np.linalg.eigh(np.cov((pts - pts.mean(0)).T))
+    return vec * np.sign(np.linalg.det(vec))
+
+
+def _rotations(scan_pts: np.ndarray, ref_frames) -> np.ndarray:
+    """Rotations taking the scan's principal axes onto each reference frame's, in all 24 proper axis orders."""
+    cube = Rotation.create_group("O").as_matrix()
+    a = _axes(scan_pts)
+    return np.array([f @ g @ a.T for f in ref_frames for g in cube])
+
+
+def _starts(scan_pts: np.ndarray, scales: np.ndarray, ref_centre: np.ndarray, radius: float, ref_frames):
+    """Initial similarities: every rotation × seed centre × scale, mapping a seed's centre onto the reference's."""
+    rots = _rotations(scan_pts, ref_frames)
+    centre = scan_pts.mean(0)
+    seeds = [centre]
+    d = np.linalg.norm(scan_pts - centre, axis=1)
+    for _ in range(3):                                             # farthest points: a head at the end of a bust
+        far = scan_pts[int(np.argmax(d))]
+        seeds.append(far)
+        d = np.minimum(d, np.linalg.norm(scan_pts - far, axis=1))
+    out = []
+    for s in scales:
+        centres = []
+        for seed in seeds:
+            near = np.linalg.norm(scan_pts - seed, axis=1) < radius / s
+            centres.append(scan_pts[near].mean(0) if near.sum() > 10 else seed)
+        for c in centres:
+            for r in rots:
+                out.append((s, r, ref_centre - s * r @ c))
+    sc, rt, tr = (np.array(x) for x in zip(*out))
+    return sc, rt, tr
+
+
+def _icp(scan: Surface, ref: Surface, q, qn, p, pn, s, r, t, steps: int, exact: bool = True):
+    """Batched trimmed two-way ICP; returns refined (s, r, t) and per-hypothesis scores.
+
+    ``exact=False`` pairs with the nearest of many surface samples (k-d tree) instead of the exact surface.
+    """
+    if exact:
+        ref_closest, scan_closest = ref.closest, scan.closest
+    else:
+        ref_closest, scan_closest = ref.nearest_sample, scan.nearest_sample
+    b, n = len(s), len(q)
+    for k in range(steps + 1):
+        x = sim.apply_batch(s, r, t, q)                                           # scan samples in the ref frame
+        pos, face, dist = ref_closest(x.reshape(-1, 3))
+        pos, dist = pos.reshape(b, n, 3), dist.reshape(b, n)
+        agree = (ref.normals[face].reshape(b, n, 3) * np.matmul(qn, np.transpose(r, (0, 2, 1)))).sum(-1) > _COS_NORMAL
+        dmask = np.where(agree, dist, np.inf)
+        cut = np.quantile(dmask, _TRIM, axis=1)[:, None]
+        w_f = (agree & (dmask <= cut)).astype(float)
+        inlier = (agree & (dist < np.maximum(2.0 * np.median(dist, axis=1), _FLOOR_MM)[:, None])).mean(1)
+        med = np.nanmedian(np.where(w_f > 0, dist, np.nan), axis=1)
+        med = np.where(np.isfinite(med), med, 1e9)
+        # reference samples → scan (in the scan's coordinates), kept where the scan has data close by
+        inv_r = np.transpose(r, (0, 2, 1))
+        y = np.matmul(p[None] - t[:, None], r) / s[:, None, None]
+        qpos, qface, _ = scan_closest(y.reshape(-1, 3))
+        qpos = qpos.reshape(b, len(p), 3)
+        back = sim.apply_batch(s, r, t, qpos)
+        d_b = np.linalg.norm(back - p[None], axis=-1)
+        agree_b = (np.matmul(scan.normals[qface].reshape(b, len(p), 3), inv_r) * pn[None]).sum(-1) > _COS_NORMAL
+        w_b = (agree_b & (d_b < np.maximum(2.5 * med, _FLOOR_MM)[:, None])).astype(float)
+        if k == steps:
+            return s, r, t, med, inlier, w_b.mean(1)
+        src = np.concatenate([np.broadcast_to(q, (b, n, 3)), qpos], axis=1)
+        dst = np.concatenate([pos, np.broadcast_to(p, (b, len(p), 3))], axis=1)
+        w = np.concatenate([w_f, w_b], axis=1)
+        s2, r2, t2 = sim.fit_batch(src, dst, w)
+        ok = (w.sum(1) >= 12) & np.isfinite(s2) & (s2 > 0.5 * s) & (s2 < 2.0 * s)   # a collapsing fit keeps its pose
+        s, r, t = np.where(ok, s2, s), np.where(ok[:, None, None], r2, r), np.where(ok[:, None], t2, t)
+
+
+def _cost(med, inl, cov):
+    """Lower is better: a close fit of most scan points over as much of the reference face as possible."""
+    return med / np.clip(inl, 0.05, 1.0) / np.clip(cov, 0.05, 1.0) ** 0.5
+
+
+def align_scan(scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: float | None,
+               seed: int = 0) -> Alignment:
+    """Similarity from ``scan`` (its own units) onto the reference skin ``ref`` (mm, standard frame).
+
+    ``face_mask`` (faces of ``ref``) marks the face region used for coverage; ``unit_mm`` fixes the size
+    guess (None: unknown units, several scales are tried).
+    """
+    q_all, qf_all = scan.sample(4000, seed)
+    p_all, pf_all = ref.sample(4000, seed + 1, mask=face_mask)
+    extent = float(np.linalg.norm(np.ptp(scan.mesh.vertices, axis=0)))
+    if unit_mm:
+        scales = np.array([0.8, 1.0, 1.25]) * unit_mm
+    else:                                       # scan diagonal between a 150 mm face patch and a 900 mm bust
+        scales = np.geomspace(150.0, 900.0, 5) / max(extent, 1e-12)
+    ref_all = ref.sample(2000, seed + 2)[0]
+    frames = (_axes(ref_all), _axes(p_all))                        # whole head, and face only (a partial scan)
+    s, r, t = _starts(q_all, scales, ref_all.mean(0), radius=120.0, ref_frames=frames)
+    for count, steps, keep, exact in _SCHEDULE:               # coarse to fine: many rough hypotheses, few exact ones
+        q, qn = q_all[:count], scan.normals[qf_all[:count]]
+        p, pn = p_all[:count], ref.normals[pf_all[:count]]
+        s, r, t, med, inl, cov = _icp(scan, ref, q, qn, p, pn, s, r, t, steps, exact)
+        best = np.argsort(_cost(med, inl, cov))[:keep]
+        s, r, t, med, inl, cov = s[best], r[best], t[best], med[best], inl[best], cov[best]
+    i = 0
+    return Alignment(sim.matrix(s[i], r[i], t[i]), float(med[i]), float(min(inl[i], 1.0)), float(cov[i]),
+                     hypotheses=_SCHEDULE[0][0])

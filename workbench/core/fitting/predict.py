@@ -1,0 +1,95 @@
+"""Warp-assisted landmark placement (paper §6.1): from a few placed landmarks, predict the rest on the scan."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import LandmarkError
+from ..mesh import Mesh
+from ..warp import SimilarityWarp, ThinPlateSpline
+from .surface import Surface
+
+SNAP_MM = 8.0                          # a prediction snaps to the scan only within this distance …
+COS_SNAP = np.cos(np.radians(60.0))    # … and where the scan's normal agrees with the warped skin normal
+
+
+@dataclass
+class LandmarkPrediction:
+    """Per skin landmark: position (scan frame), status placed | predicted | mid-air, distance to the scan (mm)."""
+
+    names: list
+    positions: np.ndarray
+    status: list
+    distance: np.ndarray
+    confidence: np.ndarray
+    warp: object
+
+    def as_dict(self) -> dict:
+        return {n: self.positions[i] for i, n in enumerate(self.names)}
+
+    def status_dict(self) -> dict:
+        return dict(zip(self.names, self.status))
+
+
+def reference_landmarks(reference) -> tuple[list, np.ndarray, np.ndarray]:
+    """Skin landmark names, positions and outward skin normals on the reference head."""
+    skin = reference.skin
+    names = list(reference.skin_landmarks.names)
+    pos = reference.skin_landmarks.points.positions(skin)
+    normals = skin.face_normals()[reference.skin_landmarks.points.triangles]
+    return names, pos, normals
+
+
+def snap(points: np.ndarray, normals: np.ndarray, scan: Surface, snap_mm: float = SNAP_MM):
+    """Closest scan points where near and agreeing: (positions, on_scan mask, distance, confidence 0..1)."""
+    pos, face, dist = scan.closest(points)
+    agree = (scan.normals[face] * normals).sum(1)
+    ok = (dist <= snap_mm) & (agree >= COS_SNAP) & ~scan.border[face]
+    confidence = np.where(ok, np.exp(-dist / (0.5 * snap_mm)) * np.clip(agree, 0, 1), 0.0)
+    return np.where(ok[:, None], pos, points), ok, dist, confidence
+
+
+def landmark_warp_from(ref_pos: np.ndarray, target: np.ndarray, names: list, smoothing: float = 0.0):
+    """Similarity for 3 landmarks, thin-plate spline from 4 (similarity when the 4+ are coplanar)."""
+    if len(names) < 3:
+        raise LandmarkError(f"warp-assisted placement needs at least 3 placed landmarks; got {len(names)} "
+                            f"({', '.join(names) or 'none'}). Place three well-spread ones first (e.g. ex_r, ex_l, prn).")
+    if len(names) == 3:
+        return SimilarityWarp(ref_pos, target, names=names)
+    try:
+        return ThinPlateSpline(ref_pos, target, smoothing=smoothing, names=names)
+    except Exception:
+        return SimilarityWarp(ref_pos, target, names=names)
+
+
+def predict_landmarks(reference_head, placed: dict, scan: Mesh | Surface, snap_mm: float = SNAP_MM,
+                      smoothing: float = 0.0) -> LandmarkPrediction:
+    """Predict every reference skin landmark on ``scan`` from the ``placed`` ones (name → (3,), scan frame, mm).
+
+    Placed landmarks keep their position; the others are warped from the reference and snapped onto the scan
+    where it has data near the prediction, else left in mid-air. Call again with more placed landmarks:
+    each fixed one improves the rest.
+    """
+    surface = scan if isinstance(scan, Surface) else Surface(scan.validate("scan"), orient=True)
+    names, ref_pos, ref_n = reference_landmarks(reference_head)
+    unknown = [n for n in placed if n not in names]
+    if unknown:
+        raise LandmarkError(f"placed landmarks {', '.join(unknown)} are not skin landmarks of the reference head.")
+    fixed = [n for n in names if n in placed]
+    idx = np.array([names.index(n) for n in fixed], dtype=int)
+    target = np.array([np.asarray(placed[n], float).reshape(3) for n in fixed]).reshape(-1, 3)
+    if not np.isfinite(target).all():
+        raise LandmarkError("placed landmarks contain NaN or infinite coordinates.")
+    warp = landmark_warp_from(ref_pos[idx], target, fixed, smoothing)
+    pred = warp.transform(ref_pos)
+    # Normals follow the warp: finite difference along the reference normal.
+    moved_n = warp.transform(ref_pos + ref_n) - pred
+    moved_n /= np.maximum(np.linalg.norm(moved_n, axis=1, keepdims=True), 1e-12)
+    pos, ok, dist, conf = snap(pred, moved_n, surface, snap_mm)
+    status = np.where(ok, "predicted", "mid-air").astype(object)
+    pos[idx] = target
+    status[idx] = "placed"
+    conf[idx] = 1.0
+    dist = surface.closest(pos)[2]
+    return LandmarkPrediction(names, pos, list(status), dist, conf, warp)

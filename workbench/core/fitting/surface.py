@@ -1,0 +1,130 @@
+"""A triangle surface prepared for many vectorised queries: closest points and two-way ray casts (open3d)."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..mesh import Mesh, barycentric_of
+
+
+class Surface:
+    """A mesh with an open3d RaycastingScene, oriented face normals and a mask of hole-border faces."""
+
+    def __init__(self, mesh: Mesh, orient: bool = False):
+        import open3d as o3d
+
+        faces = mesh.faces
+        if orient and _inward(mesh):
+            faces = faces[:, ::-1].copy()  # the scan's winding points inwards: flip it once, globally
+        self.mesh = Mesh(mesh.vertices, faces, mesh.name)
+        self.normals = self.mesh.face_normals()
+        self.scene = o3d.t.geometry.RaycastingScene()
+        self.scene.add_triangles(o3d.core.Tensor(self.mesh.vertices.astype(np.float32)),
+                                 o3d.core.Tensor(faces.astype(np.uint32)))
+        self._border = None
+
+    @property
+    def border(self) -> np.ndarray:
+        """(F,) True for faces touching a hole or the scan's edge: samples there are unreliable."""
+        if self._border is None:
+            edges = np.sort(self.mesh.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+            _, inv, cnt = np.unique(edges, axis=0, return_inverse=True, return_counts=True)
+            self._border = (cnt[inv.reshape(-1)] == 1).reshape(-1, 3).any(axis=1)
+        return self._border
+
+    def closest(self, points: np.ndarray):
+        """(position (N,3), face (N,), distance (N,)) of the closest surface points, one open3d call."""
+        import open3d as o3d
+
+        pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+        ans = self.scene.compute_closest_points(o3d.core.Tensor(pts))
+        pos = ans["points"].numpy().astype(np.float64)
+        face = ans["primitive_ids"].numpy().astype(np.int64)
+        return pos, face, np.linalg.norm(pos - points, axis=1)
+
+    def nearest_sample(self, points: np.ndarray):
+        """Approximate closest points from a voxel distance grid (:class:`NearestGrid`), for coarse search."""
+        if getattr(self, "_grid", None) is None:
+            pts, faces = self.sample(20000, seed=7)
+            self._grid = NearestGrid(pts, faces)
+        return self._grid.query(points)
+
+    def cast(self, origins: np.ndarray, directions: np.ndarray):
+        """Hit distance (N,) (inf where none) and face (N,) for unit rays, one open3d call."""
+        import open3d as o3d
+
+        rays = np.hstack([origins, directions]).astype(np.float32)
+        ans = self.scene.cast_rays(o3d.core.Tensor(rays))
+        t = ans["t_hit"].numpy().astype(np.float64)
+        face = ans["primitive_ids"].numpy().astype(np.int64)
+        face[~np.isfinite(t)] = -1
+        return t, face
+
+    def cast_both(self, origins: np.ndarray, directions: np.ndarray):
+        """Rays forwards and backwards in one call: signed distances (N, 2) and faces (N, 2)."""
+        n = len(origins)
+        t, face = self.cast(np.vstack([origins, origins]), np.vstack([directions, -directions]))
+        return np.stack([t[:n], -t[n:]], axis=1), np.stack([face[:n], face[n:]], axis=1)
+
+    def barycentric(self, faces: np.ndarray, points: np.ndarray) -> np.ndarray:
+        return barycentric_of(self.mesh.vertices[self.mesh.faces[faces]], points)
+
+    def sample(self, count: int, seed: int = 0, mask: np.ndarray | None = None):
+        """Area-weighted random surface points (count, 3) and their faces, seeded for reproducibility."""
+        v = self.mesh.vertices[self.mesh.faces]
+        area = 0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1)
+        if mask is not None:
+            area = np.where(mask, area, 0.0)
+        rng = np.random.default_rng(seed)
+        face = rng.choice(len(area), size=count, p=area / area.sum())
+        r = rng.random((count, 2))
+        flip = r.sum(1) > 1
+        r[flip] = 1 - r[flip]
+        pts = v[face, 0] + r[:, :1] * (v[face, 1] - v[face, 0]) + r[:, 1:] * (v[face, 2] - v[face, 0])
+        return pts, face
+
+
+def _inward(mesh: Mesh) -> bool:
+    """True when most of the area faces the centroid: a closed head or an open face shell wound inwards."""
+    v = mesh.vertices[mesh.faces]
+    n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])       # area-weighted
+    c = v.mean(axis=1) - mesh.vertices.mean(axis=0)
+    return float((n * c).sum()) < 0
+
+
+class NearestGrid:
+    """Nearest surface sample for any point, by table look-up: a Euclidean distance transform of the voxels
+    that hold samples (scipy.ndimage), so a query costs O(1) however far the point is. Accurate to ~1 voxel."""
+
+    CELLS = 96           # voxels along the longest side
+    MARGIN = 0.5         # grid reaches this fraction of the extent beyond the samples
+
+    def __init__(self, samples: np.ndarray, faces: np.ndarray):
+        from scipy import ndimage
+
+        lo, hi = samples.min(0), samples.max(0)
+        pad = self.MARGIN * (hi - lo).max()
+        self.origin = lo - pad
+        self.step = float((hi - lo + 2 * pad).max() / self.CELLS)
+        self.shape = np.ceil((hi - lo + 2 * pad) / self.step).astype(int) + 1
+        cell = self._cell(samples)
+        occupied = np.ones(self.shape, bool)              # EDT measures distance to the zeros
+        occupied[tuple(cell.T)] = False
+        owner = np.full(self.shape, -1, np.int64)
+        owner[tuple(cell.T)] = np.arange(len(samples))
+        idx = ndimage.distance_transform_edt(occupied, return_distances=False, return_indices=True)
+        self.nearest = owner[tuple(idx)]                 # sample index per voxel
+        self.samples, self.faces = samples, faces
+
+    def _cell(self, pts):
+        return np.floor((pts - self.origin) / self.step).astype(np.int64)
+
+    def query(self, points: np.ndarray):
+        """(position, face, distance) of the nearest sample; distance inf for points outside the grid."""
+        pts = np.asarray(points, float).reshape(-1, 3)
+        c = self._cell(np.nan_to_num(pts, nan=-1e30, posinf=-1e30, neginf=-1e30))
+        inside = ((c >= 0) & (c < self.shape)).all(1)
+        c = np.where(inside[:, None], c, 0)
+        k = self.nearest[c[:, 0], c[:, 1], c[:, 2]]
+        pos = np.where(inside[:, None], self.samples[k], pts)
+        dist = np.where(inside, np.linalg.norm(self.samples[k] - pts, axis=1), np.inf)
+        return pos, self.faces[k], dist
