@@ -46,8 +46,8 @@ def _styles():
         "h2": ParagraphStyle("h2", parent=base["Heading3"], fontName=bold, fontSize=10, leading=12, spaceBefore=5),
         "body": ParagraphStyle("b", parent=base["BodyText"], fontName=regular, fontSize=9, leading=11.5),
         "small": ParagraphStyle("s", parent=base["BodyText"], fontName=regular, fontSize=7.5, leading=9),
-        "cell": ParagraphStyle("c", fontName=regular, fontSize=6.8, leading=8, alignment=TA_LEFT),
-        "mono": ParagraphStyle("m", fontName=mono, fontSize=5.8, leading=7.2),
+        "cell": ParagraphStyle("c", fontName=regular, fontSize=6.8, leading=8, alignment=TA_LEFT, wordWrap="CJK"),
+        "mono": ParagraphStyle("m", fontName=mono, fontSize=5.6, leading=7, wordWrap="CJK"),
         "missing": ParagraphStyle("x", parent=base["BodyText"], fontName=regular, fontSize=9, leading=11.5,
                                   textColor=colors.HexColor("#8a4b00")),
         "fonts": (regular, bold, mono),
@@ -148,7 +148,7 @@ def _story(content: ReportContent, pictures: list, problems: list, template: Tem
             story.append(_p("What this case does not contain", st["h2"]))
             story += [_p("• " + m, st["missing"]) for m in content.missing]
     if "inputs" in sections:
-        story += _table(content.inputs, st, [26 * mm, TEXT_W - 26 * mm - 83 * mm, 83 * mm], mono_cols=(2,))
+        story += _table(content.inputs, st, [24 * mm, TEXT_W - 24 * mm - 84 * mm, 84 * mm], mono_cols=(2,))
     if "method" in sections:
         story.append(_p("Method", st["h1"]))
         story += [_p(par, st["body"]) for par in content.method]
