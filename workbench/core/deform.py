@@ -24,6 +24,18 @@ def rigid_part_transform(warp, vertices: np.ndarray) -> SimilarityWarp:
     return SimilarityWarp(sample, warp.transform(sample))
 
 
+def _check_scale(head, thickness_scale: dict | None) -> dict:
+    scale = dict(thickness_scale or {})
+    unknown = sorted(set(scale) - set(head.pairs))
+    if unknown:
+        raise WarpError(f"thickness scale given for {', '.join(unknown)}, which are not paired skull landmarks; "
+                        f"paired ones are {', '.join(sorted(head.pairs))}.")
+    bad = [k for k, v in scale.items() if not (np.isfinite(float(v)) and float(v) > 0)]
+    if bad:
+        raise WarpError(f"thickness scale must be a positive number; got {', '.join(f'{k}={scale[k]}' for k in bad)}.")
+    return scale
+
+
 def skull_targets(head, warp, thickness_scale: dict | None = None):
     """New skull landmark positions: new skin landmark minus the carried, rescaled skin→skull offset."""
     skin = head.skin_landmark_positions()
@@ -32,7 +44,7 @@ def skull_targets(head, warp, thickness_scale: dict | None = None):
     if len(names) < 4:
         raise WarpError(f"only {len(names)} skull landmarks are paired with skin landmarks; 4 are needed to "
                         "move the skull. The head's landmark pairing is damaged.")
-    scale = thickness_scale or {}  # relative to the head's current depths, so repeated warps do not compound
+    scale = _check_scale(head, thickness_scale)  # relative to the current depths, so repeated warps do not compound
     s_old = np.array([skin[head.pairs[b]] for b in names])
     b_old = np.array([skull[b] for b in names])
     s_new = warp.transform(s_old)
@@ -42,15 +54,28 @@ def skull_targets(head, warp, thickness_scale: dict | None = None):
     return names, b_old, s_new + factors * offsets
 
 
-def warp_head(head, warp, thickness_scale: dict | None = None):
-    """A new head: skin warped, skull re-fitted to the carried tissue depths, muscles rebuilt, organs moved."""
-    from .muscles import rebuild_muscles
+def _bone_warp(b_old: np.ndarray, b_new: np.ndarray, names: list):
+    """The warp that carries the bones: a TPS through the moved skull landmarks (affine where they are)."""
+    return ThinPlateSpline(b_old, b_new, names=names)
 
+
+def warp_head(head, warp, thickness_scale: dict | None = None):
+    """A new head: skin warped, skull re-fitted to the carried tissue depths, muscles rebuilt, organs moved.
+
+    Skin vertices move by ``warp`` directly. The skull landmarks go to the new skin landmarks minus the
+    skin→skull offsets transported by the warp's local Jacobian (times ``thickness_scale[bone]``); a TPS
+    through them carries cranium, mandible, teeth, tongue and the jaw hinge. Each eye follows the similarity
+    that best matches the warp over it, so it stays a sphere. Landmarks and muscle grids are surface points
+    and follow their meshes; muscle shapes are rebuilt from the new space under the skin.
+    """
     out = head.copy()
-    out.skin = head.skin.with_vertices(warp.transform(head.skin.vertices))
+    skin = warp.transform(head.skin.vertices)
+    if not np.isfinite(skin).all():
+        raise WarpError("the warp sends skin vertices to NaN or infinity; check the landmarks it was fitted to.")
+    out.skin = head.skin.with_vertices(skin)
     names, b_old, b_new = skull_targets(head, warp, thickness_scale)
     # The skull follows its own landmarks, so tissue depth changes land on the bone, not the skin.
-    bone_warp = ThinPlateSpline(b_old, b_new, names=names)
+    bone_warp = _bone_warp(b_old, b_new, names)
     for part in ("skull", "mandible", "upper_teeth", "lower_teeth", "tongue"):
         mesh = head.part(part)
         setattr(out, part, mesh.with_vertices(bone_warp.transform(mesh.vertices)))
@@ -68,5 +93,14 @@ def warp_head(head, warp, thickness_scale: dict | None = None):
     out.eye_centres = np.array(centres)
     for k, v in (thickness_scale or {}).items():  # cumulative factor, for the record
         out.thickness_scale[k] = float(out.thickness_scale.get(k, 1.0)) * float(v)
-    rebuild_muscles(out)
+    _rebuild_muscles(out)
     return out
+
+
+def _rebuild_muscles(head) -> None:
+    """Muscle shapes follow the new skin and skull (workbench.core.muscles); a head without muscles skips it."""
+    if not head.muscles:
+        return
+    from .muscles import rebuild_muscles
+
+    rebuild_muscles(head)
