@@ -11,7 +11,7 @@ import numpy as np
 import scipy.linalg
 from scipy.spatial.distance import cdist
 from scipy.spatial import cKDTree
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from .errors import WarpError
 
@@ -104,9 +104,10 @@ class ThinPlateSpline:
         self.coefficients = x[:n]          # cᵢ, (n, 3)
         self.linear = x[n:n + 3].T         # R, (3, 3), acting on centred points
         self.translation = x[n + 3]        # t, (3,)
-        # Beyond this distance from every landmark the expanded formula is accurate to ~1e-12 of the head size.
-        self._cell = 1e-3 * max(float(np.ptp(p, axis=0).max()), 1e-9)
-        self._near_keys = _neighbour_keys(p, self._cell)
+        # Beyond 1e-3 of the head size from every landmark the expanded formula is accurate to ~1e-12 of it;
+        # closer points are found through a hashed grid of cells twice that size and recomputed exactly.
+        self._cell = 2e-3 * max(float(np.ptp(p, axis=0).max()), 1e-9)
+        self._near_table = _near_table(p, self._cell)
         # Rows [−2p, ‖p‖², 1] against a block's [x, 1, ‖x‖²] give ‖x − p‖² in one GEMM.
         self._p_aug_t = np.ascontiguousarray(np.hstack([-2.0 * p, (p * p).sum(1, keepdims=True), np.ones((n, 1))]).T)
 
@@ -132,7 +133,7 @@ class ThinPlateSpline:
         np.einsum("ij,ij->i", q, q, out=x_aug[:, 4])
         workers = max(1, min(os.cpu_count() or 1, 4, len(q) // _MIN_ROWS_PER_WORKER))
         bounds = np.linspace(0, len(q), workers + 1).astype(int)
-        with threadpool_limits(1):
+        with _one_blas_thread():
             if workers > 1:
                 # One BLAS thread per worker: nested BLAS threads would fight over the cores.
                 with ThreadPoolExecutor(workers) as pool:
@@ -141,9 +142,7 @@ class ThinPlateSpline:
                 self._evaluate(x_aug, out, 0, len(q))
         out += q @ self.linear.T + self.translation
         # Close to a landmark the expanded ‖x−p‖² loses its digits (or turns negative): redo those rows exactly.
-        keys = _cell_keys(q, self._cell)
-        pos = np.searchsorted(self._near_keys, keys).clip(max=len(self._near_keys) - 1)
-        near = self._near_keys[pos] == keys
+        near = self._near_table[_cell_hash(q, self._cell)]
         redo = np.flatnonzero(near | ~np.isfinite(out).all(axis=1))
         p = self.source - self._centre
         for s in range(0, len(redo), 1024):
@@ -224,19 +223,38 @@ def landmark_warp(source, target, smoothing: float = 0.0, names=None, fallback: 
         raise
 
 
-# Cell index range per axis (21 bits each, packed into one int64 key); farther points cannot be near a landmark.
-_CELL_LIMIT = (1 << 20) - 2
+_CONTROLLER: ThreadpoolController | None = None
 
 
-def _cell_keys(points: np.ndarray, cell: float) -> np.ndarray:
-    """One int64 per point naming its grid cell of size ``cell`` (clamped far away: a cell no landmark uses)."""
-    idx = np.clip(np.floor(points / cell), -_CELL_LIMIT - 1, _CELL_LIMIT + 1).astype(np.int64) + (1 << 20)
-    return (idx[:, 0] << 42) | (idx[:, 1] << 21) | idx[:, 2]
+def _one_blas_thread():
+    """Limit BLAS to one thread; the controller is built once (scanning loaded libraries costs ~0.1 s)."""
+    global _CONTROLLER
+    if _CONTROLLER is None:
+        _CONTROLLER = ThreadpoolController()
+    return _CONTROLLER.limit(limits=1, user_api="blas")
 
 
-def _neighbour_keys(landmarks: np.ndarray, cell: float) -> np.ndarray:
-    """Sorted keys of every cell touching a landmark's cell: points there are within 2√3 cells of it."""
-    base = np.clip(np.floor(landmarks / cell), -_CELL_LIMIT, _CELL_LIMIT)
-    offsets = np.stack(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij"), -1).reshape(-1, 3)
-    cells = (base[:, None, :] + offsets[None]).reshape(-1, 3)
-    return np.unique(_cell_keys((cells + 0.5) * cell, cell))
+# Bits of the hashed cell table (4 MB); a collision only costs one exact recomputation.
+_TABLE_BITS = 22
+
+
+def _cell_hash(points: np.ndarray, cell: float) -> np.ndarray:
+    """A table slot per point from its grid cell of size ``cell`` (multiplicative hashing of the cell index)."""
+    idx = np.floor(points / cell).astype(np.int64).view(np.uint64)
+    mixed = idx[:, 0] * np.uint64(0x9E3779B97F4A7C15)
+    mixed ^= idx[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F)
+    mixed ^= idx[:, 2] * np.uint64(0x165667B19E3779F9)
+    return (mixed >> np.uint64(64 - _TABLE_BITS)).astype(np.intp)
+
+
+def _near_table(landmarks: np.ndarray, cell: float) -> np.ndarray:
+    """Table of the cells (size ``cell``) that can hold a point within cell/2 of a landmark: its own cell and,
+    per axis, the neighbour on the nearer side (8 cells per landmark)."""
+    scaled = landmarks / cell
+    base = np.floor(scaled)
+    side = np.where(scaled - base >= 0.5, 1.0, -1.0)
+    corners = np.stack(np.meshgrid([0, 1], [0, 1], [0, 1], indexing="ij"), -1).reshape(-1, 3)
+    cells = base[:, None, :] + corners[None] * side[:, None, :]
+    table = np.zeros(1 << _TABLE_BITS, dtype=bool)
+    table[_cell_hash(((cells + 0.5) * cell).reshape(-1, 3), cell)] = True
+    return table
