@@ -133,21 +133,21 @@ class ThinPlateSpline:
         np.einsum("ij,ij->i", q, q, out=x_aug[:, 4])
         workers = max(1, min(os.cpu_count() or 1, 4, len(q) // _MIN_ROWS_PER_WORKER))
         bounds = np.linspace(0, len(q), workers + 1).astype(int)
+        # One BLAS thread throughout: the workers share the cores, and tiny GEMMs only lose by threading.
         with _one_blas_thread():
             if workers > 1:
-                # One BLAS thread per worker: nested BLAS threads would fight over the cores.
                 with ThreadPoolExecutor(workers) as pool:
                     list(pool.map(lambda i: self._evaluate(x_aug, out, bounds[i], bounds[i + 1]), range(workers)))
             else:
                 self._evaluate(x_aug, out, 0, len(q))
-        out += q @ self.linear.T + self.translation
-        # Close to a landmark the expanded ‖x−p‖² loses its digits (or turns negative): redo those rows exactly.
-        near = self._near_table[_cell_hash(q, self._cell)]
-        redo = np.flatnonzero(near | ~np.isfinite(out).all(axis=1))
-        p = self.source - self._centre
-        for s in range(0, len(redo), 1024):
-            rows = redo[s:s + 1024]
-            out[rows] = cdist(q[rows], p) @ self.coefficients + q[rows] @ self.linear.T + self.translation
+            out += q @ self.linear.T + self.translation
+            # Near a landmark the expanded ‖x−p‖² loses its digits (or turns negative): redo those rows exactly.
+            near = self._near_table[_cell_hash(q, self._cell)]
+            redo = np.flatnonzero(near | ~np.isfinite(out).all(axis=1))
+            p = self.source - self._centre
+            for s in range(0, len(redo), 1024):
+                rows = redo[s:s + 1024]
+                out[rows] = cdist(q[rows], p) @ self.coefficients + q[rows] @ self.linear.T + self.translation
         return out
 
     def _evaluate(self, x_aug: np.ndarray, out: np.ndarray, lo: int, hi: int) -> None:
