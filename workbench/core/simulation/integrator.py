@@ -39,6 +39,7 @@ class Simulator:
         self.jaw = 0.0
         self._linear = np.array([k == "linear" for k in system.layer.kinds])
         self._kl = system.k1 * system.len1
+        self._damping = np.full((system.n_dyn, 1), system.params.damping)
         self._apply()
 
     # -- controls --------------------------------------------------------------------------------
@@ -102,11 +103,15 @@ class Simulator:
         s, p, layer = self.system, self.system.params, self.system.layer
         effective = np.clip(self.contraction * p.strength_scale, 0.0, MAX_ACTIVATION)
         fraction = effective * np.where(self._linear, p.linear_shortening, p.sphincter_shortening)
-        target = layer.targets(fraction, self.shift)
+        target = layer.targets(fraction, self.shift, effective)
         jaw_nodes = layer.node_mandible
         target[jaw_nodes] = target[jaw_nodes] @ self._rot.T + self._shift_t
         self._target = target
         self._kd = (p.stiffness("muscle_drive_stiffness") * (TONE + (1 - TONE) * effective))[layer.node_muscle, None]
+        # Muscle nodes damped at a fixed fraction of critical for their current stiffness (muscle is viscous;
+        # a relaxed muscle is soft, so its damping drops with it instead of making it crawl).
+        stiff = s.node_stiffness + self._kd[:, 0]
+        self._damping[s.n_skin:, 0] = p.muscle_damping_ratio * 2.0 * np.sqrt(stiff / s.mass[s.n_skin:])
         axis = s.axis_slice
         self._kl[axis] = s.k1[axis] * s.len1[axis] * (1.0 - np.clip(fraction[layer.axis_muscle], 0.0, 0.95))
 
@@ -126,13 +131,12 @@ class Simulator:
     def step(self, n: int = 1, cancel=None):
         """Advance ``n`` leapfrog steps: v½ ← damped v½ + dt·F/m, x ← x + dt·v½, then the skull constraint."""
         s, dt = self.system, self.dt
-        c = s.params.damping * dt / 2
-        keep, gain = (1 - c) / (1 + c), dt / (1 + c)
-        inv_m = (1.0 / s.mass)[:, None]
         V = s.n_skin
+        c = self._damping * (dt / 2)
+        keep, gain = (1 - c) / (1 + c), (dt / (1 + c)) / s.mass[:, None]
         for i in range(n):
             self.v *= keep
-            self.v += (gain * inv_m) * self.forces(self.x)
+            self.v += gain * self.forces(self.x)
             self.x += dt * self.v
             self._constrain(V)
             if cancel is not None and i % 256 == 0 and cancel():

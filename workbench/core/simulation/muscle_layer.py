@@ -15,7 +15,7 @@ from ..errors import InputError
 N_LEVELS = 65          # samples of the shortening fraction for the linear-muscle target table
 MAX_FRACTION = 0.95    # a fibre never shortens to nothing
 MAX_ACTIVATION = 1.5   # contraction × the largest offered strength scale
-TONE = 0.05            # drive stiffness of a relaxed muscle, as a fraction of the full one
+TONE = 0.01            # drive stiffness of a relaxed muscle, as a fraction of the full one (passive)
 
 
 @dataclass
@@ -62,8 +62,14 @@ class MuscleLayer:
             raise InputError(f"unknown muscle {name!r}; this head's muscles are: {', '.join(self.names)}.") \
                 from None
 
-    def targets(self, fraction: np.ndarray, shift: np.ndarray) -> np.ndarray:
-        """Drive targets (M, 3) in the rest frame for per-muscle shortening ``fraction`` and centre ``shift``."""
+    def targets(self, fraction: np.ndarray, shift: np.ndarray, activation: np.ndarray) -> np.ndarray:
+        """Drive targets (M, 3) in the rest frame for per-muscle shortening ``fraction``, centre ``shift`` and
+        ``activation`` (the contraction, ≤ 1 here).
+
+        Linear: along the fibre towards the origin. Sphincter: each node moves the fraction of the way to the
+        centre, and the whole ring goes along with the centre's own move (activation × shift × travel), so
+        a contracting ring with its centre shifted forward purses and protrudes the lips.
+        """
         out = self.rest.copy()
         if len(self.lin_nodes):
             f = np.clip(fraction[self.node_muscle[self.lin_nodes]], 0.0, MAX_FRACTION) * (N_LEVELS - 1) \
@@ -77,10 +83,10 @@ class MuscleLayer:
             c = self.sph_centre
             sh = shift[m]
             travel = np.where(sh >= 0, sh * self.centre_span[c, 1], -sh * self.centre_span[c, 0])
-            centre = self.centres[c] + travel[:, None] * self.centre_dir[c]
+            move = (np.clip(activation[m], 0.0, 1.0) * travel)[:, None] * self.centre_dir[c]
             f = np.clip(fraction[m], 0.0, MAX_FRACTION)[:, None]
             p = self.rest[self.sph_nodes]
-            out[self.sph_nodes] = p + f * (centre - p)
+            out[self.sph_nodes] = p + f * (self.centres[c] - p) + move
         return out
 
 

@@ -8,7 +8,7 @@ from dataclasses import asdict, dataclass, fields, replace
 
 from ..errors import InputError
 
-DEFAULT_DT = 0.002          # s: the real-time step (500 updates per simulated second)
+DEFAULT_DT = 0.004          # s: the real-time step (250 updates per simulated second)
 
 
 @dataclass(frozen=True)
@@ -17,13 +17,14 @@ class TissueParameters:
 
     vertex_mass: float = 1.0              # g per skin vertex (uniform: the result scales with the head)
     muscle_node_mass: float = 1.0         # g per muscle-layer node
-    edge_stiffness: float = 6000.0        # skin mesh edges (g/s²)
-    anchor_stiffness: float = 250.0       # skin → skull/mandible tethers: hold the face on the bone
+    edge_stiffness: float = 1500.0        # skin mesh edges (g/s²)
+    anchor_stiffness: float = 100.0       # skin → skull/mandible tethers (× median depth / local depth)
     volume_stiffness: float = 1500.0      # skin-to-bone normal springs: keep the tissue thickness (volume)
-    attachment_stiffness: float = 4000.0  # skin → muscle layer, times the insertion weight
-    muscle_drive_stiffness: float = 8000.0  # muscle node → its contracted shape (active force)
-    muscle_axis_stiffness: float = 4000.0   # springs along each muscle's middle axis; merged muscles coupled
-    damping: float = 40.0                 # 1/s: velocity damping (≈ critical for the slow tissue modes)
+    attachment_stiffness: float = 6000.0  # skin → muscle layer, times the insertion weight
+    muscle_drive_stiffness: float = 20000.0  # muscle node → its contracted shape at full activation
+    muscle_axis_stiffness: float = 4000.0    # springs along each muscle's middle axis; merged muscles coupled
+    damping: float = 20.0                 # 1/s: velocity damping of the skin
+    muscle_damping_ratio: float = 0.7     # muscle nodes' damping as a fraction of critical (viscous muscle)
     skin_thickness: float = 2.0           # mm: skin layer above the muscles
     muscle_layer_thickness: float = 3.0   # mm: muscle layer; skin + muscle is the least clearance over bone
     linear_shortening: float = 0.35       # fraction a linear muscle shortens at contraction 1
@@ -32,7 +33,8 @@ class TissueParameters:
     stiffness_scale: float = 1.0          # multiplies every stiffness (aging: skin elasticity)
 
     # Offered ranges (the GUI sliders and CLI accept these; tests run at the extremes).
-    LIMITS = {"stiffness_scale": (0.25, 4.0), "strength_scale": (0.0, 1.5), "damping": (5.0, 200.0)}
+    LIMITS = {"stiffness_scale": (0.25, 4.0), "strength_scale": (0.0, 1.5), "damping": (5.0, 200.0),
+              "muscle_damping_ratio": (0.1, 2.0)}
 
     def validated(self) -> "TissueParameters":
         for f in fields(self):

@@ -51,7 +51,7 @@ def simulate(head, timeline: Timeline, seconds: float = 1.0, fps: float = 30.0, 
              params: TissueParameters | None = None, progress=None, cancel=None) -> Animation:
     """Integrate ``timeline`` on ``head`` for ``seconds`` of simulated time and keep a frame every 1/fps s.
 
-    ``params`` default to the head's age-scaled defaults. The step is ``dt`` (default 2 ms), shortened so a
+    ``params`` default to the head's age-scaled defaults. The step is ``dt`` (default 4 ms), shortened so a
     whole number of steps fits a control interval; a ``dt`` beyond the stability limit is refused.
     """
     times = frame_times(float(seconds), float(fps))

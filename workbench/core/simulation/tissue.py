@@ -24,6 +24,8 @@ from .jaw import hinge_axis
 from .muscle_layer import MAX_ACTIVATION, MuscleLayer, build_muscle_layer
 from .parameters import TissueParameters
 
+SHEAR_RANGE = (0.5, 2.0)      # limits of the thickness factor on the skull tethers
+
 
 @dataclass
 class SpringSystem:
@@ -56,17 +58,32 @@ class SpringSystem:
     clearance: np.ndarray        # (V,)
     skin_on_mandible: np.ndarray  # (V,) bool
     jaw_hinge: np.ndarray
+    node_stiffness: np.ndarray   # (M,) passive spring stiffness on each muscle node (for its damping)
+    _dt_limit: float | None = None
 
     def largest_stable_dt(self) -> float:
-        """2/ω_max of the leapfrog scheme, ω_max² bounded by Gershgorin on M⁻¹K (K ≤ Σ k c cᵀ ⊗ I)."""
-        rows = np.zeros(self.n_dyn)
-        for dx, k in ((self.dx1, self.k1), (self.dx2, self.k2)):
-            ab = abs(dx)
-            rows += ab.T @ (k * np.asarray(ab.sum(axis=1)).ravel())
-        rows[: self.n_skin] += self.params.stiffness("volume_stiffness")
-        rows[self.n_skin:] += self.params.stiffness("muscle_drive_stiffness") * MAX_ACTIVATION
-        lam = float((rows / self.mass).max())
-        return 2.0 / np.sqrt(lam) if lam > 0 else np.inf
+        """2/ω_max of the leapfrog scheme: ω_max² = λ_max(M⁻¹L), L = Σ k c cᵀ (+ volume and drive terms).
+
+        The stiffness matrix of the 3-D springs is bounded by L ⊗ I at every state (d̂d̂ᵀ ≤ I and the
+        geometric term k(1 - L0/|d|) ≤ k), so the bound holds for any deformation; drive springs count at
+        full activation. λ_max comes from ARPACK (Gershgorin's row sums if it does not converge).
+        """
+        if self._dt_limit is None:
+            lap = (self.dx1.T @ sp.diags(self.k1) @ self.dx1 + self.a2).tocsr()
+            diag = np.zeros(self.n_dyn)
+            diag[: self.n_skin] = self.params.stiffness("volume_stiffness")
+            diag[self.n_skin:] = self.params.stiffness("muscle_drive_stiffness") * MAX_ACTIVATION
+            lap = lap + sp.diags(diag)
+            scale = sp.diags(1.0 / np.sqrt(self.mass))
+            from scipy.sparse.linalg import ArpackNoConvergence, eigsh
+
+            try:
+                lam = float(eigsh(scale @ lap @ scale, k=1, which="LA", tol=1e-4, maxiter=5000,
+                                  return_eigenvectors=False)[0]) * 1.01
+            except ArpackNoConvergence:      # the always-valid Gershgorin bound instead
+                lam = float((abs(lap).sum(axis=1).A1 / self.mass).max())
+            self._dt_limit = 2.0 / np.sqrt(lam) if lam > 0 else np.inf
+        return self._dt_limit
 
 
 def _incidence(n_rows: int, n_cols: int, entries) -> sp.csr_matrix:
@@ -151,6 +168,10 @@ def build_system(head, params: TissueParameters | None = None) -> SpringSystem:
                          np.full(n_axis + n_cpl, params.stiffness("muscle_axis_stiffness"))])
     rest_dyn = np.concatenate([skin, layer.rest])
     len1 = np.linalg.norm(dx1 @ rest_dyn + dk1 @ kin_rest, axis=1)
+    # Shear stiffness of the tissue under each vertex ~ 1/thickness (relative to the head's median, so the
+    # same on a scaled head): thin scalp and forehead hold the skin firmly, thick cheeks and lips let it move.
+    dist = np.linalg.norm(skin - anchors, axis=1)
+    shear = np.clip(np.median(dist) / np.maximum(dist, 1e-6), SHEAR_RANGE[0], SHEAR_RANGE[1])
     # ---- zero-length springs with offsets ------------------------------------------------------
     A = len(layer.att_skin)
     E2 = V + A
@@ -162,7 +183,7 @@ def build_system(head, params: TissueParameters | None = None) -> SpringSystem:
         dyn2.append((rows_s[is_dyn], idx[is_dyn], -coef[is_dyn]))
         kin2.append((rows_s[~is_dyn], idx[~is_dyn], -coef[~is_dyn]))
     dx2, dk2 = _incidence(E2, N, dyn2), _incidence(E2, K, kin2)
-    k2 = np.concatenate([np.full(V, params.stiffness("anchor_stiffness")),
+    k2 = np.concatenate([params.stiffness("anchor_stiffness") * shear,
                          params.stiffness("attachment_stiffness") * layer.att_w])
     off2 = dx2 @ rest_dyn + dk2 @ kin_rest
     off2_mandible = np.concatenate([np.zeros(V, bool), np.array(
@@ -171,7 +192,6 @@ def build_system(head, params: TissueParameters | None = None) -> SpringSystem:
     # ---- masses and the non-penetration constraint ---------------------------------------------
     mass = np.concatenate([np.full(V, params.vertex_mass), np.full(M, params.muscle_node_mass)])
     depth_vec = skin - anchors
-    dist = np.linalg.norm(depth_vec, axis=1)
     normal = np.where((dist > 1e-6)[:, None], depth_vec / np.maximum(dist, 1e-6)[:, None],
                       head.skin.vertex_normals())
     depth = np.einsum("ij,ij->i", depth_vec, normal)
@@ -181,4 +201,5 @@ def build_system(head, params: TissueParameters | None = None) -> SpringSystem:
         kin_mandible=kin_mandible, drive_slice=slice(k_drive, k_drive + M), dx1=dx1, dx1_t=dx1.T.tocsr(),
         dk1=dk1, k1=k1, len1=len1, axis_slice=slice(E_e, E_e + n_axis), dx2=dx2, dk2=dk2, k2=k2,
         off2=off2, off2_mandible=off2_mandible, a2=a2, normal=normal, depth=depth, clearance=clearance,
-        skin_on_mandible=on_mandible, jaw_hinge=np.asarray(head.jaw_hinge, float))
+        skin_on_mandible=on_mandible, jaw_hinge=np.asarray(head.jaw_hinge, float),
+        node_stiffness=(dx1.T @ sp.diags(k1) @ dx1 + a2).diagonal()[V:])
