@@ -1,4 +1,6 @@
-"""`headshop render HEAD -o PICTURE.png [--landmarks] [--skull] [--muscles] [--view V] [--size WxH] [--plain]`."""
+"""`headshop render HEAD -o PICTURE.png [--landmarks] [--skull] [--muscles] [--view V] [--size WxH] [--plain]`.
+
+Also --labels, --ortho, --opacity A, --antialias."""
 from __future__ import annotations
 
 import re
@@ -30,6 +32,7 @@ def register(sub) -> None:
     p.add_argument("--size", default="1024x1024", metavar="WxH", help="picture size in pixels (default 1024x1024)")
     p.add_argument("--plain", action="store_true", help="plain Phong shading instead of the skin shader")
     p.add_argument("--ortho", action="store_true", help="orthographic projection (for measuring in the picture)")
+    p.add_argument("--antialias", action="store_true", help="smooth edges by supersampling (about 4x slower)")
     p.add_argument("--opacity", type=float, default=None, help="skin opacity 0..1 (default 1, or 0.35 with "
                    "--skull/--muscles)")
     p.set_defaults(func=run)
@@ -49,6 +52,6 @@ def run(args) -> int:
 
     render_head(head, out, view=args.view, size=size, landmarks=args.landmarks, labels=args.labels,
                 skull=args.skull, muscles=args.muscles, shading="plain" if args.plain else "skin",
-                parallel=args.ortho, skin_opacity=args.opacity)
+                parallel=args.ortho, skin_opacity=args.opacity, antialias=args.antialias)
     print(f"wrote {out} ({size[0]}x{size[1]}, view {args.view})")
     return 0

@@ -27,17 +27,19 @@ def make_pictures(head, out: Path) -> list[Path]:
     made = []
     for view, name in (("front", "front"), ("right", "profile"), ("three-quarter", "three-quarter")):
         made.append(out / f"render-{name}.png")
-        render_head(head, made[-1], view=view, size=SIZE)
+        render_head(head, made[-1], view=view, size=SIZE, antialias=True)
     made.append(out / "render-landmarks.png")
-    render_head(head, made[-1], view="three-quarter", size=(1100, 1100), landmarks=True, labels=True)
+    render_head(head, made[-1], view="three-quarter", size=(1100, 1100), landmarks=True, labels=True,
+                antialias=True)
     made.append(out / "render-skull.png")
-    render_head(head, made[-1], view="three-quarter", size=SIZE, skull=True)
+    render_head(head, made[-1], view="three-quarter", size=SIZE, skull=True, antialias=True)
     made.append(out / "render-muscles.png")
-    render_head(head, made[-1], view="front", size=SIZE, muscles=True)
+    render_head(head, made[-1], view="front", size=SIZE, muscles=True, antialias=True)
     made.append(out / "render-views.png")
-    render_sheet(head, made[-1], views=("front", "right", "left", "three-quarter", "top"), size=(400, 400))
+    render_sheet(head, made[-1], views=("front", "right", "left", "three-quarter", "top"), size=(400, 400),
+                 antialias=True)
 
-    plotter = offscreen_plotter((700, 700))
+    plotter = offscreen_plotter((700, 700), antialias=True)
     try:
         scene = build_scene(plotter, head, shading="plain")
         scene.set_view("three-quarter")

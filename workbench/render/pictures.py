@@ -18,13 +18,18 @@ from .views import azimuth_view
 TRANSLUCENT_SKIN = 0.35     # skin opacity when the skull or the muscles are to be seen through it
 
 
-def offscreen_plotter(size=(1024, 1024), background="white") -> pv.Plotter:
-    """An offscreen plotter ready for translucency (no multisampling; SSAA smooths the edges instead)."""
+def offscreen_plotter(size=(1024, 1024), background="white", antialias: bool = False) -> pv.Plotter:
+    """An offscreen plotter ready for translucency (multisampling off: it breaks depth peeling).
+
+    ``antialias`` smooths edges by supersampling (SSAA; FXAA is not supported by EGL builds of VTK), at
+    about four times the frame time on llvmpipe: worth it for final pictures, not for previews and tests.
+    """
     width, height = _size(size)
     plotter = pv.Plotter(off_screen=True, window_size=(width, height))
     plotter.ren_win.SetMultiSamples(0)
     plotter.set_background(background)
-    plotter.enable_anti_aliasing("ssaa")      # FXAA is not supported by EGL builds of VTK
+    if antialias:
+        plotter.enable_anti_aliasing("ssaa")
     return plotter
 
 
@@ -85,9 +90,9 @@ def _write_png(image: np.ndarray, path) -> Path:
 
 def render_head(head, path=None, view="front", size=(1024, 1024), landmarks=False, skull=False, muscles=False,
                 scalars=None, shading="skin", parallel=False, labels=False, background="white",
-                **scene_options) -> np.ndarray:
+                antialias: bool = False, **scene_options) -> np.ndarray:
     """Render ``head`` offscreen; returns the RGB image (H, W, 3) and writes it as PNG to ``path`` if given."""
-    plotter = offscreen_plotter(size, background)
+    plotter = offscreen_plotter(size, background, antialias)
     try:
         scene = build_scene(plotter, head, landmarks=landmarks, labels=labels, skull=skull, muscles=muscles,
                             scalars=scalars, shading=shading, **scene_options)
@@ -101,9 +106,9 @@ def render_head(head, path=None, view="front", size=(1024, 1024), landmarks=Fals
 
 
 def render_views(head, views=("front", "right", "three-quarter"), size=(640, 640), parallel=False,
-                 background="white", **options) -> list:
+                 background="white", antialias: bool = False, **options) -> list:
     """One image per view from a single scene (cheaper than one render_head each)."""
-    plotter = offscreen_plotter(size, background)
+    plotter = offscreen_plotter(size, background, antialias)
     try:
         scene = build_scene(plotter, head, **options)
         images = []
