@@ -13,13 +13,16 @@ from workbench.core.landmarks import catalogue
 
 @pytest.fixture(scope="module")
 def sample():
-    """All 82 catalogue landmarks plus one foreign name, with statuses, at distinct positions."""
-    cat = catalogue()
-    names = list(cat.skin_names) + list(cat.skull_names) + ["F-1"]
-    layers = ["skin"] * 60 + ["skull"] * 22 + ["skin"]
-    rng = np.random.default_rng(0)
-    pos = rng.uniform(-120, 120, size=(len(names), 3)) + rng.uniform(0, 1e-6, size=(len(names), 3))
+    """The reference head's 60 skin and 22 skull landmarks plus one foreign name, with statuses."""
+    from workbench.core.resources import load_reference
+
+    head = load_reference()
+    skin, skull = head.skin_landmarks, head.skull_landmarks
+    names = list(skin.names) + list(skull.names) + ["F-1"]
+    pos = np.vstack([skin.array(head), skull.array(head), [[1.0 / 3.0, -2.0 / 7.0, 1e-7]]])
+    layers = ["skin"] * len(skin.names) + ["skull"] * len(skull.names) + ["skin"]
     status = ["defined"] * (len(names) - 1) + ["undefined"]
+    assert sorted(names[:-1]) == sorted(catalogue().names)
     return LandmarkFile(names, pos, layers, status)
 
 

@@ -8,7 +8,7 @@ import struct
 import numpy as np
 import pytest
 
-from workbench.core.errors import HeadShopError, InputError, MeshReadError
+from workbench.core.errors import InputError, MeshReadError
 from workbench.core.mesh import Mesh
 from workbench.core.meshio import read_mesh, write_mesh
 from workbench.core.units import judge_units, parse_units
@@ -16,25 +16,13 @@ from workbench.core.units import judge_units, parse_units
 
 @pytest.fixture(scope="module")
 def head() -> Mesh:
-    """The reference head's skin; until that exists, a head-sized stand-in with a nose and two eyes (3 parts)."""
-    try:
-        from workbench.core.resources import load_reference
+    """The reference head's skin and eyes as one mesh of three components (skin, right eye, left eye)."""
+    from workbench.core.resources import load_reference
 
-        return load_reference().skin
-    except (HeadShopError, OSError, AttributeError):
-        import trimesh
-
-        skull = trimesh.creation.icosphere(subdivisions=4)
-        v = skull.vertices * [75.0, 115.0, 97.0]
-        v[:, 2] += 25.0 * np.exp(-((v[:, 0] / 15) ** 2 + (v[:, 1] / 25) ** 2)) * (v[:, 2] > 0)  # a nose
-        eyes = [trimesh.creation.icosphere(subdivisions=2, radius=12.0) for _ in range(2)]
-        parts = [(v, skull.faces)] + [(e.vertices + [sx * 32.0, 35.0, 70.0], e.faces) for e, sx in zip(eyes, (-1, 1))]
-        verts, faces, off = [], [], 0
-        for pv, pf in parts:
-            verts.append(pv)
-            faces.append(pf + off)
-            off += len(pv)
-        return Mesh(np.vstack(verts), np.vstack(faces), "standin")
+    ref = load_reference()
+    skin, eyes = ref.part("skin"), ref.part("eyes")
+    return Mesh(np.vstack([skin.vertices, eyes.vertices]), np.vstack([skin.faces, eyes.faces + skin.n_vertices]),
+                "reference skin + eyes")
 
 
 def count_components(mesh: Mesh) -> int:
@@ -89,7 +77,7 @@ def test_write_read_round_trip(tmp_path, head, suffix, tol):
     else:
         np.testing.assert_array_equal(back.faces, head.faces)
         np.testing.assert_allclose(back.vertices, head.vertices, rtol=0, atol=tol * 300)
-    assert count_components(back) == count_components(head)
+    assert count_components(back) == count_components(head) == 3
     assert [p.name for p in tmp_path.iterdir()] == [path.name]  # no temporary files left behind
 
 

@@ -29,10 +29,11 @@ def fresh_registry():
     plugins.reload()
 
 
-@pytest.fixture()
+@pytest.fixture(scope="module")
 def mesh() -> Mesh:
-    rng = np.random.default_rng(0)
-    return Mesh(rng.uniform(-100, 100, (40, 3)), rng.integers(0, 40, (60, 3)), "cloud")
+    from workbench.core.resources import load_reference
+
+    return load_reference().skin
 
 
 def test_builtins_register_through_the_entry_point_loader():
@@ -50,12 +51,12 @@ def test_example_plugin_through_an_entry_point_object(tmp_path, monkeypatch, mes
                           EP("xyzf", "headshop_example_plugin.xyzf:register_writer", "headshop.writers")])
     assert not reg.failed and reg.readers["xyzf"].origin.endswith(":xyzf")
     path = write_mesh(mesh, tmp_path / "m.xyzf")
-    assert path.read_text().startswith("XYZF 1\n40 60\n")
+    assert path.read_text().startswith(f"XYZF 1\n{mesh.n_vertices} {mesh.n_faces}\n")
     back, report = read_mesh(path)
     np.testing.assert_allclose(back.vertices, mesh.vertices, rtol=1e-9)
     np.testing.assert_array_equal(back.faces, mesh.faces)
     assert report.unit == "mm"
-    (tmp_path / "bad.xyzf").write_text("XYZF 1\n40 60\n1 2 3\n")
+    (tmp_path / "bad.xyzf").write_text(f"XYZF 1\n{mesh.n_vertices} {mesh.n_faces}\n1 2 3\n")
     with pytest.raises(MeshReadError, match="truncated"):
         read_mesh(tmp_path / "bad.xyzf")
 
@@ -151,4 +152,5 @@ def test_pip_installed_plugin_is_discovered(installed_plugin, tmp_path, monkeypa
     assert "xyzf = headshop_example_plugin.xyzf:register_reader  [headshop-example-plugin]  ok" in listing.stdout
     info = subprocess.run(cli + ["info", str(path), "--units", "mm"], capture_output=True, text=True, env=env,
                           timeout=120)
-    assert info.returncode == 0 and "vertices:   40" in info.stdout and "triangles:  60" in info.stdout
+    assert info.returncode == 0 and f"vertices:   {mesh.n_vertices}" in info.stdout
+    assert f"triangles:  {mesh.n_faces}" in info.stdout and "components: 1" in info.stdout
