@@ -81,9 +81,14 @@ def test_paint_gives_all_muscles_with_consistent_arrays(painted):
 def test_reference_asset_carries_the_painted_muscles(ref, painted):
     if not ref.muscles:
         pytest.skip("the reference asset was built without muscles")
-    assert [m.name for m in ref.muscles] == list(MUSCLE_NAMES)
+    stale = "the asset's muscles differ from resources/muscles; rebuild it: python tools/build_reference_head.py"
+    assert [m.name for m in ref.muscles] == list(MUSCLE_NAMES), stale
     for a, b in zip(ref.muscles, painted.muscles):
-        assert np.allclose(a.grid.positions(ref.skin), b.grid.positions(painted.skin), atol=1e-6), a.name
+        assert (a.kind, a.bone, a.rows, a.cols, a.depth, a.merged_with) == \
+            (b.kind, b.bone, b.rows, b.cols, b.depth, b.merged_with), (a.name, stale)
+        assert np.allclose(a.grid.positions(ref.skin), b.grid.positions(painted.skin), atol=1e-6), (a.name, stale)
+        assert np.array_equal(a.insertion, b.insertion), (a.name, stale)
+        assert np.allclose(a.fibres, b.fibres, atol=1e-6), (a.name, stale)
 
 
 def test_bilateral_muscles_are_mirror_images(painted):

@@ -46,7 +46,11 @@ def render_muscles(head, out_dir, size=(1100, 1300), views=("front", "profile"))
     out_dir.mkdir(parents=True, exist_ok=True)
     names = [m.name for m in head.muscles]
     skin = head.skin
-    centre = np.concatenate([m.fibres.reshape(-1, 3) for m in head.muscles]).mean(0)
+    fibres = np.concatenate([m.fibres.reshape(-1, 3) for m in head.muscles])
+    lo, hi = fibres.min(0), fibres.max(0)
+    centre = 0.5 * (lo + hi)
+    # Far enough that the muscles' box (plus a margin) fits the vertical view angle.
+    distance = 0.5 * 1.3 * float(np.max(hi - lo)) / np.tan(np.radians(11.0))
     paths = []
     for view in views:
         direction, up = VIEWS[view]
@@ -75,7 +79,6 @@ def render_muscles(head, out_dir, size=(1100, 1300), views=("front", "profile"))
         if label_pts:
             p.add_point_labels(np.array(label_pts), label_txt, font_size=13, point_size=1, shape_opacity=0.55,
                                always_visible=True, text_color="black")
-        distance = 2.9 * float(np.ptp(np.concatenate([m.fibres.reshape(-1, 3) for m in head.muscles]), axis=0).max())
         p.camera.position = tuple(centre + distance * direction / np.linalg.norm(direction))
         p.camera.focal_point = tuple(centre)
         p.camera.up = up
