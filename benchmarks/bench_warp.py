@@ -3,8 +3,9 @@
     .venv/bin/python benchmarks/bench_warp.py [--points 100000] [--sizes 60 500 2000 5000] [--vtk-fit-max 500]
 
 VTK's fit grows like n³ with a large constant (n = 1000 took 48.8 s here, see ENVIRONMENT.md), so it is run only
-up to --vtk-fit-max landmarks. Beyond that VTK's transform time is estimated from the largest measured n, scaled
-by n (its transform is a plain loop over landmarks per point, linear in n); those cells are marked "est.".
+up to --vtk-fit-max landmarks. Beyond that VTK's transform time is estimated: its transform is a loop over the
+landmarks for each point, so its time is a·m + b·n·m; a and b come from the two largest measured n (a straight
+line through them), which does not flatter us. Those cells are marked "est.".
 """
 from __future__ import annotations
 
@@ -66,6 +67,15 @@ def vtk_run(src, tgt, pts):
     return fit, time.perf_counter() - t, vtk_to_numpy(out.GetData())
 
 
+def vtk_estimate(measured: list[tuple[int, float]], n: int) -> float:
+    """VTK transform seconds at n landmarks from the line through the two largest measured sizes."""
+    if len(measured) < 2:
+        return measured[-1][1] * n / measured[-1][0] if measured else float("nan")
+    (n1, t1), (n2, t2) = measured[-2:]
+    slope = (t2 - t1) / (n2 - n1)
+    return t2 + slope * (n - n2)
+
+
 def machine() -> str:
     try:
         model = next(ln.split(":", 1)[1].strip() for ln in subprocess.run(["lscpu"], capture_output=True,
@@ -83,24 +93,26 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     print(f"machine: {machine()}")
+    print(f"load average at start: {os.getloadavg()[0]:.1f} (the machine is shared: compare ratios, not seconds)")
     print(f"m = {args.points} points; ours: best of {args.repeats}; VTK: one run\n")
     head = ("n", "ours fit s", "ours transform s", "ours total s", "VTK fit s", "VTK transform s",
             "transform ratio", "total ratio", "max |ours - VTK| mm")
     print("| " + " | ".join(head) + " |\n|" + "---|" * len(head))
-    per_nm = None  # VTK transform seconds per landmark·point, from the largest measured n
+    measured: list[tuple[int, float]] = []  # (n, VTK transform s) for the fitted sizes
     for n in args.sizes:
         src, tgt, pts = head_case(n, args.points)
         fit, tps = best_of(lambda: ThinPlateSpline(src, tgt), args.repeats)
         move, ours = best_of(lambda: tps.transform(pts), args.repeats)
         if n <= args.vtk_fit_max:
             vfit, vmove, theirs = vtk_run(src, tgt, pts)
-            per_nm = vmove / (n * len(pts))
+            measured.append((n, vmove))
             cells = (f"{vfit:.3f}", f"{vmove:.3f}", f"{vmove / move:.1f}×", f"{(vfit + vmove) / (fit + move):.1f}×",
                      f"{np.abs(ours - theirs).max():.1e}")
         else:
-            est = per_nm * n * len(pts) if per_nm else float("nan")
+            est = vtk_estimate(measured, n)
             cells = ("not run (n³)", f"est. {est:.2f}", f"est. {est / move:.1f}×", "> transform ratio", "—")
         print(f"| {n} | {fit:.3f} | {move:.3f} | {fit + move:.3f} | " + " | ".join(cells) + " |", flush=True)
+    print(f"\nload average at end: {os.getloadavg()[0]:.1f}")
 
 
 if __name__ == "__main__":
