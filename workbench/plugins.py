@@ -19,7 +19,7 @@ import threading
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from workbench.core.errors import InputError, MeshReadError
 
@@ -227,5 +227,3 @@ def reload(entry_points=None) -> PluginRegistry:
         _REGISTRY = PluginRegistry().discover(entry_points)
         return _REGISTRY
 
-
-Register = Callable[[_Recorder], None]

@@ -307,7 +307,7 @@ def read_landmarks(path, format: str | None = None, scale: float = 1.0) -> Landm
         lm = reader.func(path)
     except LandmarkError:
         raise
-    except (OSError, ValueError, KeyError, IndexError, TypeError, AttributeError) as exc:
+    except Exception as exc:  # noqa: BLE001 - any failure inside a reader means the file is unreadable
         raise LandmarkError(f"cannot read {path} as {reader.name} landmarks: {type(exc).__name__}: {exc}.") from exc
     if not isinstance(lm, LandmarkFile):
         raise LandmarkError(f"the {reader.name} landmark reader ({reader.origin}) returned "

@@ -34,8 +34,7 @@ def read_mesh(path, units="auto", format: str | None = None) -> tuple[Mesh, Unit
         mesh = reader.func(path)
     except MeshReadError:
         raise
-    except (InputError, OSError, ValueError, KeyError, IndexError, TypeError, struct.error,
-            UnicodeDecodeError, EOFError, RuntimeError) as exc:
+    except Exception as exc:  # noqa: BLE001 - any failure inside a reader means the file is unreadable
         raise MeshReadError(f"cannot read {path} as {reader.name}: the file is damaged or not a mesh "
                             f"({type(exc).__name__}: {exc}).") from exc
     if not isinstance(mesh, Mesh):
