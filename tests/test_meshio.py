@@ -79,6 +79,13 @@ def test_write_read_round_trip(tmp_path, head, suffix, tol):
         np.testing.assert_allclose(back.vertices, head.vertices, rtol=0, atol=tol * 300)
     assert count_components(back) == count_components(head) == 3
     assert [p.name for p in tmp_path.iterdir()] == [path.name]  # no temporary files left behind
+    # Another program reads the file the same way (trimesh, its own parsers; glTF in metres).
+    import trimesh
+
+    other = trimesh.load(str(path), process=False, force="mesh")
+    scale = 1000.0 if suffix == ".glb" else 1.0
+    assert len(other.faces) == head.n_faces
+    np.testing.assert_allclose(np.ptp(other.vertices, axis=0) * scale, head.extent(), rtol=1e-6)
 
 
 def test_failed_write_leaves_nothing(tmp_path, head, monkeypatch):
