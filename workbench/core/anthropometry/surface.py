@@ -1,6 +1,6 @@
 """Tape measurements over the skin: arc lengths through a midline landmark and head circumference (paper §7.1).
 
-Both cut the skin with a plane (trimesh's vectorised mesh/plane intersection) and walk the section polyline:
+Both cut the skin with a plane (trimesh's vectorised mesh/plane intersection) and walk the section as a graph:
 an arc follows the skin between its two landmarks through the third, as a tape lies on the face; the head
 circumference bridges hollows like a tape pulled tight, so it is the perimeter of the section's convex hull.
 """
@@ -9,6 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import ConvexHull, QhullError
 
 from ..errors import InputError
@@ -30,20 +32,51 @@ class TapePath:
         return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
 
 
-def section_polylines(mesh: Mesh, origin, normal) -> list[TapePath]:
-    """The skin cut by the plane (origin, normal): its polylines, closed loops flagged."""
-    import trimesh
+@dataclass
+class Section:
+    """The skin cut by a plane: unique points (k, 3) and the segments (s, 2) that join them."""
 
-    tm = mesh.to_trimesh()
-    path = tm.section(plane_origin=np.asarray(origin, float), plane_normal=np.asarray(normal, float))
-    if path is None:
-        return []
-    out = []
-    for poly in path.discrete:
-        poly = np.asarray(poly, float)
-        closed = len(poly) > 2 and np.linalg.norm(poly[0] - poly[-1]) < 1e-6
-        out.append(TapePath(poly[:-1] if closed else poly, closed))
-    return out
+    points: np.ndarray
+    edges: np.ndarray
+
+    def graph(self):
+        length = np.linalg.norm(self.points[self.edges[:, 0]] - self.points[self.edges[:, 1]], axis=1)
+        n = len(self.points)
+        return sp.coo_matrix((length, (self.edges[:, 0], self.edges[:, 1])), shape=(n, n)).tocsr()
+
+    def components(self) -> list[np.ndarray]:
+        """Point indices of each connected piece, longest piece first."""
+        g = self.graph()
+        count, label = connected_components(g, directed=False)
+        seg_len = np.asarray(g.sum(axis=1)).ravel()
+        total = np.bincount(label, weights=seg_len, minlength=count)
+        return [np.flatnonzero(label == c) for c in np.argsort(-total)]
+
+    def path(self, start: int, end: int) -> np.ndarray:
+        """Point indices of the shortest way along the section from ``start`` to ``end``."""
+        dist, pred = dijkstra(self.graph(), directed=False, indices=start, return_predecessors=True)
+        if not np.isfinite(dist[end]):
+            raise InputError("the skin section between the tape's landmarks is broken (a hole in the skin); "
+                             "the tape cannot be laid there.")
+        out = [end]
+        while out[-1] != start:        # walks the path's own points only (tens), not the mesh
+            out.append(int(pred[out[-1]]))
+        return np.array(out[::-1])
+
+
+def section(mesh: Mesh, origin, normal) -> Section:
+    """The skin cut by the plane (origin, normal), as a graph of section points (trimesh's mesh_plane)."""
+    from trimesh.intersections import mesh_plane
+
+    segs = mesh_plane(mesh.to_trimesh(), np.asarray(normal, float), np.asarray(origin, float))
+    if len(segs) == 0:
+        return Section(np.zeros((0, 3)), np.zeros((0, 2), np.int64))
+    ends = segs.reshape(-1, 3)
+    # Neighbouring triangles cut a shared edge at the same point; rounding joins their segments.
+    _, first, inverse = np.unique(np.round(ends, 5), axis=0, return_index=True, return_inverse=True)
+    edges = inverse.reshape(-1, 2)
+    edges = edges[edges[:, 0] != edges[:, 1]]
+    return Section(ends[first], edges)
 
 
 def _plane_normal(a, b, c) -> np.ndarray:
@@ -58,27 +91,12 @@ def _plane_normal(a, b, c) -> np.ndarray:
 def arc_path(mesh: Mesh, a, b, via) -> TapePath:
     """The skin path from ``a`` to ``b`` through ``via``, in the plane of the three points."""
     a, b, via = (np.asarray(p, float) for p in (a, b, via))
-    polys = section_polylines(mesh, via, _plane_normal(a, via, b))
-    if not polys:
+    sec = section(mesh, via, _plane_normal(a, via, b))
+    if len(sec.points) == 0:
         raise InputError("the arc's plane does not cut the skin; the landmarks are not on this surface.")
-    # The polyline that passes closest to all three landmarks carries the tape.
-    def gap(p):
-        return sum(np.linalg.norm(p.points - q, axis=1).min() for q in (a, b, via))
-
-    poly = min(polys, key=gap)
-    pts = poly.points
-    ia, ib, iv = (int(np.argmin(np.linalg.norm(pts - q, axis=1))) for q in (a, b, via))
-    n = len(pts)
-    if poly.closed:
-        fwd = (np.arange(ia, ia + ((ib - ia) % n) + 1) % n)
-        path = fwd if iv in set(fwd.tolist()) else (np.arange(ia, ia - ((ia - ib) % n) - 1, -1) % n)
-    else:
-        lo, hi = sorted((ia, ib))
-        if not lo <= iv <= hi:
-            raise InputError("the skin section between the arc's end landmarks does not pass its middle "
-                             "landmark (the skin is open there); the arc cannot be measured.")
-        path = np.arange(ia, ib + 1) if ia <= ib else np.arange(ia, ib - 1, -1)
-    return TapePath(np.vstack([a, pts[path[1:-1]], b]) if len(path) > 2 else np.vstack([a, b]))
+    ia, ib, iv = (int(np.argmin(np.linalg.norm(sec.points - q, axis=1))) for q in (a, b, via))
+    idx = np.concatenate([sec.path(ia, iv), sec.path(iv, ib)[1:]])
+    return TapePath(np.vstack([a, sec.points[idx[1:-1]], b]))
 
 
 def circumference_section(mesh: Mesh, front, back) -> tuple[np.ndarray, np.ndarray]:
@@ -89,10 +107,10 @@ def circumference_section(mesh: Mesh, front, back) -> tuple[np.ndarray, np.ndarr
     if np.linalg.norm(normal) < 1e-9:
         raise InputError("glabella and opisthocranion coincide in the sagittal plane; cannot lay the tape.")
     normal /= np.linalg.norm(normal)
-    polys = section_polylines(mesh, front, normal)
-    if not polys:
+    sec = section(mesh, front, normal)
+    if len(sec.points) < 3:
         raise InputError("the g-op plane does not cut the skin; check the g and op landmarks.")
-    return max(polys, key=lambda p: p.length).points, normal   # the head itself, not an ear tip
+    return sec.points[sec.components()[0]], normal   # the head itself, not an ear tip cut by the plane
 
 
 def circumference_path(mesh: Mesh, front, back) -> TapePath:
