@@ -48,11 +48,13 @@ def test_table_has_24_uniquely_named_muscles():
     for name in MUSCLE_NAMES:  # every bilateral muscle has its partner
         assert mirror_name(name) in MUSCLE_NAMES
     assert {s["bone"] for s in MUSCLES if s["name"].startswith(("mentalis", "depressor"))} == {"mandible"}
-    assert muscle_by_name  # used below
 
 
 def test_table_rejects_weights_that_do_not_sum_to_one(tmp_path):
-    raw = json.loads((load_table.__globals__["resource_path"](*load_table.__globals__["TABLE"])).read_text())
+    from workbench.core.muscles import TABLE
+    from workbench.core.resources import resource_path
+
+    raw = json.loads(resource_path(*TABLE).read_text(encoding="utf-8"))
     raw["muscles"][0]["origin"] = {"ft_r": 0.5, "v": 0.2}
     bad = tmp_path / "muscles.json"
     bad.write_text(json.dumps(raw))

@@ -79,8 +79,9 @@ def render_muscles(head, out_dir, size=(1100, 1300), views=("front", "profile"))
         if label_pts:
             p.add_point_labels(np.array(label_pts), label_txt, font_size=13, point_size=1, shape_opacity=0.55,
                                always_visible=True, text_color="black")
-        p.camera.position = tuple(centre + distance * direction / np.linalg.norm(direction))
-        p.camera.focal_point = tuple(centre)
+        focus = centre + (0.0, 0.0, 0.45 * float(hi[2] - lo[2])) if view == "profile" else centre
+        p.camera.position = tuple(focus + distance * direction / np.linalg.norm(direction))
+        p.camera.focal_point = tuple(focus)
         p.camera.up = up
         p.camera.view_angle = 22.0
         path = out_dir / f"muscles-{view}.png"
