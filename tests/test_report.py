@@ -12,7 +12,7 @@ import pytest
 from workbench.cli import main
 from workbench.core.errors import InputError
 from workbench.core.headfile import save_head
-from workbench.document import Case, PlaceLandmark, SetParameter, head_sha256
+from workbench.document import Case, PlaceLandmark, SetParameter, head_sha256, save_case
 from workbench.report.pdf import build_report
 
 pytestmark = pytest.mark.skipif(not (shutil.which("pdftotext") and shutil.which("pdftoppm")),
@@ -21,6 +21,36 @@ pytestmark = pytest.mark.skipif(not (shutil.which("pdftotext") and shutil.which(
 SECTIONS = ("Case identification", "Inputs and their SHA-256", "Method", "References", "Pictures of the head",
             "Uncertainty of the aged face", "Landmarks placed on the scan", "Landmarks of the current head",
             "Measurements", "Fit quality", "Scan-to-skin distance map", "Audit log", "Examiner")
+
+
+def build_fitted_case(folder, iterations: int = 3) -> Case:
+    """A typical case: a synthetic face scan made from the reference head (smooth warp, cropped to the face),
+    eight landmarks placed at their true positions, the reference fitted to it, aged 25 → 12 with samples."""
+    from workbench.core.mesh import Mesh
+    from workbench.core.meshio import write_mesh
+    from workbench.core.resources import load_reference
+    from workbench.core.warp import ThinPlateSpline
+    from workbench.document import ApplyOutcome
+    from workbench.document.operations import run_age, run_fit
+
+    ref = load_reference("f")
+    lms = ref.skin_landmark_positions()
+    src = np.array(list(lms.values()))
+    truth = ThinPlateSpline(src, src * 1.04 + np.random.default_rng(7).normal(0, 1.5, src.shape), smoothing=1.0)
+    v = truth.transform(ref.skin.vertices)
+    front = ref.skin.vertices[:, 2] > np.percentile(ref.skin.vertices[:, 2], 40)
+    faces = ref.skin.faces[front[ref.skin.faces].all(axis=1)]
+    used, inverse = np.unique(faces, return_inverse=True)
+    write_mesh(Mesh(v[used], inverse.reshape(-1, 3), "synthetic face"), folder / "scan.ply")
+    case = Case.from_scan(folder / "scan.ply")
+    for cmd in [PlaceLandmark(n, truth.transform(lms[n][None])[0]) for n in
+                ("prn", "ex_r", "ex_l", "ch_r", "ch_l", "sn", "n", "pg")] + [
+            SetParameter("info.case_number", "HS-2026-0107"), SetParameter("age", 25),
+            SetParameter("target_ages", [12]), SetParameter("aging.samples", 4)]:
+        cmd.do(case)
+    ApplyOutcome(run_fit(case, iterations=iterations)).do(case)
+    ApplyOutcome(run_age(case, 12.0)).do(case)
+    return case
 
 
 def pdf_text(path) -> str:
@@ -44,7 +74,7 @@ def reference_report(tmp_path_factory):
                 SetParameter("info.notes", "Reference head only; no scan yet."), SetParameter("age", 25),
                 PlaceLandmark("prn", [10.25, 20.5, 30.75])):
         cmd.do(case)
-    path = build_report(case, folder / "report.pdf")
+    path = build_report(case, folder / "report.pdf", pictures=False)   # pictures: see the fitted report
     return case, path, folder
 
 
@@ -59,25 +89,66 @@ def test_reference_only_report_has_every_section_and_says_what_is_missing(refere
     assert "Kähler K, Haber J, Yamauchi H, Seidel H-P (2002)" in text
     assert "Weinberg SM et al. (2016)" in text             # the default norm tables' sources are cited
     assert "10.25" in text and "placed" in text             # the landmark placed on the scan
+    assert "no pictures: pictures were switched off" in text
     assert "headshop replay CASE" in text
     # Every skin landmark of the head is listed with its position.
     pos = case.head.landmark_positions()
     assert f"{pos['prn'][2]:.2f}" in text and "gonion_r" in text
 
 
-def test_report_pages_show_pictures(reference_report):
+def test_report_pages_show_pictures(fitted_report):
     from PIL import Image
 
-    _, path, folder = reference_report
+    _, path, folder = fitted_report
     pages = pdf_pages(path, folder)
-    assert len(pages) >= 3
+    assert len(pages) >= 5
     skin = []
     for p in pages:
         rgb = np.asarray(Image.open(p).convert("RGB")).astype(int)
         skin.append(((rgb[..., 0] > 150) & (rgb[..., 1] > 100) & (rgb[..., 0] - rgb[..., 2] > 40)).mean())
-    # One page carries the rendered faces (skin-coloured pixels); the text pages have next to none.
+    # The page of the rendered faces is full of skin-coloured pixels; the table pages have next to none.
     best = int(np.argmax(skin))
-    assert skin[best] > 0.03 and all(s < skin[best] / 4 for k, s in enumerate(skin) if k != best)
+    assert skin[best] > 0.05 and sorted(skin)[len(skin) // 2] < skin[best] / 10
+
+
+@pytest.fixture(scope="module")
+def fitted_report(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("fitted")
+    case = build_fitted_case(folder, iterations=1)
+    path = save_case(case, folder / "case.hcase")
+    assert main(["report", str(path), "-o", str(folder / "report.pdf"), "--quiet"]) == 0
+    return case, folder / "report.pdf", folder
+
+
+def test_fitted_and_aged_report_has_every_section_filled(fitted_report):
+    case, path, folder = fitted_report
+    text = pdf_text(path)
+    flat = " ".join(text.split())
+    for title in SECTIONS:
+        assert title in text, title
+    assert "No fit" not in text and "No aging" not in text and "HS-2026-0107" in text
+    assert case.scan.sha256 in "".join(text.split())                     # the scan's SHA-256
+    assert "Measurements, age 25 → 12 years" in flat
+    assert "current age 25 y, frontal" in flat and "age 12 y, right profile" in flat
+    assert "uncertainty at age 12 y, frontal" in flat and "scan-to-skin distance, frontal" in flat
+    assert flat.count("colour scale:") == 2 and "mm" in flat
+    d = case.fitted.skin_fields["scan_distance"]
+    assert f"skin → scan: median (mm) {np.nanmedian(d):.3f}" in flat
+    # Each hard measurement row shows its target and achieved value with the error between them.
+    hard = [m for m in case.aging_metrics[12.0]["measurements"] if m.get("hard") and m.get("achieved")]
+    m = hard[0]
+    assert f"{m['target']:.2f} {m['achieved']:.2f} {m['achieved'] - m['target']:.2f}".replace("-0.00", "0.00") \
+        in flat
+    assert "fit scan=" in flat and "age sex=f, from_age=25" in flat       # the audit log with parameters
+
+
+def test_fitted_case_replays_to_the_same_heads(fitted_report):
+    from workbench.document.replay import replay
+
+    case, _, _ = fitted_report
+    report = replay(case)
+    assert [o.operation for o in report.operations] == ["fit", "age"]
+    assert report.all_reproduced, report.summary()
 
 
 def test_report_of_head_file_from_the_cli(reference_head, tmp_path):

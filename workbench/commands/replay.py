@@ -1,6 +1,7 @@
 """`headshop replay CASE [--json OUT]`: re-run the case's logged operations and say whether they reproduce.
 
-Exit status 0 when every replayable operation gives an identical result, 3 when one differs or cannot be re-run.
+Exit status 0 when every replayable operation gives an identical result (or one within 1e-6 mm, floating-point
+rounding), 3 when one differs or cannot be re-run.
 """
 from __future__ import annotations
 
@@ -25,4 +26,4 @@ def run(args) -> int:
     if args.json:
         with atomic_open(args.json, "w", encoding="utf-8") as fh:
             json.dump(report.to_json(), fh, indent=1)
-    return 0 if report.identical or not report.operations else 3
+    return 0 if report.all_reproduced or not report.operations else 3

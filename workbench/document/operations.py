@@ -28,11 +28,21 @@ def read_scan(path, units: str = "auto"):
     return mesh
 
 
+def fit_metrics(result) -> dict:
+    """What the report and the case keep of a FitResult: final distances, pairs, convergence, timings."""
+    final = dict(result.distances[-1]) if result.distances else {}
+    return {**{k: v for k, v in final.items() if isinstance(v, (int, float))},
+            "iterations": len(result.iterations), "pairs_per_iteration": list(result.pairs_per_iteration),
+            "convergence_mm": [float(c) for c in result.convergence], "warnings": list(result.warnings),
+            "seconds": float(sum(result.timings.values()))}
+
+
 def _execute_fit(head, p: dict, progress=None, cancel=None):
     try:
         from workbench.core.fitting import fit_head
     except ImportError as exc:
         raise Unavailable(f"fitting is not available in this Head Shop ({exc}).") from exc
+    from workbench.core.meshio import read_mesh
     from workbench.core.resources import load_head_or_reference
 
     scan_path = Path(p["scan"])
@@ -42,9 +52,10 @@ def _execute_fit(head, p: dict, progress=None, cancel=None):
         raise InputError(f"the scan {scan_path} has changed since the fit (SHA-256 differs).")
     reference = head if head is not None else load_head_or_reference(p.get("reference", "reference"))
     landmarks = {k: np.asarray(v, dtype=float) for k, v in p.get("landmarks", {}).items()} or None
-    result = fit_head(read_scan(scan_path, p.get("units", "auto")), reference, landmarks=landmarks, iterations=int(p.get("iterations", 3)),
-                      progress=progress, cancel=cancel)
-    return result.head, dict(getattr(result, "metrics", {}) or {})
+    scan, units = read_mesh(scan_path, units=p.get("units", "auto"))
+    result = fit_head(scan, reference, landmarks=landmarks, iterations=int(p.get("iterations", 3)),
+                      progress=progress, cancel=cancel, scale_known=not units.arbitrary)
+    return result.head, fit_metrics(result)
 
 
 def _execute_age(head, p: dict, progress=None, cancel=None):
@@ -90,7 +101,8 @@ def run_fit(case: Case, iterations: int = 3, progress=None, cancel=None) -> Outc
     reference = load_head_or_reference(case.reference)
     landmarks = {n: lm.position for n, lm in case.landmarks.items() if lm.status == "placed" or lm.locked}
     params = {"scan": case.scan.path, "scan_sha256": case.scan.sha256, "reference": case.reference,
-              "iterations": int(iterations), "landmarks": {k: v.tolist() for k, v in landmarks.items()}}
+              "iterations": int(iterations), "units": str(case.scan.unit_report.get("requested", "auto")),
+              "landmarks": {k: v.tolist() for k, v in landmarks.items()}}
     head, metrics = _execute_fit(reference, params, progress, cancel)
     inputs = {"scan": case.scan.sha256, "reference": head_sha256(reference),
               "landmarks": landmarks_sha256(landmarks)}

@@ -19,11 +19,16 @@ from .case import Case
 from .operations import Unavailable, execute
 
 
+# Below this (mm) a result that is not bit-identical counts as reproduced: floating-point summation order
+# (threads, BLAS) moves vertices by ~1e-12 mm, far below any anatomical meaning.
+TOLERANCE_MM = 1e-6
+
+
 @dataclass
 class OperationReplay:
     entry: int
     operation: str
-    status: str                        # identical | differs | skipped | failed
+    status: str                        # identical | within tolerance | differs | skipped | failed
     message: str = ""
     logged_sha256: str = ""
     replayed_sha256: str = ""
@@ -43,10 +48,16 @@ class ReplayReport:
 
     @property
     def reproduced(self) -> int:
-        return sum(o.status == "identical" for o in self.operations)
+        """Operations identical or within TOLERANCE_MM of their logged result."""
+        return sum(o.status in ("identical", "within tolerance") for o in self.operations)
+
+    @property
+    def all_reproduced(self) -> bool:
+        return bool(self.operations) and self.reproduced == len(self.operations)
 
     def to_json(self) -> dict:
-        return {"identical": self.identical, "operations": [asdict(o) for o in self.operations]}
+        return {"identical": self.identical, "reproduced": self.all_reproduced, "tolerance_mm": TOLERANCE_MM,
+                "operations": [asdict(o) for o in self.operations]}
 
     def summary(self) -> str:
         if not self.operations:
@@ -54,12 +65,18 @@ class ReplayReport:
         lines = []
         for o in self.operations:
             what = {"identical": "identical (SHA-256 matches)",
+                    "within tolerance": (f"reproduced within {TOLERANCE_MM:g} mm (max vertex distance "
+                                         f"{o.max_distance_mm:.3g} mm, {o.worst_part}; not bit-identical)"),
                     "differs": ("differs: max vertex distance "
                                 + (f"{o.max_distance_mm:.4g} mm ({o.worst_part})" if o.max_distance_mm is not None
                                    else "unknown (the logged result is not stored in the case)")),
                     }.get(o.status, f"{o.status}: {o.message}")
             lines.append(f"#{o.entry} {o.operation}: {what}")
-        verdict = "all identical" if self.identical else f"{self.reproduced} of {len(self.operations)} identical"
+        n = len(self.operations)
+        exact = sum(o.status == "identical" for o in self.operations)
+        verdict = ("all identical" if self.identical else
+                   f"all reproduced ({exact} of {n} bit-identical)" if self.all_reproduced else
+                   f"{self.reproduced} of {n} reproduced")
         return "\n".join(lines + [f"replay: {verdict}"])
 
 
@@ -93,7 +110,8 @@ def replay(case: Case, progress=None, cancel=None) -> ReplayReport:
         head_in = None
         if entry.operation != "fit":
             sha_in = entry.inputs.get("head", "")
-            head_in = replayed.get(sha_in) or pool.get(sha_in) or _reference_with(case, sha_in)
+            # The exact logged input when the case stores it (each step checked on its own), else the replay's.
+            head_in = pool.get(sha_in) or replayed.get(sha_in) or _reference_with(case, sha_in)
             if head_in is None:
                 item.message = "its input head is not stored in the case and is not the reference head"
                 continue
@@ -119,6 +137,8 @@ def replay(case: Case, progress=None, cancel=None) -> ReplayReport:
         item.status = "differs"
         if logged in pool:
             item.max_distance_mm, item.worst_part = max_vertex_distance(head_out, pool[logged])
+            if item.max_distance_mm is not None and item.max_distance_mm <= TOLERANCE_MM:
+                item.status = "within tolerance"
     if progress:
         progress(1.0, "replay done")
     return report

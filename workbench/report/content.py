@@ -211,13 +211,24 @@ def fit_section(case: Case) -> Section:
     if d is not None and np.isfinite(d).any():
         d = np.abs(d[np.isfinite(d)])
         rows += [["skin vertices with a scan counterpart", str(len(d))],
-                 ["median distance (mm)", _fmt(np.median(d), 3)], ["mean distance (mm)", _fmt(d.mean(), 3)],
-                 ["95th percentile (mm)", _fmt(np.percentile(d, 95), 3)], ["maximum (mm)", _fmt(d.max(), 3)]]
+                 ["skin → scan: median (mm)", _fmt(np.median(d), 3)], ["skin → scan: mean (mm)", _fmt(d.mean(), 3)],
+                 ["skin → scan: 95th percentile (mm)", _fmt(np.percentile(d, 95), 3)],
+                 ["skin → scan: maximum (mm)", _fmt(d.max(), 3)]]
     for k, v in sorted(case.fit_metrics.items()):
         if isinstance(v, (int, float, str, bool)):
-            rows.append([k.replace("_", " "), _fmt(v, 3)])
+            rows.append([FIT_LABELS.get(k, k.replace("_", " ")), _fmt(v, 3)])
+        elif isinstance(v, list) and v and all(isinstance(x, (int, float)) for x in v):
+            rows.append([FIT_LABELS.get(k, k.replace("_", " ")), ", ".join(_fmt(x, 3) for x in v)])
     return Section("Fit quality", ["statistic", "value"], rows,
-                   missing="" if rows else "the fit recorded no distance statistics.")
+                   missing="" if rows else "the fit recorded no distance statistics.",
+                   note="skin → scan: from each fitted skin vertex to the scan where the scan has data there; "
+                        "scan → skin: from points sampled on the scan to the fitted skin.")
+
+
+FIT_LABELS = {"median_mm": "scan → skin: median (mm)", "p95_mm": "scan → skin: 95th percentile (mm)",
+              "points": "scan sample points with a skin counterpart", "fraction": "fraction of scan points used",
+              "iterations": "refinement iterations", "pairs_per_iteration": "landmark pairs per iteration",
+              "convergence_mm": "change per iteration (median, mm)", "seconds": "fit time (s)"}
 
 
 def audit_section(case: Case) -> Section:
@@ -235,7 +246,12 @@ def audit_section(case: Case) -> Section:
 
 
 def _short(v) -> str:
-    text = str(v) if not isinstance(v, dict) else f"{{{len(v)} items}}"
+    if isinstance(v, float):
+        text = f"{v:.4g}"
+    elif isinstance(v, list) and all(isinstance(x, (int, float)) for x in v):
+        text = "[" + ", ".join(f"{x:.4g}" for x in v) + "]"
+    else:
+        text = str(v) if not isinstance(v, dict) else f"{{{len(v)} items}}"
     return text if len(text) <= 48 else text[:45] + "…"
 
 

@@ -71,7 +71,7 @@ def _table(section: Section, st, widths=None, mono_cols=(), wrap_at: int = 24) -
     data = [list(section.header)]
     for row in section.rows:
         data.append([_cell(c, st["mono"] if i in mono_cols else st["cell"], wrap_at) for i, c in enumerate(row)])
-    table = Table(data, colWidths=widths, repeatRows=1)
+    table = Table(data, colWidths=widths, repeatRows=1, hAlign="LEFT")
     regular, bold, _ = st["fonts"]
     table.setStyle(TableStyle([
         ("FONTNAME", (0, 0), (-1, -1), regular), ("FONTSIZE", (0, 0), (-1, -1), 6.8), ("LEADING", (0, 0), (-1, -1), 8),
@@ -121,16 +121,18 @@ def _picture_grid(pictures: list, st, per_row: int = 2) -> list:
 
 
 def _maps(pictures: list, st, title: str, missing: str) -> list:
-    out = [_p(title, st["h1"])]
+    heading = _p(title, st["h1"])
     if not pictures:
-        return out + [_p(missing, st["missing"])]
-    for pic in pictures:
-        block = [Image(str(pic.path), width=TEXT_W * 0.5, height=TEXT_W * 0.5, kind="proportional"),
-                 _p(pic.caption, st["small"])]
+        return [heading, _p(missing, st["missing"])]
+    out = []
+    for k, pic in enumerate(pictures):
+        block = ([heading] if k == 0 else []) + [
+            Image(str(pic.path), width=TEXT_W * 0.5, height=TEXT_W * 0.5, kind="proportional"),
+            _p(pic.caption, st["small"])]
         if pic.scale:
             block += [colour_bar(*pic.scale), _p(f"colour scale: {pic.scale[0]:.2f} – {pic.scale[1]:.2f} "
                                                  f"{pic.scale[2]}", st["small"])]
-        out.append(KeepTogether(block))
+        out.append(KeepTogether(block))      # a map never parts from its title or its scale
     return out
 
 
