@@ -40,7 +40,7 @@ def register(sub) -> None:
     p.add_argument("--lip-centre", action="append", default=[], metavar="NAME=SHIFT",
                    help="move a lip sphincter's centre along its line, SHIFT in [-1, 1] (protrusion > 0)")
     p.add_argument("--dt", type=float, default=None, metavar="SECONDS",
-                   help="time step (default 0.002 s; refused above the stability limit)")
+                   help="time step (default 0.008 s; refused above the stability limit)")
     p.add_argument("--stiffness", type=float, default=1.0, metavar="SCALE",
                    help="scale every tissue stiffness (0.25..4, on top of the age scaling)")
     p.add_argument("--export-skin", metavar="OUT.ply", help="last frame's skin (.ply/.obj/.stl/.off), head vertex order")
@@ -83,6 +83,9 @@ def run(args) -> int:
     centres = dict(_assignment(t, "--lip-centre") for t in args.lip_centre)
     pose = pose.overridden(muscles, args.jaw, centres)
     head = load_head_or_reference(args.head)
+    if not head.muscles:
+        raise InputError(f"{args.head}: the head has no muscles, so it cannot be animated; use a head derived "
+                         "from the reference head (its muscles are rebuilt by every deformation).")
     pose.validate([m.name for m in head.muscles])
     params = parameters_for_head(head)
     params = params.with_changes(stiffness_scale=params.stiffness_scale * args.stiffness)

@@ -40,6 +40,8 @@ class Simulator:
         self._linear = np.array([k == "linear" for k in system.layer.kinds])
         self._kl = system.k1 * system.len1
         self._damping = np.full((system.n_dyn, 1), system.params.damping)
+        self._coeffs = None           # (dt, keep, gain) of the damped leapfrog, rebuilt when dt or damping change
+        self._since_check = 0
         self._apply()
 
     # -- controls --------------------------------------------------------------------------------
@@ -112,6 +114,7 @@ class Simulator:
         # a relaxed muscle is soft, so its damping drops with it instead of making it crawl).
         stiff = s.node_stiffness + self._kd[:, 0]
         self._damping[s.n_skin:, 0] = p.muscle_damping_ratio * 2.0 * np.sqrt(stiff / s.mass[s.n_skin:])
+        self._coeffs = None
         axis = s.axis_slice
         self._kl[axis] = s.k1[axis] * s.len1[axis] * (1.0 - np.clip(fraction[layer.axis_muscle], 0.0, 0.95))
 
@@ -132,8 +135,10 @@ class Simulator:
         """Advance ``n`` leapfrog steps: v½ ← damped v½ + dt·F/m, x ← x + dt·v½, then the skull constraint."""
         s, dt = self.system, self.dt
         V = s.n_skin
-        c = self._damping * (dt / 2)
-        keep, gain = (1 - c) / (1 + c), (dt / (1 + c)) / s.mass[:, None]
+        if self._coeffs is None or self._coeffs[0] != dt:
+            c = self._damping * (dt / 2)                # damping taken semi-implicitly (stable for any c)
+            self._coeffs = (dt, (1 - c) / (1 + c), (dt / (1 + c)) / s.mass[:, None])
+        _, keep, gain = self._coeffs
         for i in range(n):
             self.v *= keep
             self.v += gain * self.forces(self.x)
@@ -142,8 +147,11 @@ class Simulator:
             if cancel is not None and i % 256 == 0 and cancel():
                 raise Cancelled("simulation cancelled; no output was written.")
         self.time += n * dt
-        if not np.isfinite(self.x).all():
-            raise InputError("the simulation diverged (NaN positions); lower the stiffness or the time step.")
+        self._since_check += n
+        if self._since_check >= 64:
+            self._since_check = 0
+            if not np.isfinite(self.x).all():
+                raise InputError("the simulation diverged (NaN positions); lower the stiffness or the time step.")
         return self.x[:V]
 
     def _constrain(self, V: int):

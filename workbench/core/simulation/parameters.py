@@ -8,7 +8,7 @@ from dataclasses import asdict, dataclass, fields, replace
 
 from ..errors import InputError
 
-DEFAULT_DT = 0.004          # s: the real-time step (250 updates per simulated second)
+DEFAULT_DT = 0.008          # s: the real-time step (125 updates per simulated second)
 
 
 @dataclass(frozen=True)
@@ -16,7 +16,7 @@ class TissueParameters:
     """Defaults give a face that settles within ~0.2 s and follows a full contraction by several mm."""
 
     vertex_mass: float = 1.0              # g per skin vertex (uniform: the result scales with the head)
-    muscle_node_mass: float = 1.0         # g per muscle-layer node
+    muscle_node_mass: float = 4.0         # g per muscle-layer node (a slab of muscle; sets the stable step)
     edge_stiffness: float = 1500.0        # skin mesh edges (g/s²)
     anchor_stiffness: float = 100.0       # skin → skull/mandible tethers (× median depth / local depth)
     volume_stiffness: float = 1500.0      # skin-to-bone normal springs: keep the tissue thickness (volume)

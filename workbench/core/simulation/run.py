@@ -12,7 +12,7 @@ from .keyframes import Timeline
 from .parameters import TissueParameters, parameters_for_head
 from .tissue import build_system
 
-CONTROL_INTERVAL = 0.004    # s: controls are re-sampled from the keyframes at 250 Hz
+CONTROL_INTERVAL = 0.004    # s: controls are re-sampled from the keyframes at 250 Hz (or every step)
 
 
 @dataclass
@@ -51,8 +51,8 @@ def simulate(head, timeline: Timeline, seconds: float = 1.0, fps: float = 30.0, 
              params: TissueParameters | None = None, progress=None, cancel=None) -> Animation:
     """Integrate ``timeline`` on ``head`` for ``seconds`` of simulated time and keep a frame every 1/fps s.
 
-    ``params`` default to the head's age-scaled defaults. The step is ``dt`` (default 4 ms), shortened so a
-    whole number of steps fits a control interval; a ``dt`` beyond the stability limit is refused.
+    ``params`` default to the head's age-scaled defaults. The step is ``dt`` (default 8 ms), shortened so a
+    whole number of steps fits a frame; a ``dt`` beyond the stability limit is refused.
     """
     times = frame_times(float(seconds), float(fps))
     system = build_system(head, params or parameters_for_head(head))
@@ -60,26 +60,29 @@ def simulate(head, timeline: Timeline, seconds: float = 1.0, fps: float = 30.0, 
     names = system.layer.names
     timeline.sample(times[:1], names)                             # validates names and values up front
     frame_dt = times[1] - times[0] if len(times) > 1 else float(seconds)
-    ticks_per_frame = max(1, int(np.ceil(frame_dt / CONTROL_INTERVAL - 1e-9)))
-    tick = frame_dt / ticks_per_frame
-    steps_per_tick = max(1, int(np.ceil(tick / sim.dt - 1e-9)))
-    sim.dt = tick / steps_per_tick
-    n_ticks = (len(times) - 1) * ticks_per_frame
-    tick_times = np.arange(n_ticks) * tick + tick / 2            # controls at the middle of each tick
-    contraction, jaw, shift = timeline.sample(tick_times, names)
+    steps_per_frame = max(1, int(np.ceil(frame_dt / sim.dt - 1e-9)))
+    sim.dt = frame_dt / steps_per_frame                          # a whole number of steps per frame
+    every = max(1, int(round(CONTROL_INTERVAL / sim.dt)))        # steps between control updates
+    n_steps = (len(times) - 1) * steps_per_frame
+    ticks = np.arange(0, n_steps, every)
+    contraction, jaw, shift = timeline.sample((ticks + 0.5 * every) * sim.dt, names)
     frames = np.empty((len(times), system.n_skin, 3))
     frames[0] = sim.skin
     c0, j0, _ = timeline.sample(times[:1], names)
     rec_c, rec_j = [c0[0]], [j0[0]]
-    for k in range(n_ticks):
+    for k, start in enumerate(ticks):
         if cancel is not None and cancel():
             raise Cancelled("simulation cancelled; no output was written.")
         sim.set_controls(contraction[k], float(jaw[k]), shift[k])
-        sim.step(steps_per_tick)
-        if (k + 1) % ticks_per_frame == 0:
-            f = (k + 1) // ticks_per_frame
-            frames[f] = sim.skin
-            rec_c.append(contraction[k]); rec_j.append(jaw[k])
-            if progress is not None:
-                progress(f / (len(times) - 1), f"simulated {times[f]:.2f} of {times[-1]:.2f} s")
+        stop = min(start + every, n_steps)
+        for step in range(start, stop):
+            sim.step(1)
+            if (step + 1) % steps_per_frame == 0:
+                f = (step + 1) // steps_per_frame
+                frames[f] = sim.skin
+                rec_c.append(sim.contraction.copy()); rec_j.append(sim.jaw)
+                if progress is not None:
+                    progress(f / (len(times) - 1), f"simulated {times[f]:.2f} of {times[-1]:.2f} s")
+    if not np.isfinite(frames).all():
+        raise InputError("the simulation diverged (NaN positions); lower the stiffness or the time step.")
     return Animation(times, frames, np.array(rec_c), np.array(rec_j), names, sim.dt, sim.largest_stable_dt)
