@@ -142,3 +142,43 @@ def align_scan(scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: floa
     i = 0
     return Alignment(sim.matrix(s[i], r[i], t[i]), float(med[i]), float(min(inl[i], 1.0)), float(cov[i]),
                      hypotheses=_SCHEDULE[0][0])
+
+
+def affine_refine(scan: Surface, ref: Surface, scan_to_std: np.ndarray, steps: int = 12, seed: int = 3,
+                  count: int = 2000) -> np.ndarray:
+    """A 3×4 affine map (as 4×4) from the scan onto the reference skin, refined from a similarity by two-way
+    trimmed ICP: it absorbs a longer or wider face than the reference's, so landmarks transfer closer."""
+    q, qf = scan.sample(count, seed)
+    p, pf = ref.sample(count, seed + 1)
+    qn, pn = scan.normals[qf], ref.normals[pf]
+    m = scan_to_std.copy()
+    lin0 = m[:3, :3]
+    for _ in range(steps):
+        lin_n = np.linalg.inv(m[:3, :3]).T                        # normals transform by the inverse transpose
+        x = sim.apply(m, q)
+        pos, face, dist = ref.closest(x)
+        nq = qn @ lin_n.T
+        nq /= np.linalg.norm(nq, axis=1, keepdims=True)
+        agree = (ref.normals[face] * nq).sum(1) > _COS_NORMAL
+        cut = np.quantile(np.where(agree, dist, np.inf), _TRIM)
+        f_ok = agree & (dist <= cut)
+        med = float(np.median(dist[f_ok])) if f_ok.any() else 1.0
+        y = np.linalg.solve(m[:3, :3], (p - m[:3, 3]).T).T
+        qpos, qface, _ = scan.closest(y)
+        back = sim.apply(m, qpos)
+        nb = scan.normals[qface] @ lin_n.T
+        nb /= np.linalg.norm(nb, axis=1, keepdims=True)
+        b_ok = ((nb * pn).sum(1) > _COS_NORMAL) & (np.linalg.norm(back - p, axis=1) < max(2.5 * med, _FLOOR_MM))
+        src = np.vstack([q[f_ok], qpos[b_ok]])
+        dst = np.vstack([pos[f_ok], p[b_ok]])
+        if len(src) < 50:
+            break
+        a = np.hstack([src, np.ones((len(src), 1))])
+        sol, *_ = np.linalg.lstsq(a, dst, rcond=None)
+        new = np.eye(4)
+        new[:3, :3], new[:3, 3] = sol[:3].T, sol[3]
+        sv = np.linalg.svd(new[:3, :3] @ np.linalg.inv(lin0), compute_uv=False)
+        if sv.max() / sv.min() > 1.5 or np.linalg.det(new[:3, :3]) <= 0:
+            break                                                 # keep the stretch plausible for a head
+        m = new
+    return m

@@ -10,7 +10,7 @@ from ..errors import Cancelled, InputError, LandmarkError
 from ..mesh import Mesh
 from ..warp import SimilarityWarp, ThinPlateSpline
 from . import metrics, similarity as sim
-from .align import Alignment, align_scan
+from .align import Alignment, align_scan, affine_refine as align_affine
 from .predict import LandmarkPrediction, predict_landmarks, reference_landmarks, snap
 from .refine import FeatureMeshes, IterationRecord, refine_once
 from .surface import Surface
@@ -36,6 +36,7 @@ class FitResult:
     convergence: list = field(default_factory=list)   # median |Δ distance| (mm) between successive iterations
     warnings: list = field(default_factory=list)
     scan_standard: Mesh | None = None    # the scan moved into the standard frame
+    working_to_final: float = 1.0        # records (F, F*) are in the reference's size; × this gives final mm
 
     @property
     def pairs_per_iteration(self) -> list:
@@ -61,6 +62,18 @@ class _Steps:
             self.progress(min(self.done / self.total, 1.0), message)
 
 
+class ScaledWarp:
+    """``warp`` followed by a uniform scale about the origin (the working frame → the scan's true size)."""
+
+    def __init__(self, warp, scale: float):
+        self.warp, self.scale = warp, float(scale)
+
+    def transform(self, points):
+        return self.warp.transform(points) * self.scale
+
+    __call__ = transform
+
+
 def face_mask(reference) -> np.ndarray:
     """Skin faces of the face region: in front of the ears, above the chin (used to judge coverage)."""
     pos = reference.skin_landmark_positions()
@@ -80,7 +93,7 @@ def _check_scan(scan: Mesh) -> Mesh:
     return Mesh(scan.vertices, scan.faces[area > 0], scan.name)
 
 
-def _placed_pose(reference, landmarks: dict, scan: Surface, scale_known: bool):
+def _placed_pose(reference, landmarks: dict, scan: Surface):
     """Similarity standard → scan from user landmarks, after checking them."""
     names, ref_pos, _ = reference_landmarks(reference)
     unknown = [n for n in landmarks if n not in names]
@@ -111,14 +124,10 @@ def _placed_pose(reference, landmarks: dict, scan: Surface, scale_known: bool):
     if bad:
         raise LandmarkError(f"landmarks contradict each other: {', '.join(bad[:10])} relative to the rest "
                             "(left/right swapped, or a wrong name?). Check these landmarks.")
-    m = simw.matrix
-    if scale_known:  # keep the scan's size: rotation and translation only, fixed at the landmarks' centroid
-        c = ref_pos[idx].mean(0)
-        m = sim.matrix(1.0, simw.rotation, simw.transform(c[None])[0] - simw.rotation @ c)
-    return np.linalg.inv(m), simw.scale, given
+    return np.linalg.inv(simw.matrix), given
 
 
-def _auto_pose(reference, scan: Surface, scale_known: bool):
+def _auto_pose(reference, scan: Surface, scale_known: bool) -> Alignment:
     ref = Surface(reference.skin)
     a = align_scan(scan, ref, face_mask(reference), unit_mm=1.0 if scale_known else None)
     if a.median_mm > NOT_HEAD_MEDIAN_MM or a.coverage < NOT_HEAD_COVERAGE:
@@ -126,17 +135,12 @@ def _auto_pose(reference, scan: Surface, scale_known: bool):
                          f"leaves a median distance of {a.median_mm:.1f} mm and covers {a.coverage:.0%} of the "
                          "reference face. Check that the file is a head or face surface (not a skull or an "
                          "object), or place landmarks (--landmarks) to fit it anyway.")
-    m = a.scan_to_std
-    scale = a.scale
-    if scale_known:
-        rot = m[:3, :3] / scale
-        c = np.linalg.solve(m[:3, :3], (reference.skin.vertices.mean(0) - m[:3, 3]))   # scan point at ref centre
-        m = sim.matrix(1.0, rot, m[:3, :3] @ c + m[:3, 3] - rot @ c)
-    return m, 1.0 / scale, a
+    return a
 
 
-def _distances(scan_std: Surface, pts, normals, skin: Mesh) -> tuple[dict, np.ndarray]:
+def _distances(scan_std: Surface, pts, normals, skin: Mesh, unit: float) -> tuple[dict, np.ndarray]:
     d, ok = metrics.scan_to_skin(pts, normals, skin)
+    d = d * unit
     return metrics.summary(d, ok), np.where(ok, d, np.nan)
 
 
@@ -155,12 +159,17 @@ def fit_head(scan: Mesh, reference, landmarks: dict | None = None, iterations: i
     scan = _check_scan(scan)
     surface_raw = Surface(scan, orient=True)
     steps("prepare", "scan checked")
+    # Work in the reference's size (scale-free pose: landmarks and the feature mesh then match best); the
+    # head is brought to the scan's true size at the end when the unit is known.
     if landmarks:
-        to_std, rel_scale, given = _placed_pose(reference, landmarks, surface_raw, scale_known)
+        to_std, given = _placed_pose(reference, landmarks, surface_raw)
         alignment = None
     else:
-        to_std, rel_scale, alignment = _auto_pose(reference, surface_raw, scale_known)
-        given = []
+        alignment = _auto_pose(reference, surface_raw, scale_known)
+        to_std, given = alignment.scan_to_std, []
+    rel_scale = 1.0 / sim.scale_of(to_std)                # the scan's head size relative to the reference
+    to_final = np.diag([rel_scale] * 3 + [1.0]) @ to_std if scale_known else to_std
+    unit = rel_scale if scale_known else 1.0              # working-frame mm → final mm
     if scale_known and not (SCALE_WARN[0] <= rel_scale <= SCALE_WARN[1]):
         warnings.append(f"the scan's head is {rel_scale:.2f}× the size of the reference head in the stated units; "
                         "the unit is probably wrong (a scan 10× off is in cm or m, not mm): check --units.")
@@ -171,15 +180,20 @@ def fit_head(scan: Mesh, reference, landmarks: dict | None = None, iterations: i
     if landmarks:
         placed = {n: sim.apply(to_std, np.asarray(landmarks[n], float)[None])[0] for n in given}
         pred = predict_landmarks(reference, placed, surface)
-    else:
-        pos, ok, dist, conf = snap(ref_pos, ref_n, surface)
+    else:  # reference landmarks through an affine refinement of the pose (a longer/wider face), then snapped
+        aff = align_affine(surface, Surface(reference.skin), np.eye(4))
+        inv = np.linalg.inv(aff)
+        moved = sim.apply(inv, ref_pos)
+        moved_n = ref_n @ aff[:3, :3]
+        moved_n /= np.linalg.norm(moved_n, axis=1, keepdims=True)
+        pos, ok, dist, conf = snap(moved, moved_n, surface)
         pred = LandmarkPrediction(names, pos, ["predicted" if o else "mid-air" for o in ok], dist, conf, None)
     steps("landmarks", f"{sum(s != 'mid-air' for s in pred.status)} of {len(names)} landmarks on the scan")
     pts, pfaces = surface.sample(min(sample_points, max(2000, len(scan.faces))), seed=1)
     pnorm = surface.normals[pfaces]
     warp = ThinPlateSpline(ref_pos, pred.positions, smoothing=smoothing, names=names)
     skin = reference.skin.with_vertices(warp.transform(reference.skin.vertices))
-    dist_summary, prev = _distances(surface, pts, pnorm, skin)
+    dist_summary, prev = _distances(surface, pts, pnorm, skin, unit)
     distances = [dist_summary]
     steps("initial_warp", f"initial warp: median {dist_summary['median_mm']:.2f} mm")
     meshes = FeatureMeshes(np.asarray(reference.feature_mesh, np.int64), pred.positions.copy(), ref_pos.copy(),
@@ -195,7 +209,7 @@ def fit_head(scan: Mesh, reference, landmarks: dict | None = None, iterations: i
         warp = ThinPlateSpline(src, dst, smoothing=smoothing)
         skin = reference.skin.with_vertices(warp.transform(reference.skin.vertices))
         rec.timings["warp_s"] = time.perf_counter() - t0
-        dist_summary, cur = _distances(surface, pts, pnorm, skin)
+        dist_summary, cur = _distances(surface, pts, pnorm, skin, unit)
         rec.timings["distance"] = dist_summary
         distances.append(dist_summary)
         both = np.isfinite(cur) & np.isfinite(prev)
@@ -204,8 +218,11 @@ def fit_head(scan: Mesh, reference, landmarks: dict | None = None, iterations: i
         records.append(rec)
         steps(f"iteration_{it}", f"iteration {it}: {rec.accepted_new} new pairs, median "
               f"{dist_summary['median_mm']:.2f} mm")
-    head = reference.warped(warp)
-    head.standard_to_scan = np.linalg.inv(to_std)
+    final_warp = ScaledWarp(warp, unit)
+    head = reference.warped(final_warp)
+    head.standard_to_scan = np.linalg.inv(to_final)
+    scan_final = Mesh(sim.apply(to_final, scan.vertices), surface_raw.mesh.faces, scan.name)
+    surface = Surface(scan_final)
     head.skin_fields["scan_distance"] = metrics.skin_scan_distance(head.skin, surface)
     status = {}
     fitted = head.skin_landmark_positions()
@@ -219,5 +236,5 @@ def fit_head(scan: Mesh, reference, landmarks: dict | None = None, iterations: i
                             "initialisation": "landmarks" if landmarks else "automatic",
                             "scale_known": bool(scale_known)}
     steps("final_warp", "head rebuilt (skull, muscles)")
-    return FitResult(head, pred, records, distances, steps.timings, to_std, alignment, convergence, warnings,
-                     scan_std)
+    return FitResult(head, pred, records, distances, steps.timings, to_final, alignment, convergence, warnings,
+                     scan_final, unit)

@@ -1,0 +1,157 @@
+"""`headshop fit SCAN [--landmarks FILE] [--iterations 3] [--units …] -o HEAD`: fit the reference head to a scan."""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+UNIT_CHOICES = ("mm", "cm", "dm", "m", "auto")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("fit", help="fit the reference head (skin, skull, muscles, landmarks) to a raw scan")
+    p.add_argument("scan", help="the scan mesh (.obj, .ply, .stl, .off, .glb, .vtk); no repair needed")
+    p.add_argument("--landmarks", metavar="FILE", help="skin landmarks placed on the scan (name,layer,x,y,z CSV "
+                   "or another landmark format), in the scan's units; without it the pose is found automatically")
+    p.add_argument("--iterations", type=int, default=3, help="feature-mesh refinement iterations (default 3)")
+    p.add_argument("--units", default="auto", choices=UNIT_CHOICES,
+                   help="the scan's unit (default auto: judged from the head's size; arbitrary scales are estimated)")
+    p.add_argument("--reference", default="reference", help="the head to fit (default: the bundled reference)")
+    p.add_argument("-o", "--output", required=True, help="the fitted head file (.head)")
+    p.add_argument("--export-skin", metavar="OUT.ply", help="also write the fitted skin")
+    p.add_argument("--export-skull", metavar="OUT.ply", help="also write the fitted cranium and mandible")
+    p.add_argument("--export-landmarks", metavar="OUT.csv", help="also write skin and skull landmarks: name,layer,x,y,z")
+    p.add_argument("--metrics", metavar="OUT.json", help="scan-to-skin distances, pairs per iteration, timings")
+    p.add_argument("--frame", choices=("scan", "standard"), default="scan",
+                   help="frame of the exports: the scan's own frame and units (default) or the standard frame in mm")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=run)
+
+
+def _check_outputs(args) -> None:
+    """Refuse bad output paths before minutes of work: folders exist and are writable, suffixes are known."""
+    from workbench.core.errors import InputError
+
+    wanted = [(args.output, (".head",)), (args.export_skin, (".ply", ".obj", ".stl", ".glb")),
+              (args.export_skull, (".ply", ".obj", ".stl", ".glb")), (args.export_landmarks, None),
+              (args.metrics, (".json",))]
+    seen = set()
+    for path, suffixes in wanted:
+        if not path:
+            continue
+        p = Path(path)
+        if p.resolve() in seen:
+            raise InputError(f"output {p} is given twice; each output needs its own file.")
+        seen.add(p.resolve())
+        if suffixes and p.suffix.lower() not in suffixes:
+            raise InputError(f"output {p}: use one of {', '.join(suffixes)}.")
+        parent = p.parent if str(p.parent) else Path(".")
+        if not parent.is_dir():
+            raise InputError(f"cannot write {p}: folder {parent} does not exist; create it first.")
+    if args.iterations < 0 or args.iterations > 6:
+        raise InputError(f"--iterations must be between 0 and 6; got {args.iterations}.")
+
+
+def _progress(quiet: bool):
+    if quiet:
+        return None
+
+    def show(fraction: float, message: str) -> None:
+        print(f"fit: {fraction * 100:5.1f} %  {message}", file=sys.stderr, flush=True)
+
+    return show
+
+
+def run(args) -> int:
+    from workbench.core.fitting import fit_head
+    from workbench.core.landmark_io import read_landmarks
+    from workbench.core.meshio import read_mesh
+    from workbench.core.resources import load_head_or_reference
+
+    _check_outputs(args)
+    scan, report = read_mesh(args.scan, units=args.units)
+    print(f"fit: {report.summary()}", file=sys.stderr)
+    landmarks = None
+    if args.landmarks:
+        lm = read_landmarks(args.landmarks, scale=report.scale_to_mm)
+        if lm.unknown:
+            print(f"fit: {lm.unknown_message()}", file=sys.stderr)
+        landmarks = lm.as_dict("skin")
+    reference = load_head_or_reference(args.reference)
+    result = fit_head(scan, reference, landmarks=landmarks, iterations=args.iterations,
+                      progress=_progress(args.quiet), scale_known=not report.arbitrary)
+    for w in result.warnings:
+        print(f"fit: WARNING: {w}", file=sys.stderr)
+    _write_all(result, args, report)
+    d = result.distances[-1]
+    print(f"fit: wrote {args.output}: median scan-to-skin {d['median_mm']:.2f} mm, 95th percentile "
+          f"{d['p95_mm']:.2f} mm over {d['fraction']:.0%} of the scan; {result.pairs_per_iteration[-1] if result.iterations else len(result.landmarks.names)} landmark pairs")
+    return 0
+
+
+def _to_export(points: np.ndarray, head, frame: str, scale_to_mm: float) -> np.ndarray:
+    """Standard-frame mm → the scan's own frame and file units (or unchanged for --frame standard)."""
+    if frame == "standard":
+        return points
+    m = head.standard_to_scan
+    return (points @ m[:3, :3].T + m[:3, 3]) / scale_to_mm
+
+
+def _write_all(result, args, report) -> None:
+    """Build every output first, then write each atomically."""
+    from workbench.core.headfile import save_head
+    from workbench.core.landmark_io import LandmarkFile, write_landmarks
+    from workbench.core.mesh import Mesh
+    from workbench.core.meshio import write_mesh
+
+    head = result.head
+    head.metadata["scan"] = {"file": str(args.scan), "unit": report.unit, "scale_to_mm": report.scale_to_mm,
+                             "unit_confidence": report.confidence}
+    conv = lambda p: _to_export(p, head, args.frame, report.scale_to_mm)  # noqa: E731
+    outputs = []
+    if args.export_skin:
+        outputs.append(("mesh", args.export_skin, Mesh(conv(head.skin.vertices), head.skin.faces, "skin")))
+    if args.export_skull:
+        n = len(head.skull.vertices)
+        skull = Mesh(conv(np.vstack([head.skull.vertices, head.mandible.vertices])),
+                     np.vstack([head.skull.faces, head.mandible.faces + n]), "skull")
+        outputs.append(("mesh", args.export_skull, skull))
+    if args.export_landmarks:
+        skin, bone = head.skin_landmark_positions(), head.skull_landmark_positions()
+        names = list(skin) + list(bone)
+        pos = conv(np.array([skin[n] for n in skin] + [bone[n] for n in bone]))
+        layers = ["skin"] * len(skin) + ["skull"] * len(bone)
+        status = [head.landmark_status.get(n, "refined") for n in skin] + ["warped"] * len(bone)
+        outputs.append(("landmarks", args.export_landmarks, LandmarkFile(names, pos, layers, status)))
+    if args.metrics:
+        outputs.append(("json", args.metrics, metrics_dict(result, report, args)))
+    save_head(head, args.output, extra={"fit": metrics_dict(result, report, args)})
+    for kind, path, obj in outputs:
+        if kind == "mesh":
+            write_mesh(obj, path)
+        elif kind == "landmarks":
+            write_landmarks(obj, path)
+        else:
+            from workbench.core.atomic import atomic_open
+
+            with atomic_open(path, "w", encoding="utf-8") as fh:
+                json.dump(obj, fh, indent=2)
+
+
+def metrics_dict(result, report, args) -> dict:
+    """JSON-able fit figures: distances per stage, pairs per iteration, timings, warnings."""
+    its = [{"iteration": r.iteration, "accepted_new": r.accepted_new, "rejected_scan": r.rejected_scan,
+            "rejected_skin": r.rejected_skin, "pairs_total": r.pairs_total,
+            "timings_s": {k: v for k, v in r.timings.items() if isinstance(v, float)}} for r in result.iterations]
+    return {"scan": str(args.scan), "unit": report.unit, "unit_confidence": report.confidence,
+            "initialisation": "landmarks" if args.landmarks else "automatic",
+            "scan_to_skin": {"after_initial_warp": result.distances[0], "final": result.distances[-1],
+                             "per_stage": result.distances,
+                             "definition": "closest-point distance from scan samples to the fitted skin, over "
+                                           "samples with a counterpart (≤ 10 mm, normals within 60°, not at "
+                                           "the skin's open border), in mm of the fitted head"},
+            "iterations": its, "convergence_mm": result.convergence, "timings_s": result.timings,
+            "landmarks_initial": {n: s for n, s in zip(result.landmarks.names, result.landmarks.status)},
+            "warnings": result.warnings}
