@@ -193,18 +193,18 @@ def _inside(mesh, points) -> np.ndarray:
     return votes >= 3
 
 
-def test_fibres_lie_under_the_skin_and_not_inside_the_bone(painted):
+def _assert_fibres_between_skin_and_bone(head):
     import trimesh
 
-    skin = painted.skin.to_trimesh()
-    bones = {b: painted.part(b).to_trimesh() for b in ("skull", "mandible")}
-    outside = [m.grid.positions(painted.skin) + 2.0 * (m.grid.positions(painted.skin) - m.fibres.reshape(-1, 3))
-               / np.linalg.norm(m.grid.positions(painted.skin) - m.fibres.reshape(-1, 3), axis=1)[:, None]
-               for m in painted.muscles]
+    skin = head.skin.to_trimesh()
+    bones = {b: head.part(b).to_trimesh() for b in ("skull", "mandible")}
+    outside = [m.grid.positions(head.skin) + 2.0 * (m.grid.positions(head.skin) - m.fibres.reshape(-1, 3))
+               / np.linalg.norm(m.grid.positions(head.skin) - m.fibres.reshape(-1, 3), axis=1)[:, None]
+               for m in head.muscles]
     assert not _inside(skin, np.concatenate(outside)).any()            # the check itself tells outside apart
-    for m in painted.muscles:
+    for m in head.muscles:
         f = m.fibres.reshape(-1, 3)
-        p = m.grid.positions(painted.skin)
+        p = m.grid.positions(head.skin)
         depth = np.linalg.norm(p - f, axis=1)
         assert (depth > 0).all() and (depth < 30.0).all(), m.name
         assert (_inside(skin, f)).all(), m.name                         # inside the skin, not in a cavity
@@ -213,6 +213,23 @@ def test_fibres_lie_under_the_skin_and_not_inside_the_bone(painted):
             loc, ray, _ = bone.ray.intersects_location(p, d, multiple_hits=False)
             hit = np.linalg.norm(loc - p[ray], axis=1)
             assert (hit >= depth[ray] - 0.05).all(), m.name
+
+
+def test_fibres_lie_under_the_skin_and_not_inside_the_bone(painted):
+    _assert_fibres_between_skin_and_bone(painted)
+
+
+def test_fibres_follow_a_landmark_warp(painted):
+    """A TPS warp (wider, shorter face, fuller cheeks): rebuilt fibres stay between the new skin and bone."""
+    from workbench.core.warp import ThinPlateSpline
+
+    src = painted.skin_landmarks.array(painted)
+    tgt = src * [1.08, 0.95, 1.0] + [0.0, 0.0, 3.0] * np.exp(-((src[:, 1] + 30.0) / 30.0) ** 2)[:, None]
+    warped = painted.warped(ThinPlateSpline(src, tgt, names=painted.skin_landmarks.names))
+    _assert_fibres_between_skin_and_bone(warped)
+    for m, w in zip(painted.muscles, warped.muscles):
+        assert np.array_equal(m.grid.triangles, w.grid.triangles)       # the painted grid is carried, not redone
+        assert w.fibres[..., 0].std() > m.fibres[..., 0].std() * 1.01 or m.fibres[..., 0].std() < 1.0, m.name
 
 
 def test_origins_are_on_their_bone(painted):
