@@ -50,6 +50,14 @@ def test_table_has_24_uniquely_named_muscles():
     assert {s["bone"] for s in MUSCLES if s["name"].startswith(("mentalis", "depressor"))} == {"mandible"}
 
 
+def test_docs_describe_every_muscle():
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "muscles.md").read_text(encoding="utf-8")
+    for name in {n[:-2] if n[-2:] in ("_r", "_l") else n for n in MUSCLE_NAMES}:
+        assert f"`{name}`" in text, name
+
+
 def test_table_rejects_weights_that_do_not_sum_to_one(tmp_path):
     from workbench.core.muscles import TABLE
     from workbench.core.resources import resource_path
