@@ -27,6 +27,7 @@ from reference_sources import (ANNY, JAW_STL, M_TO_MM, MPFB_LICENCE, POSE2SIM, P
                                SKULL_STL, Source, fetch_wheels, read_stl)
 from workbench.core.head import HeadModel, LandmarkSet  # noqa: E402
 from workbench.core.headfile import save_head  # noqa: E402
+from workbench.core.warp import SimilarityWarp  # noqa: E402
 from workbench.core.mesh import Mesh, SurfacePoints  # noqa: E402
 from workbench.core.reference_landmarks import SKIN_NAMES, place_skin_landmarks  # noqa: E402
 from workbench.core.reference_skull import SKULL_NAMES, mesh_of, place_skull_landmarks  # noqa: E402
@@ -111,6 +112,26 @@ def condyle_centres(mandible: Mesh) -> np.ndarray:
     return np.array([v[np.linalg.norm(v - t, axis=1) < 8.0].mean(0) for t in tops])
 
 
+def skin_gonion(skin: Mesh, mandible: Mesh, bone_lm: dict, targets: dict) -> dict:
+    """go_r/go_l: the skin over the bony gonion of the mandible aligned to the face by a similarity (from all
+    other pairs): the first skin point along the bone's outward normal. The skin alone shows no jaw angle."""
+    names = [n for n in PAIRS if not n.startswith("gonion")]
+    sim = SimilarityWarp(np.array([bone_lm[n] for n in names]), np.array([targets[n] for n in names]))
+    from workbench.core.mesh import closest_points
+    from workbench.core.surface_probe import Probe
+
+    tri, bary, _ = closest_points(mandible, bone_lm["gonion_r"][None])
+    normal = np.einsum("k,kd->d", bary[0], mandible.vertex_normals()[mandible.faces[tri[0]]])
+    origin = sim.transform(bone_lm["gonion_r"][None])
+    direction = sim.rotation @ normal
+    hit = Probe(skin).first_hit(origin, direction / np.linalg.norm(direction))[0]
+    if not np.isfinite(hit).all():
+        raise RuntimeError("the ray from the aligned bony gonion does not meet the skin")
+    mirrored = hit * np.array([-1.0, 1.0, 1.0])
+    _, _, snapped = closest_points(skin, np.array([hit, mirrored]))
+    return {"go_r": snapped[0], "go_l": snapped[1]}
+
+
 def level_bones(bones: dict) -> dict:
     """Rotate the OpenSim bones into Frankfurt (porion-orbitale level) and centre them between the porions."""
     lm = place_skull_landmarks(bones["skull"], bones["mandible"], condyle_tops(bones["mandible"]))
@@ -138,8 +159,11 @@ def build(sex: str, cache: Path, out_dir: Path) -> Path:
     mh, skin, helpers, skin_lm = build_skin(anny, sex)
     bones = level_bones(opensim_bones(p2s))
     bone_lm = place_skull_landmarks(bones["skull"], bones["mandible"], condyle_tops(bones["mandible"]))
+    targets, _ = thickness_targets(skin, skin_lm, PAIRS)
+    skin_lm.update(skin_gonion(skin, bones["mandible"], bone_lm, targets))
     targets, depths = thickness_targets(skin, skin_lm, PAIRS)
-    fitted, warp = fit_bones(bones, bone_lm, targets, helpers)
+    fitted, warp = fit_bones(bones, bone_lm, targets, helpers, skin, condyle_centres(bones["mandible"]),
+                             mh.jaw_weight[skin.vertex_data["hm08_index"]], log=log)
     hinge = warp.transform(condyle_centres(bones["mandible"]))
     bone_pos = {n: p for n, p in zip(SKULL_NAMES, warp.transform(np.array([bone_lm[n] for n in SKULL_NAMES])))}
     fitted = remove_bone_teeth(fitted, bone_pos)
@@ -167,7 +191,10 @@ def build(sex: str, cache: Path, out_dir: Path) -> Path:
                   "frame": "standard: x subject's left, y up, z forward; Frankfurt horizontal; origin between "
                            "the tragions",
                   "soft_tissue_depth_targets": depths, "provenance": provenance},
-        landmark_status={n: "reference" for n in list(SKIN_NAMES) + list(SKULL_NAMES)})
+        landmark_status={n: "reference" for n in list(SKIN_NAMES) + list(SKULL_NAMES)},
+        # The 52 ARKit-style expression targets of MakeHuman faceunits01 on this skin (mm, standard frame).
+        skin_fields={"jaw_weight": mh.jaw_weight[skin.vertex_data["hm08_index"]],
+                     **{f"faceunit.{k}": d[skin.vertex_data["hm08_index"]] for k, d in sorted(mh.faceunits.items())}})
     head.muscles = paint(head)
     out_dir.mkdir(parents=True, exist_ok=True)
     path = save_head(head, out_dir / f"reference_{sex}.head")

@@ -6,6 +6,7 @@ normal by the adult female soft-tissue depth of each pair; the same warp carries
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from workbench.core.mesh import Mesh, closest_points
 from workbench.core.warp import ThinPlateSpline
@@ -59,11 +60,93 @@ def thickness_targets(skin: Mesh, skin_lm: dict, pairs: dict) -> tuple[dict, dic
     return targets, record
 
 
-def fit_bones(bones: dict, bone_lm: dict, targets: dict, helpers: dict):
-    """Warp the bones so their paired landmarks land on the targets; teeth: the MakeHuman helpers."""
+CLEARANCE = 2.0        # mm: every bone vertex ends at least this far under the skin
+CLEARANCE_ROUNDS = 12
+# mm between added constraint points (and from the landmarks), per round: coarse first keeps the TPS smooth
+CLEARANCE_SPACING = (8.0, 6.0, 5.0, 4.0, 4.0, 3.0, 3.0, 2.5, 2.5, 2.0, 2.0, 2.0)
+OPENINGS = (10.0, 20.0, 28.0)   # degrees of mouth opening the mandible must stay under the skin through
+OPEN_CLEARANCE = 0.5   # mm under the skin required in the opened poses
+GUM_ZONE = 6.0         # mm: alveolar bone this close to the MakeHuman teeth borders the mouth (no gums modelled)
+
+
+def signed_offsets(skin: Mesh, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(offset along the skin's outward normal at the closest skin point: > 0 outside, closest point, normal)."""
+    _, _, p = closest_points(skin, points)
+    n = interpolated_normals(skin, p)
+    return np.einsum("ij,ij->i", points - p, n), p, n
+
+
+def _spread(candidates: np.ndarray, order: np.ndarray, taken: np.ndarray, spacing: float) -> list:
+    """Greedy pick in ``order`` of candidates at least ``spacing`` from each other and from ``taken``."""
+    picked, pts = [], [t for t in taken]
+    for i in order:
+        c = candidates[i]
+        if not pts or np.min(np.linalg.norm(np.asarray(pts) - c, axis=1)) >= spacing:
+            picked.append(i)
+            pts.append(c)
+    return picked
+
+
+def jaw_rotation(hinge: np.ndarray, degrees: float):
+    """Rotation opening the mouth by ``degrees`` about the hinge axis (right → left condyle): the chin goes down."""
+    from scipy.spatial.transform import Rotation
+
+    axis = hinge[1] - hinge[0]
+    return Rotation.from_rotvec(np.radians(degrees) * axis / np.linalg.norm(axis)), hinge.mean(0)
+
+
+def opened_skin(skin: Mesh, jaw_weight: np.ndarray, hinge: np.ndarray, degrees: float) -> Mesh:
+    """The skin with the mouth opened by ``degrees``: linear-blend skinning with the MakeHuman rig's jaw
+    weights about the hinge axis (the skin model of the mouth-opening check)."""
+    rot, c = jaw_rotation(hinge, degrees)
+    v = skin.vertices
+    return skin.with_vertices(v + jaw_weight[:, None] * (rot.apply(v - c) + c - v))
+
+
+def fit_bones(bones: dict, bone_lm: dict, targets: dict, helpers: dict, skin: Mesh, condyles: np.ndarray,
+              jaw_weight: np.ndarray, log=print):
+    """Warp the bones so their paired landmarks land on the targets, then keep them under the skin.
+
+    One TPS: the landmark pairs, plus, round by round, bone vertices that come closer than CLEARANCE to the
+    skin (or cross it), each sent to its closest skin point moved CLEARANCE + 1 mm inward; and mandible
+    vertices that come closer than OPEN_CLEARANCE to the skin when the mouth opens by OPENINGS degrees
+    (skin skinned by the jaw weights), sent back to where they would clear it. Alveolar bone within GUM_ZONE
+    of the teeth is exempt (it borders the mouth, whose gums MakeHuman does not model).
+    Teeth: the MakeHuman helpers. ``condyles``: (2, 3) hinge points on the unfitted mandible."""
     names = list(targets)
-    warp = ThinPlateSpline(np.array([bone_lm[n] for n in names]), np.array([targets[n] for n in names]),
-                           names=names)
+    src = np.array([bone_lm[n] for n in names])
+    dst = np.array([targets[n] for n in names])
+    pool = np.vstack([bones["skull"].vertices, bones["mandible"].vertices])
+    on_mandible = np.r_[np.zeros(bones["skull"].n_vertices, bool), np.ones(bones["mandible"].n_vertices, bool)]
+    teeth = np.vstack([helpers["upper_teeth"].vertices, helpers["lower_teeth"].vertices])
+    extra_src, extra_dst = np.zeros((0, 3)), np.zeros((0, 3))
+    for round_ in range(CLEARANCE_ROUNDS + 1):
+        warp = ThinPlateSpline(np.vstack([src, extra_src]), np.vstack([dst, extra_dst]))
+        moved = warp.transform(pool)
+        gum = cKDTree(teeth).query(moved)[0] < GUM_ZONE
+        off, p, n = signed_offsets(skin, moved)
+        worst = off > -CLEARANCE
+        need = np.where(worst, off + CLEARANCE, -np.inf)          # how far each vertex misses its clearance
+        goal = p - (CLEARANCE + 1.0) * n
+        hinge = warp.transform(condyles)
+        for deg in OPENINGS:
+            rot, c = jaw_rotation(hinge, deg)
+            opened = rot.apply(moved - c) + c
+            o_off, o_p, o_n = signed_offsets(opened_skin(skin, jaw_weight, hinge, deg), opened)
+            miss = on_mandible & (o_off > -OPEN_CLEARANCE) & (o_off + OPEN_CLEARANCE > need)
+            need[miss] = o_off[miss] + OPEN_CLEARANCE
+            goal[miss] = rot.inv().apply(o_p[miss] - (OPEN_CLEARANCE + 1.0) * o_n[miss] - c) + c
+        bad = np.flatnonzero(np.isfinite(need) & ~gum)
+        log(f"bone fit round {round_}: {len(bad)} bone vertices too close to the skin at rest or opened "
+            f"(worst by {need[bad].max() if len(bad) else 0.0:.2f} mm), {len(extra_src)} clearance constraints")
+        if not len(bad) or round_ == CLEARANCE_ROUNDS:
+            break
+        order = bad[np.argsort(-need[bad])]
+        pick = _spread(pool, order, np.vstack([src, extra_src]), CLEARANCE_SPACING[round_])
+        if not pick:
+            break
+        extra_src = np.vstack([extra_src, pool[pick]])
+        extra_dst = np.vstack([extra_dst, goal[pick]])
     out = {k: m.with_vertices(warp.transform(m.vertices)) for k, m in bones.items()}
     out["upper_teeth"] = helpers["upper_teeth"]
     out["lower_teeth"] = helpers["lower_teeth"]

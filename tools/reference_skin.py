@@ -5,7 +5,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from reference_sources import DM_TO_MM, MPFB, BaseMesh, Source, read_base_mesh, read_mirror, read_target, target_vertices
+from reference_sources import (DM_TO_MM, FACEUNITS, MPFB, BaseMesh, Source, read_base_mesh, read_bone_weights,
+                               read_mirror, read_target, target_vertices)
 from workbench.core.mesh import Mesh
 
 MACRO = MPFB + "targets/macrodetails/"
@@ -17,6 +18,9 @@ HELPERS = {"eye_r": "helper-r-eye", "eye_l": "helper-l-eye", "upper_teeth": "hel
 REGION_TARGETS = {
     "ear": (["targets/ears/r-ear-trans-up.target.gz", "targets/ears/l-ear-trans-up.target.gz"], 0.99),
     "nose": (["targets/nose/nose-trans-up.target.gz"], 0.9),
+    # The auricle proper: what the ear-wing (protrusion) and lobe targets move at all.
+    "auricle": (["targets/ears/r-ear-wing-incr.target.gz", "targets/ears/l-ear-wing-incr.target.gz",
+                 "targets/ears/r-ear-lobe-incr.target.gz", "targets/ears/l-ear-lobe-incr.target.gz"], 0.05),
 }
 MOUTH_WIDTH_TARGET = "targets/mouth/mouth-scale-horiz-incr.target.gz"
 
@@ -28,6 +32,8 @@ class MakeHumanHead:
     mirror: np.ndarray
     regions: dict                 # name -> base vertex indices
     mouth_width: np.ndarray       # (V, 3) offsets of the mouth-width target, mm
+    faceunits: dict               # ARKit-style expression name -> (V, 3) offsets, mm (faceunits01, CC0)
+    jaw_weight: np.ndarray        # (V,) skinning weight of the default rig's jaw bone
 
 
 def sex_targets(sex: str) -> list[str]:
@@ -52,7 +58,11 @@ def load_makehuman(src: Source, sex: str) -> MakeHumanHead:
     regions = {k: target_vertices(src, [MPFB + m for m in members], n, frac)
                for k, (members, frac) in REGION_TARGETS.items()}
     width = read_target(src, MPFB + MOUTH_WIDTH_TARGET, n) * DM_TO_MM
-    return MakeHumanHead(v * DM_TO_MM, base, mirror, regions, width)
+    units = {m[len(FACEUNITS):-len(".target")]: read_target(src, m, n) * DM_TO_MM
+             for m in src.names(FACEUNITS) if m.endswith(".target")}
+    jaw = read_bone_weights(src, "jaw", n)
+    jaw = 0.5 * (jaw + jaw[mirror])                        # symmetric, like the shape
+    return MakeHumanHead(v * DM_TO_MM, base, mirror, regions, width, units, jaw)
 
 
 def quads_to_triangles(vertices: np.ndarray, quads: np.ndarray) -> np.ndarray:
@@ -120,3 +130,4 @@ def apply_frame(mh: MakeHumanHead, rotation: np.ndarray, origin: np.ndarray) -> 
     """Move every base vertex (and target offsets) into the frame p' = R (p − origin)."""
     mh.vertices = (mh.vertices - origin) @ rotation.T
     mh.mouth_width = mh.mouth_width @ rotation.T
+    mh.faceunits = {k: d @ rotation.T for k, d in mh.faceunits.items()}

@@ -92,9 +92,13 @@ def read_base_mesh(src: Source) -> BaseMesh:
     return BaseMesh(np.array(verts, dtype=float), np.array(quads, dtype=np.int64), np.array(groups))
 
 
+FACEUNITS = "anny/data/faceunits01/targets/faceunits/"
+
+
 def read_target(src: Source, member: str, n_vertices: int) -> np.ndarray:
-    """A MakeHuman target (lines ``index dx dy dz``) as a dense (V, 3) offset array, decimetres."""
-    text = gzip.decompress(src.read(member)).decode("utf-8")
+    """A MakeHuman target (lines ``index dx dy dz``; gzipped or plain) as a dense (V, 3) offset array, dm."""
+    raw = src.read(member)
+    text = (gzip.decompress(raw) if member.endswith(".gz") else raw).decode("utf-8")
     rows = [ln.split() for ln in text.splitlines() if ln.strip() and not ln.startswith("#")]
     out = np.zeros((n_vertices, 3))
     if rows:
@@ -129,3 +133,17 @@ def read_stl(src: Source, member: str) -> tuple[np.ndarray, np.ndarray]:
 
     mesh = trimesh.load(io.BytesIO(src.read(member)), file_type="stl", process=True)
     return np.asarray(mesh.vertices, dtype=float), np.asarray(mesh.faces, dtype=np.int64)
+
+
+RIG_WEIGHTS = MPFB + "rigs/standard/weights.default.json"
+
+
+def read_bone_weights(src: Source, bone: str, n_vertices: int) -> np.ndarray:
+    """(V,) skinning weight of one bone of the MakeHuman default rig (e.g. 'jaw')."""
+    import json
+
+    weights = json.loads(src.read(RIG_WEIGHTS))["weights"][bone]
+    out = np.zeros(n_vertices)
+    idx, w = np.array([p[0] for p in weights], np.int64), np.array([p[1] for p in weights])
+    out[idx] = w
+    return out
