@@ -103,7 +103,7 @@ def test_labels_name_only_the_landmarks_the_camera_sees(head):
     finally:
         plotter.close()
     assert {"zy_r", "zy_l", "prn", "n"} <= front
-    assert {"zy_r", "prn"} <= right and "zy_l" not in right and "ex_l" not in right
+    assert {"zy_r", "prn", "g", "v"} <= right and "zy_l" not in right and "ex_l" not in right
     assert np.abs(with_labels.astype(int) - without.astype(int)).sum(axis=2).astype(bool).sum() > 200
 
 

@@ -50,6 +50,9 @@ def frames(head):
         out["relaxed"] = snapshot(plotter)
         lm = head.skin_landmark_positions()
         out["pixels"] = {n: project(plotter, lm[n][None])[0] for n in lm}
+        # The fold may reach 8 mm above the ala and 15 mm below the mouth corner.
+        out["pixels"]["fold_top"] = project(plotter, (lm["al_r"] + [0.0, 8.0, 0.0])[None])[0]
+        out["pixels"]["fold_bottom"] = project(plotter, (lm["ch_r"] - [0.0, 15.0, 0.0])[None])[0]
     finally:
         plotter.close()
     return out
@@ -85,10 +88,11 @@ def test_micro_structure_shows_in_a_close_up_and_follows_its_depth(head):
     """Close to the cheek (about 0.1 mm a pixel) the procedural relief adds fine-scale contrast."""
     from dataclasses import replace
 
+    from workbench.core.mesh import closest_points
     from workbench.render.views import frame_camera
 
     lm = head.skin_landmark_positions()
-    cheek = 0.5 * (lm["zy_r"] + lm["al_r"])
+    cheek = closest_points(head.skin, 0.5 * (lm["zy_r"] + lm["al_r"])[None])[2][0]   # onto the skin
     near = head.skin.vertices[np.linalg.norm(head.skin.vertices - cheek, axis=1) < 12.0]
     plotter = offscreen_plotter((300, 300))
     try:
@@ -137,7 +141,7 @@ def test_nasolabial_fold_lies_between_nose_and_mouth_corners(frames):
     diff = _diff(frames["nasolabial"], frames["skin"])
     rows, cols = np.nonzero(diff > 10)
     assert len(rows) > 30
-    top, bottom = px["al_r"][1] - 8, px["ch_r"][1] + 20
+    top, bottom = px["fold_top"][1], px["fold_bottom"][1]
     assert ((rows > top) & (rows < bottom)).mean() > 0.9
     assert (np.abs(cols - SIZE[0] / 2) > 0.5 * abs(px["al_l"][0] - px["al_r"][0]) * 0.8).mean() > 0.9
 

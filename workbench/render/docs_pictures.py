@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.core.mesh import closest_points
+
 from .pictures import _write_png, build_scene, offscreen_plotter, render_head, render_sheet, snapshot
 from .views import frame_camera
 
@@ -56,7 +58,7 @@ def make_pictures(head, out: Path) -> list[Path]:
         _side_by_side([relaxed, wrinkled], made[-1], ["relaxed", "frontalis, orbicularis oculi, zygomaticus contracted"])
         scene.set_wrinkles((0.0, 0.0, 0.0))
         lm = head.skin_landmark_positions()
-        cheek = 0.5 * (lm["zy_r"] + lm["al_r"])
+        cheek = closest_points(head.skin, 0.5 * (lm["zy_r"] + lm["al_r"])[None])[2][0]   # onto the skin
         near = head.skin.vertices[np.linalg.norm(head.skin.vertices - cheek, axis=1) < 15.0]
         frame_camera(plotter, near, view="three-quarter", margin=1.0)
         close = snapshot(plotter)

@@ -204,7 +204,10 @@ class HeadScene:
             if not len(lms.names) or not (layer == "landmarks" or self.is_visible(layer)):
                 continue
             pos = lms.array(self.head)
-            seen = self._unoccluded(pos, parts)
+            # Seen: the landmark itself (in a crease: sto, ex) or a point 4 mm off the surface (on the outline: g, v in
+            # a profile, zy in a front view) is in plain sight of the camera.
+            seen = (self._unoccluded(pos, parts, 1.0 + 2.5 * self.landmark_radius)
+                    | self._unoccluded(pos + 4.0 * self._landmark_normals(lms), parts, 0.5))
             names += [n for n, ok in zip(lms.names, seen) if ok]
             pts.append(pos[seen])
         self.label_names = names
@@ -214,8 +217,21 @@ class HeadScene:
             np.vstack(pts), names, font_size=font_size, point_size=0, shape_opacity=0.55, shape_color="white",
             always_visible=True, name="labels", reset_camera=False, show_points=False)
 
-    def _unoccluded(self, points: np.ndarray, parts) -> np.ndarray:
-        """Which points the camera sees: no surface of ``parts`` between it and them (1 mm tolerance)."""
+    def _landmark_normals(self, lms) -> np.ndarray:
+        """Unit surface normals (N, 3) at the landmarks, from the vertex normals of the part each lies on."""
+        out = np.zeros((len(lms.names), 3))
+        meshes = np.asarray(lms.meshes)
+        for part in set(lms.meshes):
+            sel = np.flatnonzero(meshes == part)
+            mesh = self.head.part(part)
+            normals = self._normals[part](mesh.vertices) if part in self._normals else mesh.vertex_normals()
+            corners = mesh.faces[lms.points.triangles[sel]]
+            out[sel] = np.einsum("nk,nkd->nd", lms.points.barycentric[sel], normals[corners])
+        length = np.linalg.norm(out, axis=1, keepdims=True)
+        return out / np.where(length > 0, length, 1.0)
+
+    def _unoccluded(self, points: np.ndarray, parts, tolerance: float) -> np.ndarray:
+        """Which points no surface of ``parts`` hides from the camera (a hit within ``tolerance`` mm is theirs)."""
         import open3d as o3d
 
         scene = o3d.t.geometry.RaycastingScene()
@@ -235,7 +251,7 @@ class HeadScene:
         length = np.linalg.norm(ray, axis=1)
         rays = np.hstack([origins, ray / length[:, None]]).astype(np.float32)
         hit = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
-        return hit >= length - 1.0
+        return hit >= length - tolerance
 
     # -- skin appearance ------------------------------------------------------------------------------
     @property
