@@ -31,12 +31,14 @@ def head_case(n: int, m: int, seed: int = 0):
 
 
 def best_of(fn, repeats: int):
-    times, result = [], None
+    """(best wall s, CPU s of that run, result); CPU time is what a busy shared machine cannot inflate."""
+    runs, result = [], None
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         result = fn()
-        times.append(time.perf_counter() - t)
-    return min(times), result
+        runs.append((time.perf_counter() - t, time.process_time() - c))
+    wall, cpu = min(runs)
+    return wall, cpu, result
 
 
 def vtk_points(a):
@@ -49,7 +51,7 @@ def vtk_points(a):
 
 
 def vtk_run(src, tgt, pts):
-    """(fit s, transform s, moved points) for VTK's TPS with φ(r) = r."""
+    """(fit s, transform s, total CPU s, transform CPU s, moved points) for VTK's TPS with φ(r) = r."""
     from vtkmodules.util.numpy_support import vtk_to_numpy
     from vtkmodules.vtkCommonCore import vtkPoints
     from vtkmodules.vtkCommonTransforms import vtkThinPlateSplineTransform
@@ -58,13 +60,14 @@ def vtk_run(src, tgt, pts):
     tps.SetBasisToR()
     tps.SetSourceLandmarks(vtk_points(src))
     tps.SetTargetLandmarks(vtk_points(tgt))
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     tps.Update()
-    fit = time.perf_counter() - t
+    fit, fit_cpu = time.perf_counter() - t, time.process_time() - c
     q, out = vtk_points(pts), vtkPoints()
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     tps.TransformPoints(q, out)
-    return fit, time.perf_counter() - t, vtk_to_numpy(out.GetData())
+    move, move_cpu = time.perf_counter() - t, time.process_time() - c
+    return fit, move, fit_cpu + move_cpu, move_cpu, vtk_to_numpy(out.GetData())
 
 
 def vtk_estimate(measured: list[tuple[int, float]], n: int) -> float:
@@ -96,21 +99,26 @@ def main() -> None:
     print(f"load average at start: {os.getloadavg()[0]:.1f} (the machine is shared: compare ratios, not seconds)")
     print(f"m = {args.points} points; ours: best of {args.repeats}; VTK: one run\n")
     head = ("n", "ours fit s", "ours transform s", "ours total s", "VTK fit s", "VTK transform s",
-            "transform ratio", "total ratio", "max |ours - VTK| mm")
+            "transform ratio", "total ratio", "ours CPU s (fit+transform)", "VTK CPU s", "CPU ratio transform",
+            "max |ours - VTK| mm")
     print("| " + " | ".join(head) + " |\n|" + "---|" * len(head))
-    measured: list[tuple[int, float]] = []  # (n, VTK transform s) for the fitted sizes
+    measured: list[tuple[int, float, float]] = []  # (n, VTK transform wall s, CPU s) for the fitted sizes
     for n in args.sizes:
         src, tgt, pts = head_case(n, args.points)
-        fit, tps = best_of(lambda: ThinPlateSpline(src, tgt), args.repeats)
-        move, ours = best_of(lambda: tps.transform(pts), args.repeats)
+        fit, fit_cpu, tps = best_of(lambda: ThinPlateSpline(src, tgt), args.repeats)
+        move, move_cpu, ours = best_of(lambda: tps.transform(pts), args.repeats)
         if n <= args.vtk_fit_max:
-            vfit, vmove, theirs = vtk_run(src, tgt, pts)
-            measured.append((n, vmove))
+            vfit, vmove, vcpu, vmove_cpu, theirs = vtk_run(src, tgt, pts)
+            measured.append((n, vmove, vmove_cpu))
             cells = (f"{vfit:.3f}", f"{vmove:.3f}", f"{vmove / move:.1f}×", f"{(vfit + vmove) / (fit + move):.1f}×",
+                     f"{fit_cpu + move_cpu:.3f}", f"{vcpu:.3f}", f"{vmove_cpu / move_cpu:.1f}×",
                      f"{np.abs(ours - theirs).max():.1e}")
         else:
-            est = vtk_estimate(measured, n)
-            cells = ("not run (n³)", f"est. {est:.2f}", f"est. {est / move:.1f}×", "> transform ratio", "—")
+            est = vtk_estimate([(m, w) for m, w, _ in measured], n)
+            est_cpu = vtk_estimate([(m, c) for m, _, c in measured], n)
+            cells = ("not run (n³)", f"est. {est:.2f}", f"est. {est / move:.1f}×", "> transform ratio",
+                     f"{fit_cpu + move_cpu:.3f}", f"est. {est_cpu:.2f} (transform)",
+                     f"est. {est_cpu / move_cpu:.1f}×", "—")
         print(f"| {n} | {fit:.3f} | {move:.3f} | {fit + move:.3f} | " + " | ".join(cells) + " |", flush=True)
     print(f"\nload average at end: {os.getloadavg()[0]:.1f}")
 
