@@ -18,6 +18,7 @@ from .surface import Surface
 _COS_NORMAL = 0.5           # normals within 60°: a correspondence on the same side of the surface
 # (points, ICP steps, hypotheses kept, exact closest points)
 _SCHEDULE = ((100, 10, 40, False), (400, 12, 5, False), (1500, 8, 1, True))
+_FAR = 1e12
 _FLOOR_MM = 3.0            # distance always counted as close (mm), whatever the current median
 _TRIM = 0.6                 # keep the best 60 % of scan→reference pairs (shoulders, hair, specks drop out)
 
@@ -86,12 +87,11 @@ def _icp(scan: Surface, ref: Surface, q, qn, p, pn, s, r, t, steps: int, exact: 
         pos, face, dist = ref_closest(x.reshape(-1, 3))
         pos, dist = pos.reshape(b, n, 3), dist.reshape(b, n)
         agree = (ref.normals[face].reshape(b, n, 3) * np.matmul(qn, np.transpose(r, (0, 2, 1)))).sum(-1) > _COS_NORMAL
-        dmask = np.where(agree, dist, np.inf)
+        dmask = np.where(agree & np.isfinite(dist), dist, _FAR)
         cut = np.quantile(dmask, _TRIM, axis=1)[:, None]
-        w_f = (agree & (dmask <= cut)).astype(float)
+        w_f = (agree & (dmask <= cut) & (dmask < _FAR)).astype(float)
         inlier = (agree & (dist < np.maximum(2.0 * np.median(dist, axis=1), _FLOOR_MM)[:, None])).mean(1)
-        med = np.nanmedian(np.where(w_f > 0, dist, np.nan), axis=1)
-        med = np.where(np.isfinite(med), med, 1e9)
+        med = _masked_median(dist, w_f > 0)
         # reference samples → scan (in the scan's coordinates), kept where the scan has data close by
         inv_r = np.transpose(r, (0, 2, 1))
         y = np.matmul(p[None] - t[:, None], r) / s[:, None, None]
@@ -109,6 +109,15 @@ def _icp(scan: Surface, ref: Surface, q, qn, p, pn, s, r, t, steps: int, exact: 
         s2, r2, t2 = sim.fit_batch(src, dst, w)
         ok = (w.sum(1) >= 12) & np.isfinite(s2) & (s2 > 0.5 * s) & (s2 < 2.0 * s)   # a collapsing fit keeps its pose
         s, r, t = np.where(ok, s2, s), np.where(ok[:, None, None], r2, r), np.where(ok[:, None], t2, t)
+
+
+def _masked_median(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Row-wise median over the masked entries; 1e9 for a row with none (a hypothesis that lost the scan)."""
+    v = np.sort(np.where(mask, values, np.inf), axis=1)
+    n = mask.sum(1)
+    lo = v[np.arange(len(v)), np.maximum((n - 1) // 2, 0)]
+    hi = v[np.arange(len(v)), np.maximum(n // 2, 0)]
+    return np.where(n > 0, 0.5 * (lo + hi), 1e9)
 
 
 def _cost(med, inl, cov):

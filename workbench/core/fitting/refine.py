@@ -72,6 +72,7 @@ def _project(origins, normals, surface: Surface, bound, cos_min, use_border: boo
     best_f = np.full(n, -1)
     for k, (tt, ff) in enumerate(zip(cands_t, cands_f)):
         ok = np.isfinite(tt) & (ff >= 0)
+        tt = np.where(ok, tt, 0.0)
         ffc = np.where(ok, ff, 0)
         if k < 2:
             hit = origins + tt[:, None] * normals
@@ -87,7 +88,8 @@ def _project(origins, normals, surface: Surface, bound, cos_min, use_border: boo
             ok &= (b >= INSIDE).all(1)
         else:
             b = np.full((n, 3), 1.0 / 3.0)
-        better = ok & ~(np.abs(tt) >= np.abs(np.nan_to_num(best_d, nan=np.inf)))   # ranking: smallest |D|
+        best_abs = np.where(np.isfinite(best_d), np.abs(np.nan_to_num(best_d)), np.inf)
+        better = ok & (np.abs(tt) < best_abs)                        # ranking: the smallest |D| wins
         best_d = np.where(better, tt, best_d)
         best_h = np.where(better[:, None], hit, best_h)
         best_b = np.where(better[:, None], b, best_b)

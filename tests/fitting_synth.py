@@ -1,0 +1,58 @@
+"""Synthetic scans made from the reference head, with the true answer known (shared by the fitting tests)."""
+from __future__ import annotations
+
+import numpy as np
+
+from workbench.core.mesh import Mesh
+from workbench.core.warp import ThinPlateSpline
+
+HELD_OUT = ("ex_r", "ex_l", "en_r", "en_l", "ch_r", "ch_l", "sn", "pg", "al_r", "al_l", "ls", "li")
+GIVEN = ("g", "n", "prn", "sto", "gn", "go_r", "go_l", "zy_r", "zy_l", "ft_r", "ft_l", "t_r", "t_l", "v")
+
+
+def smooth_warp(reference, amplitude: float = 3.0, seed: int = 0) -> ThinPlateSpline:
+    """A random smooth deformation: 25 skin points moved by ~amplitude mm, plus a 5 % anisotropic scale."""
+    rng = np.random.default_rng(seed)
+    v = reference.skin.vertices
+    ctrl = v[rng.choice(len(v), 25, replace=False)]
+    target = ctrl * np.array([1.05, 0.97, 1.02]) + rng.normal(0, amplitude, ctrl.shape)
+    return ThinPlateSpline(ctrl, target)
+
+
+def truth_landmarks(reference, warp) -> dict:
+    skin = reference.skin.with_vertices(warp.transform(reference.skin.vertices))
+    pos = reference.skin_landmarks.points.positions(skin)
+    return dict(zip(reference.skin_landmarks.names, pos)), skin
+
+
+def face_scan(skin: Mesh, seed: int = 0, noise: float = 0.1, holes: int = 6, crop_z: float = -30.0,
+              subdivide: int = 0) -> Mesh:
+    """The front of the head (cropped behind ``crop_z``), with noise, holes and optional dense resampling."""
+    rng = np.random.default_rng(seed)
+    v, f = skin.vertices, skin.faces
+    centres = v[f].mean(1)
+    keep = centres[:, 2] > crop_z
+    hole_at = centres[keep][rng.choice(keep.sum(), holes, replace=False)]
+    for c in hole_at:                                     # round holes of 6 mm radius
+        keep &= np.linalg.norm(centres - c, axis=1) > 6.0
+    mesh = Mesh(v, f[keep])
+    if subdivide:
+        import trimesh
+
+        tm = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
+        for _ in range(subdivide):
+            tm = tm.subdivide()
+        mesh = Mesh(tm.vertices, tm.faces)
+    noisy = mesh.vertices + rng.normal(0, noise, mesh.vertices.shape)
+    return Mesh(noisy, mesh.faces, "synthetic scan")
+
+
+def random_pose(mesh: Mesh, seed: int = 0, scale: float = 1.0):
+    """The mesh in a random orientation, position and scale; returns (mesh, 4×4 original → new)."""
+    from scipy.spatial.transform import Rotation
+
+    r = Rotation.random(random_state=seed).as_matrix()
+    t = np.random.default_rng(seed).normal(0, 200, 3)
+    m = np.eye(4)
+    m[:3, :3], m[:3, 3] = scale * r, t
+    return Mesh(mesh.vertices @ m[:3, :3].T + t, mesh.faces, mesh.name), m

@@ -1,0 +1,167 @@
+"""Fitting the reference head to scans: synthetic scans from the reference head (truth known), bad input."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fitting_synth import GIVEN, HELD_OUT, face_scan, random_pose, smooth_warp, truth_landmarks
+from workbench.core.errors import Cancelled, InputError, LandmarkError
+from workbench.core.fitting import fit_head, metrics, predict_landmarks
+from workbench.core.fitting import featuremesh as fm
+from workbench.core.mesh import Mesh
+
+
+@pytest.fixture(scope="module")
+def ref():
+    from workbench.core.resources import load_reference
+
+    return load_reference()
+
+
+@pytest.fixture(scope="module")
+def synthetic(ref):
+    warp = smooth_warp(ref, seed=0)
+    truth, skin = truth_landmarks(ref, warp)
+    return truth, skin, face_scan(skin, seed=0)
+
+
+@pytest.fixture(scope="module")
+def fitted(ref, synthetic):
+    truth, _, scan = synthetic
+    seen = []
+    result = fit_head(scan, ref, landmarks={n: truth[n] for n in GIVEN}, progress=lambda f, m: seen.append(f))
+    return result, seen
+
+
+def _errors(head, truth, names, to_scan=np.eye(4)):
+    pos = head.skin_landmark_positions()
+    s = head.standard_to_scan
+    out = []
+    for n in names:
+        p = pos[n] @ s[:3, :3].T + s[:3, 3]
+        t = truth[n] @ to_scan[:3, :3].T + to_scan[:3, 3]
+        out.append(np.linalg.norm(p - t) / np.cbrt(np.linalg.det(to_scan[:3, :3])))
+    return np.array(out)
+
+
+def test_subdivision_and_flips_keep_a_consistent_surface():
+    # an octahedron: closed, outward; after 1-to-3 split + flips every edge still has two opposite uses
+    v = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1.0]])
+    t = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+    new, mids = fm.subdivide(t, len(v))
+    assert new.shape == (24, 3) and list(mids) == list(range(6, 14))
+    flipped = fm.flip_old_edges(new)
+    edges = flipped[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    directed = {tuple(e) for e in edges}
+    assert len(directed) == len(edges) and all((b, a) in directed for a, b in directed)
+    # no edge between two old vertices survives: √3 subdivision flipped them all
+    assert not any(a < 6 and b < 6 for a, b in edges)
+    centres = np.vstack([v, v[t].mean(1) * 1.2])
+    n = fm.filtered_normals(centres, flipped)
+    assert ((n * centres[flipped].mean(1)).sum(1) > 0).all()       # still outward
+
+
+def test_fit_with_landmarks_transfers_held_out_landmarks(ref, synthetic, fitted):
+    truth, _, scan = synthetic
+    result, seen = fitted
+    err = _errors(result.head, truth, HELD_OUT)
+    assert np.median(err) < 2.0 and err.max() < 4.0, dict(zip(HELD_OUT, err.round(2)))
+    d = result.distances
+    assert d[-1]["median_mm"] < 0.5 and d[-1]["median_mm"] < d[0]["median_mm"]
+    assert result.pairs_per_iteration[0] > 60 and result.pairs_per_iteration == sorted(result.pairs_per_iteration)
+    # topology of the reference skin is kept, nothing folded
+    assert result.head.skin.faces.shape == ref.skin.faces.shape and (result.head.skin.faces == ref.skin.faces).all()
+    assert metrics.flipped_triangles(ref.skin, result.head.skin) == 0
+    assert seen == sorted(seen) and seen[-1] == 1.0
+    sd = result.head.skin_fields["scan_distance"]
+    assert sd.shape == (ref.skin.n_vertices,) and np.isnan(sd).any() and np.nanmedian(sd) < 0.5
+    assert result.head.landmark_status["prn"] == "placed" and result.head.landmark_status["ex_r"] == "refined"
+
+
+def test_iteration_records_hold_feature_meshes(fitted):
+    result, _ = fitted
+    r0, r1 = result.iterations[0], result.iterations[1]
+    assert len(r1.triangles) == 3 * len(r0.triangles)
+    assert r0.barycentric.shape == (len(r0.triangles), 3) and np.allclose(r0.barycentric.sum(1), 1)
+    accepted = np.isfinite(r0.displacement)
+    assert r0.accepted_new == accepted.sum() > 0
+    assert len(result.convergence) == 3 and result.convergence[-1] < result.convergence[0] * 2
+
+
+def test_predict_landmarks_snaps_or_leaves_in_mid_air(ref, synthetic):
+    truth, _, scan = synthetic
+    placed = {n: truth[n] for n in ("ex_r", "ex_l", "prn", "sto")}
+    pred = predict_landmarks(ref, placed, scan)
+    status = pred.status_dict()
+    assert all(status[n] == "placed" for n in placed)
+    assert status["op"] == "mid-air" and status["v"] in ("mid-air", "predicted")   # no scan at the back
+    on = [n for n in ("n", "sn", "pg", "ch_r", "al_l") if status[n] == "predicted"]
+    assert len(on) >= 4
+    err = np.array([np.linalg.norm(pred.as_dict()[n] - truth[n]) for n in on])
+    assert np.median(err) < 5.0
+    # three landmarks: a similarity; adding a fourth changes (improves) the prediction
+    three = predict_landmarks(ref, {n: truth[n] for n in ("ex_r", "ex_l", "prn")}, scan)
+    e3 = np.linalg.norm(three.as_dict()["pg"] - truth["pg"])
+    e4 = np.linalg.norm(predict_landmarks(ref, {n: truth[n] for n in ("ex_r", "ex_l", "prn", "pg")},
+                                          scan).as_dict()["pg"] - truth["pg"])
+    assert e4 < 1e-6 < e3
+
+
+def test_automatic_fit_in_any_pose_and_unit(ref, synthetic):
+    truth, _, scan = synthetic
+    posed, m = random_pose(scan, seed=2, scale=0.001)             # metres, turned, moved
+    result = fit_head(posed, ref, scale_known=False)
+    err = _errors(result.head, truth, HELD_OUT + ("prn", "n", "sto"), m)
+    assert np.median(err) < 5.0, dict(zip(HELD_OUT, err.round(1)))
+    assert abs(np.cbrt(np.linalg.det(result.head.standard_to_scan[:3, :3])) - 0.001) < 1e-4
+    assert result.distances[-1]["median_mm"] < 1.0
+
+
+def test_bad_scans_are_refused(ref):
+    with pytest.raises(InputError, match="empty"):
+        fit_head(Mesh(np.zeros((0, 3)), np.zeros((0, 3))), ref)
+    bad = ref.skin.copy()
+    bad.vertices[5] = np.nan
+    with pytest.raises(InputError, match="NaN"):
+        fit_head(bad, ref)
+    import trimesh
+
+    box = trimesh.creation.box([150, 210, 180]).subdivide().subdivide().subdivide()
+    with pytest.raises(InputError, match="does not look like a head"):
+        fit_head(Mesh(box.vertices, box.faces), ref)
+
+
+def test_bad_landmarks_are_refused(ref, synthetic):
+    truth, _, scan = synthetic
+    good = {n: truth[n] for n in GIVEN}
+    with pytest.raises(LandmarkError, match="far from the scan"):
+        fit_head(scan, ref, landmarks={**good, "prn": truth["prn"] + [0, 0, 80]})
+    with pytest.raises(LandmarkError, match="same position"):
+        fit_head(scan, ref, landmarks={**good, "sn": truth["prn"]})
+    swapped = {**good, "zy_r": truth["zy_l"], "zy_l": truth["zy_r"], "go_r": truth["go_l"], "go_l": truth["go_r"]}
+    with pytest.raises(LandmarkError, match="contradict"):
+        fit_head(scan, ref, landmarks=swapped)
+    with pytest.raises(LandmarkError, match="not skin landmarks"):
+        fit_head(scan, ref, landmarks={**good, "nasion": truth["n"]})
+    with pytest.raises(LandmarkError, match="at least 3"):
+        fit_head(scan, ref, landmarks={"prn": truth["prn"], "n": truth["n"]})
+
+
+def test_cancel_stops_between_stages(ref, synthetic):
+    truth, _, scan = synthetic
+    calls = []
+
+    def cancel():
+        calls.append(1)
+        return len(calls) >= 3
+
+    with pytest.raises(Cancelled):
+        fit_head(scan, ref, landmarks={n: truth[n] for n in GIVEN}, cancel=cancel)
+    assert len(calls) == 3
+
+
+def test_wrong_unit_is_warned(ref, synthetic):
+    truth, _, scan = synthetic
+    big = Mesh(scan.vertices * 10, scan.faces)                      # "mm" that are really tenths of mm
+    result = fit_head(big, ref, landmarks={n: truth[n] * 10 for n in GIVEN}, iterations=0)
+    assert any("unit is probably wrong" in w for w in result.warnings)
