@@ -15,8 +15,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 VIEWS = {"front": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)), "profile": ((-1.0, 0.0, 0.0), (0.0, 1.0, 0.0))}
-FOCUS = np.array([0.0, 10.0, -10.0])   # mm, standard frame: about the middle of the adult head
-SCALE = 125.0                          # parallel scale (half the picture height, mm), equal for every panel
+FOCUS = np.array([0.0, 12.0, -9.0])   # mm, standard frame: about the middle of the adult head
+SCALE = 118.0                          # parallel scale (half the picture height, mm), equal for every panel
 
 
 def polydata(mesh):
@@ -39,7 +39,7 @@ def panel(p, head, view: str, title: str) -> None:
     import pyvista as pv
 
     lateral = np.cross(np.asarray(up), np.asarray(direction))
-    base = FOCUS - 115.0 * np.asarray(up) - 90.0 * lateral
+    base = FOCUS - 110.0 * np.asarray(up) - 50.0 * lateral
     p.add_mesh(pv.Line(base, base + 100.0 * lateral), color="black", line_width=4)
 
 
@@ -59,7 +59,7 @@ def main(argv=None) -> int:
     heads.append((reference.age, reference))
     args.out.mkdir(parents=True, exist_ok=True)
     for view in VIEWS:
-        p = pv.Plotter(off_screen=True, shape=(1, len(heads)), window_size=(360 * len(heads), 460), border=False)
+        p = pv.Plotter(off_screen=True, shape=(1, len(heads)), window_size=(440 * len(heads), 480), border=False)
         p.set_background("white")
         for k, (age, head) in enumerate(heads):
             p.subplot(0, k)

@@ -17,11 +17,11 @@ from ..warp import ThinPlateSpline
 from .arcs import half_arcs, virtual_landmarks
 from .solver import Constraint, Solution, circumference_of, solve_landmarks, tps_weights
 from .strength import muscle_strength_scale
-from .targets import CRANIAL, CIRCUMFERENCE_ID, DERIVED_ARCS, Target, build_targets, puff_factor
+from .targets import CIRCUMFERENCE_ID, CRANIAL, DERIVED_ARCS, Target, build_targets, puff_factor, repair_triangles
 
 CONTRADICTION_MM = 0.5       # a hard constraint missed on the aged mesh by more than this is reported
 CONFLICT_MM = 0.02           # the solve itself missing a target by more than this: the targets conflict
-CHORD_STEPS = 2             # fixed-point steps that put landmarks on the warped mesh at their solved place
+CHORD_STEPS = 6             # fixed-point steps that put landmarks on the warped mesh at their solved place
 PINS_PER_SECTION = 12       # circumference tape points held in the final warp
 ANCHOR = ("t_r", "t_l")      # the ear canals stay put: the head grows around the Frankfurt plane's ear end
 
@@ -197,6 +197,7 @@ def age_head(head, to_age: float, sex: str | None = None, from_age: float | None
     prep = prepare(head, norms)
     t0 = time.perf_counter()
     targets, skipped = build_targets(norms, prep.values, sex, age_from, age_to)
+    warnings += repair_triangles(targets, prep.values)
     for t in skipped:
         t.skipped = prep.unmeasured.get(t.id, t.skipped)
     step(0.2, "solving for the new landmarks")

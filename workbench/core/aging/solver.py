@@ -70,11 +70,18 @@ def tps_weights(source: np.ndarray, points: np.ndarray) -> np.ndarray:
     return np.linalg.solve(a.T, basis.T).T[:, :n]   # basis @ A⁻¹, restricted to the target rows
 
 
-def soft_pairs(points: np.ndarray, k: int = 5) -> np.ndarray:
-    """Unique (j, k) pairs of each landmark with its k nearest neighbours."""
+def soft_pairs(points: np.ndarray, k: int = 5, anchor=None) -> np.ndarray:
+    """Unique (j, k) pairs of each landmark with its k nearest neighbours, and with each anchor landmark.
+
+    Nearest pairs alone leave the head's layout floppy: a face that shrinks more than the cranium drags the
+    forehead, and the whole cranium behind it, backwards. Pairs to the anchor (the ear canals) keep every
+    landmark's place relative to the ear scaling with the head, as a soft constraint like the others."""
     _, idx = cKDTree(points).query(points, k=min(k + 1, len(points)))
-    pairs = np.sort(np.column_stack([np.repeat(np.arange(len(points)), idx.shape[1] - 1), idx[:, 1:].ravel()]), 1)
-    return np.unique(pairs, axis=0)
+    pairs = [np.column_stack([np.repeat(np.arange(len(points)), idx.shape[1] - 1), idx[:, 1:].ravel()])]
+    for a in ([] if anchor is None else np.atleast_1d(anchor)):
+        pairs.append(np.column_stack([np.full(len(points), a), np.arange(len(points))]))
+    pairs = np.sort(np.vstack(pairs), 1)
+    return np.unique(pairs[pairs[:, 0] != pairs[:, 1]], axis=0)
 
 
 def clamped_pinv(a, condition: float = CONDITION):
@@ -182,8 +189,8 @@ def solve_landmarks(points: np.ndarray, constraints: list[Constraint], scale: fl
     n = len(p)
     if not np.isfinite(scale) or scale <= 0:
         raise InputError(f"the global scale factor must be positive; got {scale}.")
-    pairs = soft_pairs(p) if pairs is None else pairs
     anchor = np.arange(n) if anchor is None else np.asarray(anchor)
+    pairs = soft_pairs(p, anchor=anchor) if pairs is None else pairs
     midline = np.zeros(0, np.int64) if midline is None else np.asarray(midline, np.int64)
     rows = [_rows(c, p, n) for c in constraints]
     tied = {a: set() for a in range(3)}     # soft pairs already tied by a hard row stay out (paper §7.2)

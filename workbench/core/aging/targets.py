@@ -6,6 +6,7 @@ without a figure keep their ratio to the chord (the paper's observation in §8),
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -19,6 +20,7 @@ CRANIAL = ("eu-eu", "g-op", "t-v_r", "t-v_l")   # follow the circumference where
 # t-sn-t over the cheeks, where a child's puffiness shows, has no figure here and keeps its arc/chord ratio.
 DERIVED_ARCS = (Measurement("t-sn-t", "t_r", "t_l", "arc", "sn"),)
 PUFF_FULL_AGE, PUFF_ZERO_AGE = 2.0, 8.0          # puffiness is full up to 2 y and fades out by 8 y
+TRIANGLE_KEEP = 0.5     # a repaired triangle keeps half its apex height (scaled with its long side)
 
 
 @dataclass
@@ -136,3 +138,51 @@ class _SkullNames:
 
 
 _SKULL = _SkullNames()
+
+
+def _apex_height(c: float, a: float, b: float) -> float:
+    """Signed height of the apex over side c (negative: the three lengths make no triangle)."""
+    s = (a + b + c) / 2.0
+    area2 = s * (s - a) * (s - b) * (s - c)
+    return float(np.sign(area2) * np.sqrt(abs(area2)) * 2.0 / c)
+
+
+def repair_triangles(targets: list[Target], values: dict) -> list[str]:
+    """Make Euclidean target triangles feasible (a baby's nose: n-sn, n-prn, sn-prn).
+
+    z-scores moved independently can ask for a longest side longer than the other two together; the solve
+    would then buckle the face around it. The three targets get one common z-shift (the long side shorter,
+    the others longer) until the apex stands at least half as high over the long side as it did (scaled with that side).
+    Returns one line per repair for the report.
+    """
+    from scipy.optimize import brentq
+
+    euc = [t for t in targets if t.hard and t.kind == "euclidean" and t.sd_to]
+    by_pair = {frozenset(t.landmarks): t for t in euc}
+    out, seen = [], set()
+    for t1, t2 in itertools.combinations(euc, 2):
+        shared = set(t1.landmarks) & set(t2.landmarks)
+        if len(shared) != 1:
+            continue
+        t3 = by_pair.get(frozenset((set(t1.landmarks) | set(t2.landmarks)) - shared))
+        key = frozenset((t1.id, t2.id, t3.id)) if t3 else None
+        if t3 is None or key in seen:
+            continue
+        seen.add(key)
+        long_, a, b = sorted((t1, t2, t3), key=lambda t: -t.target)
+        h_now = _apex_height(long_.current, a.current, b.current)
+        h_min = TRIANGLE_KEEP * h_now * long_.target / long_.current
+        def gap(d):
+            return _apex_height(long_.target - d * long_.sd_to, a.target + d * a.sd_to, b.target + d * b.sd_to) - h_min
+        if h_now <= 0 or gap(0.0) >= 0:
+            continue
+        shift = brentq(gap, 0.0, 3.0) if gap(3.0) > 0 else 3.0
+        long_.target -= shift * long_.sd_to
+        a.target += shift * a.sd_to
+        b.target += shift * b.sd_to
+        for t, sign in ((long_, -1), (a, 1), (b, 1)):
+            t.rule = f"z-score, triangle repaired (z {sign * shift:+.2f})"
+        out.append(f"{long_.id}, {a.id}, {b.id}: the z-score targets make no triangle, or a flat one (apex height "
+                   f"{_apex_height(long_.target + shift * long_.sd_to, a.target - shift * a.sd_to, b.target - shift * b.sd_to):.2f} mm, "
+                   f"wanted {h_min:.2f} mm); all three moved by {shift:.2f} SD ({long_.id} shorter).")
+    return out

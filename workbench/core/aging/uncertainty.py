@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .targets import _base, build_targets, puff_factor
+from .targets import _base, build_targets, puff_factor, repair_triangles
 
 TRACKING_YEARS = 30.0
 
@@ -39,6 +39,7 @@ def spread_field(head, prep, norms, sex, age_from, age_to, samples, seed, puffin
     acc2 = np.zeros(len(verts))
     for i in range(samples):
         targets, _ = build_targets(norms, prep.values, sex, age_from, age_to, sample_shifts(z_from, rho, rng))
+        repair_triangles(targets, prep.values)
         solution, _, _ = solve_targets(prep, targets)
         moved = final_warp(prep, targets, solution.positions, puff).transform(verts)
         acc += moved
