@@ -11,7 +11,6 @@ import pytest
 
 from workbench.cli import main
 from workbench.core.errors import InputError
-from workbench.core.headfile import save_head
 from workbench.document import Case, PlaceLandmark, SetParameter, head_sha256, save_case
 from workbench.report.pdf import build_report
 
@@ -151,20 +150,19 @@ def test_fitted_case_replays_to_the_same_heads(fitted_report):
     assert report.all_reproduced, report.summary()
 
 
-def test_report_of_head_file_from_the_cli(reference_head, tmp_path):
-    head = reference_head
-    head.metadata["age"] = 30.0
-    save_head(head, tmp_path / "h.head")
+def test_report_of_a_head_file_written_by_headshop_age(tmp_path):
+    from workbench.document.audit import file_sha256
+
+    assert main(["age", "reference", "--to", "8", "-o", str(tmp_path / "h.head")]) == 0
     out = tmp_path / "r.pdf"
     assert main(["report", str(tmp_path / "h.head"), "-o", str(out), "--no-pictures", "--quiet"]) == 0
     text = pdf_text(out)
-    assert "Current age 30 years" in " ".join(text.split())
-    assert "pictures were switched off" in text
+    flat = " ".join(text.split())
+    assert "Current age 8 years" in flat and "pictures were switched off" in flat
+    assert "the head file was aged by a headshop command from 25.0 to 8.0 years" in flat
+    assert "age (recorded" in flat and "in the head file)" in flat     # the age step, from its metadata
     squashed = "".join(text.split())                               # table cells wrap long paths and hashes
-    assert "/h.head" in squashed                                   # the input head file and its SHA-256
-    from workbench.document.audit import file_sha256
-
-    assert file_sha256(tmp_path / "h.head") in squashed
+    assert "/h.head" in squashed and file_sha256(tmp_path / "h.head") in squashed
 
 
 def test_templates_choose_sections(reference_head, tmp_path):

@@ -170,6 +170,15 @@ def load_case(spec) -> Case:
 def _case_from_head_file(head, path: Path) -> Case:
     case = Case.from_head(head, str(path))
     case.sources.append(ScanInput.from_file(path))
+    meta = head.metadata or {}
+    if isinstance(meta.get("fit"), dict):              # written by `headshop fit`: the head is a fitted head
+        case.fitted = head
+        case.fit_metrics = {k: v for k, v in meta["fit"].items() if isinstance(v, (int, float, str, bool))}
+    for item in meta.get("history", []) if isinstance(meta.get("history"), list) else []:
+        if isinstance(item, dict) and item.get("operation"):
+            # What the commands did before, as the head file tells it: shown in the log, not replayable.
+            params = {k: v for k, v in item.items() if k != "operation"}
+            case.audit.append(f"{item['operation']} (recorded in the head file)", params)
     # A head file is not a case: saving must ask for a new name rather than overwrite the head file.
     case.path = None
     case.dirty = False

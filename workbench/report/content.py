@@ -289,7 +289,13 @@ def missing_steps(case: Case) -> list:
         out.append("No scan: this case was not made from a scan (it starts from a head file or the reference).")
     if case.fitted is None:
         out.append("No fit: no head has been fitted to a scan; fit quality is not reported.")
-    if not case.aged:
+    recorded = [e for e in case.audit if e.operation.startswith("age (recorded")]
+    if not case.aged and recorded:
+        p = recorded[-1].parameters
+        out.append(f"No aging step in this case: the head file was aged by a headshop command from "
+                   f"{p.get('from', '?')} to {p.get('to', '?')} years (see the audit log); a head file does not "
+                   "keep the measurement table or the uncertainty map of that step.")
+    elif not case.aged:
         out.append("No aging: no age change has been computed; only the current age is shown and there is no "
                    "uncertainty map.")
     return out
