@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
+
 import pytest
 
 from workbench.cli import main
@@ -89,3 +91,21 @@ def test_replay_of_a_changed_input_head_says_so(chain_case):
     assert "not stored in the case" in report.operations[0].message
     # The second step starts from the stored 12-year head named in the log, so it still reproduces.
     assert report.operations[1].status == "identical"
+
+
+def test_simulated_expression_replays_identically(reference_head):
+    from workbench.document.operations import run_simulation
+
+    case = Case.from_head(reference_head)
+    stack = CommandStack(case)
+    stack.push(SetParameter("simulation.expression", "smile"))
+    stack.push(SetParameter("simulation.seconds", 0.2))
+    outcome = run_simulation(case)
+    moved = np.linalg.norm(outcome.head.skin.vertices - reference_head.skin.vertices, axis=1).max()
+    assert moved > 0.5                                                       # the smile moved the skin
+    stack.push(ApplyOutcome(outcome))
+    assert case.head is outcome.head
+    entry = case.audit.effective()[-1]
+    assert entry.operation == "simulate" and entry.parameters["expression"] == "smile"
+    report = replay(case)
+    assert [(o.operation, o.status) for o in report.operations] == [("simulate", "identical")]

@@ -218,3 +218,13 @@ def test_unwritable_report_path_is_a_clear_error(reference_head, tmp_path):
     assert main(["report", "reference", "-o", str(tmp_path / "no" / "r.pdf")]) == 1
     with pytest.raises(InputError, match="does not exist"):
         build_report(Case.from_head(reference_head), tmp_path / "no" / "r.pdf", pictures=False)
+
+
+def test_cancelled_report_writes_nothing(reference_head, tmp_path):
+    from workbench.core.errors import Cancelled
+
+    seen = []
+    with pytest.raises(Cancelled):
+        build_report(Case.from_head(reference_head), tmp_path / "r.pdf", pictures=False,
+                     progress=lambda f, m: seen.append(m), cancel=lambda: len(seen) >= 1)
+    assert seen == ["gathering the case"] and list(tmp_path.iterdir()) == []

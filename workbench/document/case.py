@@ -91,7 +91,8 @@ class AgingSettings:
 class SimulationSettings:
     contractions: dict = field(default_factory=dict)   # muscle name -> contraction 0..1
     jaw: float = 0.0                                    # jaw opening (degrees)
-    expression: str = ""
+    expression: str = ""                               # a named expression instead of the contractions
+    seconds: float = 1.0                               # simulated time; the last frame is the result
 
 
 class Case:

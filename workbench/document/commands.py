@@ -244,6 +244,11 @@ def _validate(key: str, value):
         return v
     if key == "simulation.jaw":
         return float(value)
+    if key == "simulation.seconds":
+        v = float(value)
+        if not 0.0 < v <= 600.0:
+            raise InputError(f"simulated time {v:g} s is outside (0, 600] s.")
+        return v
     if key == "simulation.contractions":
         return {str(k): float(v) for k, v in dict(value).items()}
     raise InputError(f"unknown case parameter {key!r}.")

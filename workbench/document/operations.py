@@ -73,13 +73,18 @@ def _execute_age(head, p: dict, progress=None, cancel=None):
 
 def _execute_simulate(head, p: dict, progress=None, cancel=None):
     try:
-        from workbench.core import simulation
-        simulate = simulation.simulate_head
-    except (ImportError, AttributeError) as exc:
+        from workbench.core.simulation import Pose, Timeline, load_expression, simulate
+    except ImportError as exc:
         raise Unavailable(f"simulation is not available in this Head Shop ({exc}).") from exc
-    result = simulate(head, contractions=p.get("contractions", {}), jaw=float(p.get("jaw", 0.0)),
-                      progress=progress, cancel=cancel)
-    return getattr(result, "head", result), {}
+    if p.get("expression"):
+        pose = load_expression(p["expression"])
+    else:
+        pose = Pose(muscles=dict(p.get("contractions", {})), jaw=float(p.get("jaw", 0.0)), name="pose")
+    seconds = float(p.get("seconds", 1.0))
+    anim = simulate(head, Timeline.expression(pose, seconds), seconds=seconds, fps=float(p.get("fps", 30.0)),
+                    progress=progress, cancel=cancel)
+    return anim.head_at(head, -1), {"frames": int(len(anim.times)), "dt_s": float(anim.dt),
+                                    "seconds": seconds}
 
 
 EXECUTE = {"fit": _execute_fit, "age": _execute_age, "simulate": _execute_simulate}
@@ -126,6 +131,6 @@ def run_simulation(case: Case, head=None, progress=None, cancel=None) -> Outcome
     if head is None:
         raise InputError("this case has no head to animate.")
     params = {"contractions": dict(case.simulation.contractions), "jaw": case.simulation.jaw,
-              "expression": case.simulation.expression}
+              "expression": case.simulation.expression, "seconds": case.simulation.seconds, "fps": 30.0}
     out, metrics = _execute_simulate(head, params, progress, cancel)
     return Outcome("simulate", out, params, {"head": head_sha256(head)}, metrics)
