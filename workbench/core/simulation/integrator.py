@@ -90,7 +90,9 @@ class Simulator:
         s = self.system
         self._rot, self._shift_t = rot, t = jaw_rotation(s.jaw_hinge, self.jaw)
         kin = s.kin_rest.copy()
-        kin[s.kin_mandible] = kin[s.kin_mandible] @ rot.T + t
+        kin[s.kin_mandible] = kin[s.kin_mandible] @ rot.T + t      # bone points turn rigidly
+        home = kin[s.home_slice]                                  # rest places blend (linear blend skinning)
+        kin[s.home_slice] = home + s.home_weight[:, None] * (home @ (rot - np.eye(3)).T + t)
         off = s.off2.copy()
         off[s.off2_mandible] = off[s.off2_mandible] @ rot.T
         self._c1 = s.dk1 @ kin
@@ -98,7 +100,7 @@ class Simulator:
         self._anchor = kin[: s.n_skin]
         self._normal = s.normal.copy()
         self._normal[s.skin_on_mandible] = s.normal[s.skin_on_mandible] @ rot.T
-        self._kv = s.params.stiffness("volume_stiffness")
+        self._kv = s.params.stiffness("volume_stiffness") * s.volume_on
 
     def _apply_muscles(self):
         """Drive targets, drive stiffness (activation) and the contracting axis rest lengths."""
@@ -121,12 +123,17 @@ class Simulator:
     # -- dynamics --------------------------------------------------------------------------------
     def forces(self, x: np.ndarray) -> np.ndarray:
         s = self.system
-        d = s.dx1 @ x + self._c1
-        length = np.sqrt(np.einsum("ij,ij->i", d, d))
+        d = s.dx1 @ x
+        d += self._c1
+        length = _norm(d)
         scale = s.k1 - self._kl / np.maximum(length, 1e-12)          # k (1 - L0/L)
-        f = -(s.dx1_t @ (d * scale[:, None])) - s.a2 @ x - self._r2
+        d *= scale[:, None]
+        f = s.dx1_t @ d
+        f += s.a2 @ x
+        f += self._r2
+        np.negative(f, out=f)
         V = s.n_skin
-        depth = np.einsum("ij,ij->i", x[:V] - self._anchor, self._normal)  # volume springs along the normal
+        depth = _dot(x[:V] - self._anchor, self._normal)              # volume springs along the normal
         f[:V] -= (self._kv * (depth - s.depth))[:, None] * self._normal
         f[V:] -= self._kd * (x[V:] - self._target)                     # muscle drive springs
         return f
@@ -157,7 +164,7 @@ class Simulator:
     def _constrain(self, V: int):
         """Skull non-penetration: project skin below its clearance back out and drop inward velocity."""
         x, v = self.x[:V], self.v[:V]
-        depth = np.einsum("ij,ij->i", x - self._anchor, self._normal) - self.system.clearance
+        depth = _dot(x - self._anchor, self._normal) - self.system.clearance
         inside = np.flatnonzero(depth < 0)
         if len(inside):
             n = self._normal[inside]
@@ -171,3 +178,12 @@ class Simulator:
 
     def kinetic_energy(self) -> float:
         return 0.5 * float((self.system.mass[:, None] * self.v ** 2).sum())
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise dot products of (n, 3) arrays (column arithmetic beats einsum on 3-wide rows)."""
+    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
+
+
+def _norm(a: np.ndarray) -> np.ndarray:
+    return np.sqrt(_dot(a, a))

@@ -24,7 +24,8 @@ from .jaw import hinge_axis
 from .muscle_layer import MAX_ACTIVATION, MuscleLayer, build_muscle_layer
 from .parameters import TissueParameters
 
-SHEAR_RANGE = (0.5, 2.0)      # limits of the thickness factor on the skull tethers
+SHEAR_RANGE = (0.5, 2.0)
+MIN_DEPTH_KEPT = 0.6            # the skin keeps at least this share of a thin tissue layer      # limits of the thickness factor on the skull tethers
 
 
 @dataclass
@@ -52,11 +53,15 @@ class SpringSystem:
     off2: np.ndarray             # (E2, 3) rest offsets
     off2_mandible: np.ndarray    # (E2,) offsets that turn with the jaw
     a2: sp.csr_matrix            # Dx2ᵀ K2 Dx2
-    # skull non-penetration: skin vertex i stays `clearance[i]` above its bone anchor along `normal[i]`
+    # Volume springs keep, and the skull constraint bounds, each vertex's height over its bone anchor
+    # along the outward skin normal at rest (turned with the jaw for mandible-anchored skin).
     normal: np.ndarray           # (V, 3)
-    depth: np.ndarray            # (V,) rest tissue depth along the normal (volume springs keep it)
-    clearance: np.ndarray        # (V,)
+    depth: np.ndarray            # (V,) rest height over the bone anchor
+    volume_on: np.ndarray        # (V,) bool: the bone lies behind the skin here
+    clearance: np.ndarray        # (V,) least height; -inf where unconstrained
     skin_on_mandible: np.ndarray  # (V,) bool
+    home_weight: np.ndarray      # (V,) how far each vertex's rest place (its tether target) turns with the jaw
+    home_slice: slice            # where the tether targets sit in Kin
     jaw_hinge: np.ndarray
     node_stiffness: np.ndarray   # (M,) passive spring stiffness on each muscle node (for its damping)
     _dt_limit: float | None = None
@@ -125,6 +130,15 @@ def _size_scale(head) -> float:
         return 1.0
 
 
+def jaw_weights(head, on_mandible: np.ndarray) -> np.ndarray:
+    """Per skin vertex, the share of the jaw's motion its rest place follows: the reference's skinning weights
+    (``skin_fields['jaw_weight']``, carried by every derived head) if present, else 1 over the mandible."""
+    w = (head.skin_fields or {}).get("jaw_weight") if hasattr(head, "skin_fields") else None
+    if w is not None and np.shape(w) == (len(on_mandible),) and np.isfinite(w).all():
+        return np.clip(np.asarray(w, dtype=float), 0.0, 1.0)
+    return on_mandible.astype(float)
+
+
 def build_system(head, params: TissueParameters | None = None) -> SpringSystem:
     """Assemble the springs, masses and constraints of ``head`` (kept fixed while it is animated)."""
     params = (params or TissueParameters()).validated()
@@ -139,7 +153,8 @@ def build_system(head, params: TissueParameters | None = None) -> SpringSystem:
     # Kinematic points.
     kin_rest = np.concatenate([anchors, skin, layer.origins, layer.rest])
     org_jaw = np.asarray([head.muscles[k].bone == "mandible" for k in layer.origin_muscle], bool)
-    kin_mandible = np.concatenate([on_mandible, on_mandible, org_jaw, layer.node_mandible])
+    kin_mandible = np.concatenate([on_mandible, np.zeros(V, bool), org_jaw, layer.node_mandible])
+    home_weight = jaw_weights(head, on_mandible)
     K = len(kin_rest)
     k_bone, k_home, k_drive = 0, V, 2 * V + O        # offsets of the blocks in Kin
     tether = np.arange(V)
@@ -191,15 +206,20 @@ def build_system(head, params: TissueParameters | None = None) -> SpringSystem:
     a2 = (dx2.T @ sp.diags(k2) @ dx2).tocsr()
     # ---- masses and the non-penetration constraint ---------------------------------------------
     mass = np.concatenate([np.full(V, params.vertex_mass), np.full(M, params.muscle_node_mass)])
-    depth_vec = skin - anchors
-    normal = np.where((dist > 1e-6)[:, None], depth_vec / np.maximum(dist, 1e-6)[:, None],
-                      head.skin.vertex_normals())
-    depth = np.einsum("ij,ij->i", depth_vec, normal)
-    clearance = np.minimum(params.skin_thickness + params.muscle_layer_thickness, 0.999 * dist)
+    # Volume springs and non-penetration both work along the skin's own outward normal: sliding over the
+    # bone stays free, while the tissue between skin and bone keeps its thickness (springs) and never thins
+    # below the skin + muscle layer thickness, or 60 % of a thinner layer (constraint). Where the bone is not
+    # behind the skin (mouth and eye cavities) neither applies.
+    skin_normal = head.skin.vertex_normals()
+    height = np.einsum("ij,ij->i", skin - anchors, skin_normal)
+    behind = height > 1e-6
+    clearance = np.where(behind, np.minimum(params.skin_thickness + params.muscle_layer_thickness,
+                                            MIN_DEPTH_KEPT * height), -np.inf)
     return SpringSystem(
         n_skin=V, n_dyn=N, layer=layer, params=params, rest=rest_dyn, mass=mass, kin_rest=kin_rest,
         kin_mandible=kin_mandible, drive_slice=slice(k_drive, k_drive + M), dx1=dx1, dx1_t=dx1.T.tocsr(),
         dk1=dk1, k1=k1, len1=len1, axis_slice=slice(E_e, E_e + n_axis), dx2=dx2, dk2=dk2, k2=k2,
-        off2=off2, off2_mandible=off2_mandible, a2=a2, normal=normal, depth=depth, clearance=clearance,
+        off2=off2, off2_mandible=off2_mandible, a2=a2, normal=skin_normal, depth=height, volume_on=behind, clearance=clearance,
         skin_on_mandible=on_mandible, jaw_hinge=np.asarray(head.jaw_hinge, float),
+        home_weight=home_weight, home_slice=slice(k_home, k_home + V),
         node_stiffness=(dx1.T @ sp.diags(k1) @ dx1 + a2).diagonal()[V:])
