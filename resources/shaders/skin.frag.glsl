@@ -69,7 +69,7 @@ float skinWrinkleHeight(vec3 w, vec3 phase, vec3 c)
 //@replace //VTK::UniformFlow::Impl
 // Heights (mm) and their screen-space derivatives: dFdx/dFdy must run in uniform control flow.
 float skinAlias = length(fwidth(skinPosMC)) / microScale;          // cells per pixel: fade before aliasing
-float skinMicroFade = 1.0 - smoothstep(0.3, 0.7, skinAlias);
+float skinMicroFade = 1.0 - smoothstep(0.2, 0.5, skinAlias);
 vec3 skinContraction = mix(wrinkleRight, wrinkleLeft, skinMapsVS.w);
 float skinHeight = microDepth * bumpIntensity * skinMapsVS.y * skinMicroFade * skinMicroHeight(skinPosMC / microScale)
                  + wrinkleDepth * skinWrinkleHeight(wrinkleWeightVS, wrinklePhaseVS, skinContraction);

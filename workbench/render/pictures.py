@@ -49,6 +49,13 @@ def _size(size) -> tuple[int, int]:
     return width, height
 
 
+def skin_opacity_for(skull=False, muscles=False, skin_opacity=None) -> float:
+    """The skin opacity a picture uses: as given, else translucent when skull or muscles are to be seen."""
+    if skin_opacity is None:
+        return TRANSLUCENT_SKIN if (skull or muscles) else 1.0
+    return float(skin_opacity)
+
+
 def build_scene(plotter, head, landmarks=False, labels=False, skull=False, muscles=False, scalars=None,
                 scalar_title="distance (mm)", shading="skin", skin_opacity=None, wrinkles=None,
                 contractions=None, feature_mesh=None, feature_target=None) -> HeadScene:
@@ -63,9 +70,7 @@ def build_scene(plotter, head, landmarks=False, labels=False, skull=False, muscl
         if skull:
             visible.add("skull_landmarks")
     scene = HeadScene(plotter, head, shading=shading, visible=visible, muscle_tubes=muscles)
-    if skin_opacity is None:
-        skin_opacity = TRANSLUCENT_SKIN if (skull or muscles) else 1.0
-    scene.set_skin_opacity(skin_opacity)
+    scene.set_skin_opacity(skin_opacity_for(skull, muscles, skin_opacity))
     if contractions:
         scene.set_contractions(contractions)
     if wrinkles is not None:
@@ -92,6 +97,8 @@ def render_head(head, path=None, view="front", size=(1024, 1024), landmarks=Fals
                 scalars=None, shading="skin", parallel=False, labels=False, background="white",
                 antialias: bool = False, **scene_options) -> np.ndarray:
     """Render ``head`` offscreen; returns the RGB image (H, W, 3) and writes it as PNG to ``path`` if given."""
+    # VTK's SSAA breaks depth peeling (blocky holes in translucent skin): translucent pictures go without.
+    antialias = antialias and skin_opacity_for(skull, muscles, scene_options.get("skin_opacity")) >= 1.0
     plotter = offscreen_plotter(size, background, antialias)
     try:
         scene = build_scene(plotter, head, landmarks=landmarks, labels=labels, skull=skull, muscles=muscles,
@@ -108,7 +115,8 @@ def render_head(head, path=None, view="front", size=(1024, 1024), landmarks=Fals
 def render_views(head, views=("front", "right", "three-quarter"), size=(640, 640), parallel=False,
                  background="white", antialias: bool = False, **options) -> list:
     """One image per view from a single scene (cheaper than one render_head each)."""
-    plotter = offscreen_plotter(size, background, antialias)
+    opacity = skin_opacity_for(options.get("skull"), options.get("muscles"), options.get("skin_opacity"))
+    plotter = offscreen_plotter(size, background, antialias and opacity >= 1.0)
     try:
         scene = build_scene(plotter, head, **options)
         images = []

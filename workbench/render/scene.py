@@ -7,6 +7,8 @@ them by name; ``set_skin_vertices`` moves the skin (and what lies on it) without
 """
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pyvista as pv
 import vtk
@@ -80,11 +82,17 @@ def muscle_lines(muscles) -> pv.PolyData:
     return poly
 
 
-def muscle_colours(n: int) -> np.ndarray:
-    """(n, 3) distinct colours: a golden-angle walk around the hue circle."""
+def muscle_colours(names) -> np.ndarray:
+    """(n, 3) colours, one per muscle name: a golden-angle walk around the hue circle, the same for both sides."""
     import colorsys
 
-    return np.array([colorsys.hsv_to_rgb((0.61803 * k) % 1.0, 0.75, 0.95) for k in range(n)])
+    kinds = []
+    for name in names:
+        base = re.sub(r"_[rl]$", "", str(name))
+        if base not in kinds:
+            kinds.append(base)
+    hue = {base: (0.61803 * k) % 1.0 for k, base in enumerate(kinds)}
+    return np.array([colorsys.hsv_to_rgb(hue[re.sub(r"_[rl]$", "", str(n))], 0.75, 0.95) for n in names])
 
 
 class HeadScene:
@@ -165,7 +173,7 @@ class HeadScene:
         lines = muscle_lines(self.head.muscles)
         if lines.n_points == 0:
             return
-        rgb = muscle_colours(len(self.head.muscles))[lines.cell_data["muscle"]]
+        rgb = muscle_colours([m.name for m in self.head.muscles])[lines.cell_data["muscle"]]
         lines.cell_data["colour"] = (rgb * 255).astype(np.uint8)
         geometry = lines.tube(radius=0.6, n_sides=8) if self.muscle_tubes else lines
         self.actors["muscles"] = self.plotter.add_mesh(geometry, scalars="colour", rgb=True, line_width=3,

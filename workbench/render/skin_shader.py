@@ -27,7 +27,7 @@ class SkinShaderParams:
     """Shader constants; lengths in mm (heights are true bump heights on the mm-sized head)."""
 
     micro_scale: float = 0.9            # size of one skin cell (furrow spacing)
-    micro_depth: float = 0.06           # height of the micro relief
+    micro_depth: float = 0.05           # height of the micro relief
     bump_intensity: float = 1.0         # global factor on the micro relief (the mask varies it per vertex)
     wrinkle_depth: float = 0.7          # depth of a fully contracted wrinkle
     specular_strength: float = 0.35     # specular coefficient at gloss 1
