@@ -294,7 +294,7 @@ def test_identity_warp_keeps_and_uniform_scale_scales_the_fibres(painted):
 
 
 def test_rebuild_follows_a_thicker_tissue(painted):
-    """Bones moved 2 mm back (thicker tissue in front): forehead and chin muscles sink by depth × 2 mm × n_z."""
+    """Bones moved 2 mm back (thicker tissue in front): muscles over the forehead and maxilla sink by depth × 2 mm × n_z."""
     from workbench.core.muscles import skin_normals
 
     thick = painted.copy()
@@ -302,7 +302,7 @@ def test_rebuild_follows_a_thicker_tissue(painted):
         setattr(thick, bone, painted.part(bone).with_vertices(painted.part(bone).vertices - [0.0, 0.0, 2.0]))
     rebuild_muscles(thick)
     normals = skin_normals(painted.skin)
-    for name in ("frontalis_r", "frontalis_l", "corrugator_supercilii_r", "mentalis_l"):
+    for name in ("frontalis_r", "frontalis_l", "corrugator_supercilii_r", "levator_labii_superioris_l"):
         m, t = muscle_by_name(painted, name), muscle_by_name(thick, name)
         p = m.grid.positions(painted.skin)
         nz = np.einsum("nk,nkd->nd", m.grid.barycentric, normals[painted.skin.faces[m.grid.triangles]])[:, 2]

@@ -8,7 +8,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from workbench.core.jaw import jaw_rotation, opened_skin
 from workbench.core.mesh import Mesh, closest_points
+from workbench.core.surface_probe import signed_offsets
 from workbench.core.warp import ThinPlateSpline
 
 # Soft-tissue depth (mm) at each pair, adult female. Figures from ../shared/data/norms/soft_tissue_thickness.csv
@@ -66,14 +68,9 @@ CLEARANCE_ROUNDS = 12
 CLEARANCE_SPACING = (8.0, 6.0, 5.0, 4.0, 4.0, 3.0, 3.0, 2.5, 2.5, 2.0, 2.0, 2.0)
 OPENINGS = (10.0, 20.0, 28.0)   # degrees of mouth opening the mandible must stay under the skin through
 OPEN_CLEARANCE = 0.5   # mm under the skin required in the opened poses
+ROOT_SAMPLES = 10      # per jaw: points of the teeth's root side that the alveolar bone is drawn onto
+ROOT_GAP = 1.5         # mm: the bone ends this close to the teeth's root side
 GUM_ZONE = 6.0         # mm: alveolar bone this close to the MakeHuman teeth borders the mouth (no gums modelled)
-
-
-def signed_offsets(skin: Mesh, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(offset along the skin's outward normal at the closest skin point: > 0 outside, closest point, normal)."""
-    _, _, p = closest_points(skin, points)
-    n = interpolated_normals(skin, p)
-    return np.einsum("ij,ij->i", points - p, n), p, n
 
 
 def _spread(candidates: np.ndarray, order: np.ndarray, taken: np.ndarray, spacing: float) -> list:
@@ -87,20 +84,17 @@ def _spread(candidates: np.ndarray, order: np.ndarray, taken: np.ndarray, spacin
     return picked
 
 
-def jaw_rotation(hinge: np.ndarray, degrees: float):
-    """Rotation opening the mouth by ``degrees`` about the hinge axis (right → left condyle): the chin goes down."""
-    from scipy.spatial.transform import Rotation
-
-    axis = hinge[1] - hinge[0]
-    return Rotation.from_rotvec(np.radians(degrees) * axis / np.linalg.norm(axis)), hinge.mean(0)
-
-
-def opened_skin(skin: Mesh, jaw_weight: np.ndarray, hinge: np.ndarray, degrees: float) -> Mesh:
-    """The skin with the mouth opened by ``degrees``: linear-blend skinning with the MakeHuman rig's jaw
-    weights about the hinge axis (the skin model of the mouth-opening check)."""
-    rot, c = jaw_rotation(hinge, degrees)
-    v = skin.vertices
-    return skin.with_vertices(v + jaw_weight[:, None] * (rot.apply(v - c) + c - v))
+def _root_samples(teeth: np.ndarray, up: bool) -> np.ndarray:
+    """ROOT_SAMPLES points spread along the dental arch on the teeth's root side (top of the upper teeth,
+    bottom of the lower teeth): the extreme vertex in each of ROOT_SAMPLES sectors around the arch."""
+    centre = teeth.mean(0)
+    ang = np.arctan2(teeth[:, 0] - centre[0], teeth[:, 2] - centre[2] + 30.0)
+    edges = np.linspace(ang.min(), ang.max() + 1e-9, ROOT_SAMPLES + 1)
+    out = []
+    for a, b in zip(edges, edges[1:]):
+        sel = np.flatnonzero((ang >= a) & (ang < b))
+        out.append(teeth[sel[np.argmax(teeth[sel, 1]) if up else np.argmin(teeth[sel, 1])]])
+    return np.array(out)
 
 
 def fit_bones(bones: dict, bone_lm: dict, targets: dict, helpers: dict, skin: Mesh, condyles: np.ndarray,
@@ -119,6 +113,9 @@ def fit_bones(bones: dict, bone_lm: dict, targets: dict, helpers: dict, skin: Me
     pool = np.vstack([bones["skull"].vertices, bones["mandible"].vertices])
     on_mandible = np.r_[np.zeros(bones["skull"].n_vertices, bool), np.ones(bones["mandible"].n_vertices, bool)]
     teeth = np.vstack([helpers["upper_teeth"].vertices, helpers["lower_teeth"].vertices])
+    roots = np.vstack([_root_samples(helpers["upper_teeth"].vertices, up=True),
+                       _root_samples(helpers["lower_teeth"].vertices, up=False)])
+    root_bone = np.r_[np.zeros(ROOT_SAMPLES, bool), np.ones(ROOT_SAMPLES, bool)]   # False: skull, True: mandible
     extra_src, extra_dst = np.zeros((0, 3)), np.zeros((0, 3))
     for round_ in range(CLEARANCE_ROUNDS + 1):
         warp = ThinPlateSpline(np.vstack([src, extra_src]), np.vstack([dst, extra_dst]))
@@ -136,6 +133,15 @@ def fit_bones(bones: dict, bone_lm: dict, targets: dict, helpers: dict, skin: Me
             miss = on_mandible & (o_off > -OPEN_CLEARANCE) & (o_off + OPEN_CLEARANCE > need)
             need[miss] = o_off[miss] + OPEN_CLEARANCE
             goal[miss] = rot.inv().apply(o_p[miss] - (OPEN_CLEARANCE + 1.0) * o_n[miss] - c) + c
+        # The teeth sit on their bone: each root sample pulls the nearest bone vertex of its jaw onto it.
+        for k, r in enumerate(roots):
+            cand = np.flatnonzero(on_mandible == root_bone[k])
+            j = cand[np.argmin(np.linalg.norm(moved[cand] - r, axis=1))]
+            gap = np.linalg.norm(moved[j] - r)
+            if gap > ROOT_GAP and gap - ROOT_GAP > need[j]:
+                need[j] = gap - ROOT_GAP
+                goal[j] = r + (moved[j] - r) * (ROOT_GAP / gap)
+                gum[j] = False
         bad = np.flatnonzero(np.isfinite(need) & ~gum)
         log(f"bone fit round {round_}: {len(bad)} bone vertices too close to the skin at rest or opened "
             f"(worst by {need[bad].max() if len(bad) else 0.0:.2f} mm), {len(extra_src)} clearance constraints")

@@ -15,6 +15,8 @@ VIEWS = {  # camera direction (from the focal point towards the camera) and up, 
     "profile": (np.array([-1.0, 0.0, 0.15]), (0.0, 1.0, 0.0)),   # the subject's right side
 }
 
+LABEL_ROW = {"mentalis": -1}   # label at the chin end, clear of the depressor labii inferioris label
+
 
 def _poly(mesh):
     import pyvista as pv
@@ -74,7 +76,8 @@ def render_muscles(head, out_dir, size=(1100, 1300), views=("front", "profile"))
             side = m.extra.get("side", "midline")
             visible = side in ("r", "midline") if view == "profile" else True
             if visible and (view == "profile" or side != "l"):
-                label_pts.append(f[f.shape[0] // 2, f.shape[1] // 2] if m.kind == "linear" else f[0, 0])
+                row = LABEL_ROW.get(m.name[:-2], f.shape[0] // 2)
+                label_pts.append(f[row, f.shape[1] // 2] if m.kind == "linear" else f[0, 0])
                 label_txt.append(_label(m.name))
         if label_pts:
             p.add_point_labels(np.array(label_pts), label_txt, font_size=13, point_size=1, shape_opacity=0.55,

@@ -160,3 +160,15 @@ def capped(mesh: Mesh) -> Mesh:
         faces.append(np.column_stack([loop, np.roll(loop, -1), np.full(len(loop), n)]))
         n += 1
     return Mesh(np.vstack(verts), np.vstack(faces), mesh.name)
+
+
+def signed_offsets(mesh: Mesh, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(offset of each point along the outward normal at its closest surface point (> 0 outside), closest
+    points, normals there)."""
+    from .mesh import closest_points
+
+    p = np.asarray(points, float).reshape(-1, 3)
+    tri, bary, q = closest_points(mesh, p)
+    n = np.einsum("nk,nkd->nd", bary, mesh.vertex_normals()[mesh.faces[tri]])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    return np.einsum("ij,ij->i", p - q, n), q, n
