@@ -65,11 +65,13 @@ def test_bundled_reference_loads_and_counts(head):
     assert len(head.muscles) == 24
 
 
-def _rewrite(src, dst, change):
-    """Copy the zip ``src`` to ``dst`` with member contents changed by ``change(name, data) -> data | None``."""
+def _rewrite(src, dst, edits: dict):
+    """Copy the zip ``src`` to ``dst``; ``edits[name](data) -> data | None`` changes (None: drops) a member."""
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
         for info in zin.infolist():
-            data = change(info.filename, zin.read(info.filename))
+            data = zin.read(info.filename)
+            if info.filename in edits:
+                data = edits[info.filename](data)
             if data is not None:
                 zout.writestr(info.filename, data)
 
@@ -86,21 +88,19 @@ def test_truncated_file_is_refused(saved, tmp_path):
 def test_flipped_array_byte_is_refused_by_checksum(saved, tmp_path):
     bad = tmp_path / "flip.head"
 
-    def flip(name, data):
-        if name == "arrays/skin.vertices.npy":
-            b = bytearray(data)
-            b[-5] ^= 0xFF
-            return bytes(b)
-        return data
+    def flip(data):
+        b = bytearray(data)
+        b[-5] ^= 0xFF
+        return bytes(b)
 
-    _rewrite(saved, bad, flip)
+    _rewrite(saved, bad, {"arrays/skin.vertices.npy": flip})
     with pytest.raises(HeadFileError, match="checksum of arrays/skin.vertices.npy"):
         load_head(bad)
 
 
 def test_missing_member_is_refused(saved, tmp_path):
     bad = tmp_path / "hole.head"
-    _rewrite(saved, bad, lambda n, d: None if n == "arrays/skull.faces.npy" else d)
+    _rewrite(saved, bad, {"arrays/skull.faces.npy": lambda d: None})
     with pytest.raises(HeadFileError, match="skull.faces.npy is missing"):
         load_head(bad)
 
@@ -127,44 +127,28 @@ def test_foreign_files_are_refused(tmp_path):
 def test_newer_version_is_refused_with_advice(saved, tmp_path):
     newer = tmp_path / "newer.head"
 
-    def bump(name, data):
-        if name == "manifest.json":
-            m = json.loads(data)
-            m["version"] = VERSION + 1
-            return json.dumps(m)
-        return data
-
-    _rewrite(saved, newer, bump)
+    _rewrite(saved, newer, {"manifest.json": lambda d: json.dumps(dict(json.loads(d), version=VERSION + 1))})
     with pytest.raises(HeadFileError, match="newer Head Shop"):
         load_head(newer)
 
 
 def test_landmarks_pointing_past_their_mesh_are_refused(saved, tmp_path):
+    import io
+
     bad = tmp_path / "tri.head"
-    fake = {}
+    with zipfile.ZipFile(saved) as zf:
+        arr = np.load(io.BytesIO(zf.read("arrays/landmarks.skull.triangles.npy")))
+    arr[0] = 10 ** 7
+    buf = io.BytesIO()
+    np.save(buf, arr)
+    damaged = buf.getvalue()
 
-    def damage(name, data):
-        if name == "arrays/landmarks.skull.triangles.npy":
-            import io
+    def resign(data):  # a valid checksum for the damaged array, so only the range check can catch it
+        m = json.loads(data)
+        m["sha256"]["arrays/landmarks.skull.triangles.npy"] = hashlib.sha256(damaged).hexdigest()
+        return json.dumps(m)
 
-            arr = np.load(io.BytesIO(data))
-            arr[0] = 10 ** 7
-            buf = io.BytesIO()
-            np.save(buf, arr)
-            fake[name] = buf.getvalue()
-            return fake[name]
-        return data
-
-    _rewrite(saved, bad, damage)
-    # Re-sign the damaged array so only the range check can catch it.
-    with zipfile.ZipFile(bad) as zf:
-        members = {n: zf.read(n) for n in zf.namelist()}
-    m = json.loads(members["manifest.json"])
-    m["sha256"]["arrays/landmarks.skull.triangles.npy"] = hashlib.sha256(fake["arrays/landmarks.skull.triangles.npy"]).hexdigest()
-    members["manifest.json"] = json.dumps(m).encode()
-    with zipfile.ZipFile(bad, "w") as zf:
-        for n, d in members.items():
-            zf.writestr(n, d)
+    _rewrite(saved, bad, {"arrays/landmarks.skull.triangles.npy": lambda d: damaged, "manifest.json": resign})
     with pytest.raises(HeadFileError, match="missing triangles"):
         load_head(bad)
 
