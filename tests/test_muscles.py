@@ -312,3 +312,17 @@ def test_rebuild_follows_a_thicker_tissue(painted):
         assert front.sum() >= 3, name
         ratio = np.median((d1 - d0)[front] / (2.0 * m.depth * nz[front]))
         assert abs(ratio - 1.0) < 0.2, (name, ratio)
+
+
+def test_rebuild_refuses_inconsistent_muscle_data(painted):
+    from workbench.core.mesh import SurfacePoints
+
+    head = painted.copy()
+    head.muscles[0].rows += 1
+    with pytest.raises(InputError, match="inconsistent"):
+        rebuild_muscles(head)
+    head = painted.copy()
+    m = head.muscles[3]
+    m.grid = SurfacePoints(m.grid.triangles + head.skin.n_faces, m.grid.barycentric)
+    with pytest.raises(InputError, match="another skin"):
+        rebuild_muscles(head)

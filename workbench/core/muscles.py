@@ -340,6 +340,11 @@ def rebuild_muscles(head) -> list[Muscle]:
     """Recompute every muscle's ``fibres``, ``origin`` and ``centre`` from ``head``'s current skin and bones."""
     if not head.muscles:
         return head.muscles
+    for m in head.muscles:
+        if m.kind not in KINDS or m.bone not in BONES or len(m.grid) != m.rows * m.cols or m.rows < 1:
+            raise InputError(f"muscle {m.name!r} is inconsistent (kind {m.kind!r}, bone {m.bone!r}, "
+                             f"{len(m.grid)} grid points for {m.rows}×{m.cols}); repaint the head's muscles "
+                             "with workbench.core.muscles.paint_muscles or re-create the head from the reference.")
     skin = head.skin
     normals = skin_normals(skin)
     grids = [m.grid for m in head.muscles]
