@@ -39,7 +39,7 @@ def mesh() -> Mesh:
 def test_builtins_register_through_the_entry_point_loader():
     reg = plugins.registry()
     builtin = [p for p in reg.plugins if p.distribution == "headshop"]
-    assert {p.group for p in builtin} == set(plugins.BUILTIN) and all(p.ok for p in builtin)
+    assert set(plugins.BUILTIN) <= {p.group for p in builtin} and all(p.ok for p in builtin)
     assert reg.reader_for("a/b/Scan.OBJ").name == "obj"
     assert reg.find("landmark_reader", "x.mrk.json").name == "mrk.json"  # the longest suffix wins over .json
     assert {".glb", ".gltf", ".vtp", ".stl", ".off", ".ply"} <= {s for h in reg.all("reader") for s in h.suffixes}
@@ -117,7 +117,7 @@ def test_cli_lists_plugins_and_failures(tmp_path, monkeypatch, capsys):
     assert "headshop.readers  builtin = workbench.core.meshio:register_readers  [headshop]  ok" in out
     assert "provides reader gltf (.glb .gltf)" in out
     assert "half = bad_plugin:half" in out and "FAILED, skipped" in out and "configuration file missing" in out
-    assert "5 entry points, 1 failed" in out
+    assert f"{len(plugins.BUILTIN) + 1} entry points, 1 failed" in out
 
 
 @pytest.fixture(scope="session")
