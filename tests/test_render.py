@@ -186,3 +186,36 @@ def test_view_names_and_aliases():
     assert np.allclose(view_vectors("vertex")[0], [0, 1, 0])
     with pytest.raises(InputError, match="unknown view"):
         view_vectors("sideways")
+
+
+def test_feature_meshes_are_drawn_in_their_colours(head):
+    """F (yellow) and F* (cyan) wireframes over the skin, as the refinement panel shows them."""
+    lm = head.skin_landmarks.array(head)
+    plotter = offscreen_plotter(SIZE)
+    try:
+        scene = build_scene(plotter, head)
+        scene.set_view("front")
+        before = snapshot(plotter)
+        scene.set_feature_mesh(lm + [0.0, 0.0, 3.0], lm + [0.0, 0.0, 8.0])
+        after = snapshot(plotter)
+    finally:
+        plotter.close()
+    for layer in ("feature_mesh", "feature_target"):
+        assert colour_pixels(after, COLOURS[layer], tol=50).sum() > 100
+        assert colour_pixels(before, COLOURS[layer], tol=50).sum() < 10
+
+
+def test_scalar_bar_gets_its_own_strip_on_the_right(head):
+    plotter = offscreen_plotter((400, 300))
+    try:
+        scene = build_scene(plotter, head, scalars=head.skin.vertices[:, 1], scalar_title="height (mm)")
+        for view in ("front", "three-quarter", "right"):
+            scene.set_view(view)
+            cols = project(plotter, head.skin.vertices)[:, 0]
+            assert cols.max() < 0.83 * 400 and cols.min() > 0         # the bar starts at 84 % of the width
+        scene.clear_scalars()
+        scene.set_view("front")
+        cols = project(plotter, head.skin.vertices)[:, 0]
+        assert abs(0.5 * (cols.min() + cols.max()) - 200) < 4         # centred again without the bar
+    finally:
+        plotter.close()

@@ -385,6 +385,8 @@ class HeadScene:
         return np.vstack(pts) if pts else self.head.skin.vertices
 
     def set_view(self, view="front", parallel: bool = False, margin: float = 1.08) -> None:
-        frame_camera(self.plotter, self.visible_points(), view, parallel=parallel, margin=margin)
+        reserve = 0.18 if self.is_visible("scalars") else 0.0           # room for the scalar bar on the right
+        frame_camera(self.plotter, self.visible_points(), view, parallel=parallel, margin=margin,
+                     reserve_right=reserve)
         if self.is_visible("labels"):
             self.show_labels()

@@ -47,16 +47,21 @@ def azimuth_view(degrees: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def frame_camera(plotter, points: np.ndarray, view="front", parallel: bool = False, margin: float = 1.08,
-                 view_angle: float = 30.0) -> None:
-    """Point ``plotter``'s camera at ``points`` (N, 3) from ``view`` so that all of them are in the picture."""
+                 view_angle: float = 30.0, reserve_right: float = 0.0) -> None:
+    """Point ``plotter``'s camera at ``points`` (N, 3) from ``view`` so that all of them are in the picture.
+
+    ``reserve_right``: fraction of the picture's width kept free on the right (for a scalar bar).
+    """
     d, u = view_vectors(view)
     r = np.cross(u, d)                                            # the picture's rightward axis
     pts = np.asarray(points, dtype=float).reshape(-1, 3)
     a, b, c = pts @ r, pts @ u, pts @ d
     width, height = plotter.window_size
     aspect = width / max(height, 1)
-    half = 0.5 * max(np.ptp(b), np.ptp(a) / aspect) * margin
+    free = 1.0 - float(np.clip(reserve_right, 0.0, 0.5))
+    half = 0.5 * max(np.ptp(b), np.ptp(a) / (aspect * free)) * margin
     focal = r * 0.5 * (a.min() + a.max()) + u * 0.5 * (b.min() + b.max()) + d * 0.5 * (c.min() + c.max())
+    focal = focal + r * (1.0 - free) * aspect * half        # shift the head left by half the reserved width
     front = c.max() - 0.5 * (c.min() + c.max())                   # nearest point's depth in front of focus
     camera = plotter.camera
     camera.parallel_projection = bool(parallel)
