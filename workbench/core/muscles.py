@@ -21,8 +21,8 @@ from .resources import resource_path
 TABLE = ("muscles", "muscles.json")
 KINDS = ("linear", "sphincter")
 MIN_DEPTH_MM, MAX_DEPTH_MM = 2.0, 30.0   # sane soft-tissue depths where no bone lies right under the skin
-MAX_RAY_MM = 35.0
-_JITTER_MM = 1.5
+MAX_RAY_MM = 35.0                        # a longer inward ray crossed a cavity, not tissue over bone
+_JITTER_MM = 1.5                         # side offset of the extra projection rays
 _FLAP_START_MM = 0.2                      # skip the skin's own triangle when looking for its back side
 ATTACH_RADIUS_MM = 6.0                   # skin vertices this close to a grid point attach (on a 130 mm wide face)
 
