@@ -119,7 +119,7 @@ def head_landmark_section(case: Case) -> Section:
                    rows)
 
 
-MEASURE_HEADER = ["measurement", "kind", "value", "norm mean", "norm SD", "z", "target", "achieved", "error"]
+MEASURE_HEADER = ["measurement", "kind", "hard", "value", "norm mean", "norm SD", "z", "target", "achieved", "error"]
 RECORD_FIELDS = ("step", "to_age", "id", "kind", "landmarks", "hard", "source", "value", "norm_mean", "norm_sd",
                  "z", "mu_to", "sd_to", "target", "achieved", "error", "skipped")
 
@@ -186,8 +186,14 @@ def measurement_sections(case: Case) -> list:
 
 
 def _measure_section(title: str, records: list, missing: str, note: str) -> Section:
-    rows = [[r["id"], r["kind"], _fmt(r["value"]), _fmt(r["norm_mean"]), _fmt(r["norm_sd"]), _fmt(r["z"]),
-             _fmt(r["target"]), _fmt(r["achieved"]), _fmt(r["error"])] for r in records if r["value"] is not None]
+    hard = {True: "yes", False: "no", None: "—"}
+    rows = [[r["id"], r["kind"], hard.get(r["hard"], "—"), _fmt(r["value"]), _fmt(r["norm_mean"]),
+             _fmt(r["norm_sd"]), _fmt(r["z"]), _fmt(r["target"]), _fmt(r["achieved"]), _fmt(r["error"])]
+            for r in records if r["value"] is not None]
+    skipped = [r["skipped"] if r["skipped"].startswith(r["id"]) else f"{r['id']}: {r['skipped']}"
+               for r in records if r["skipped"]]
+    if skipped:
+        note += f" Not used ({len(skipped)}): " + "; ".join(skipped[:6]) + ("; …" if len(skipped) > 6 else "")
     return Section(title, MEASURE_HEADER, rows, missing="" if rows else missing, note=note)
 
 
@@ -259,9 +265,10 @@ def citations(case: Case) -> list:
     out = [KAHLER_2002, FARKAS_1994]
     for metrics in case.aging_metrics.values():
         for m in metrics.get("measurements", []):
-            src = m.get("source")
-            if src and src not in out:
-                out.append(src)
+            # "derived: ..." rows explain a rule (no published figure): not citations; " | " joins two sources.
+            for src in (x.strip() for x in str(m.get("source") or "").split(" | ")):
+                if src and not src.startswith("derived") and src not in out:
+                    out.append(src)
     if len(out) == 2:
         out += norm_table_sources(case)
     return out
