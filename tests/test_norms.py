@@ -34,7 +34,7 @@ def test_bundled_tables_load_with_their_ranges():
     assert lo == 0.0 and hi == 25.0
     assert norms.age_range("menton-nasion", "f") == (6.0, 16.0)
     ids = set(norms.measurements)
-    assert {"ex-ex", "ex-en_r", "ex-en_l", "t-gn-t", "t-v_r", "g-op", "se-en-depth"} <= ids
+    assert {"ex-ex", "ex-en_r", "ex-en_l", "t-gn-t", "t-v_r", "g-op", "se-en-depth_r", "se-en-depth_l"} <= ids
     assert norms.measurements["t-gn-t"].via == "gn"
     # WHO is an alternative, not a default: it would overlap the CDC rows.
     assert not load_table("head_circumference_who2006").default

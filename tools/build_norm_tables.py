@@ -83,12 +83,13 @@ def facial_table(norms: Path):
         for id_, a, b in FACIAL[r["measurement"]]:
             rows.append(row(id_, a, b, "euclidean", SEX[r["sex"]], age, r["mean_mm"], r["sd_mm"], r["n"],
                             "European-ancestry North Americans (3D Facial Norms)", WEINBERG, note))
-        # Farkas 1981 nasal root depth: sagittal distance se to the en-en line; en_r and en_l share z.
+    # Farkas 1981 nasal root depth: the sagittal distance of se from the en-en line (en_r and en_l share z).
     for r in read(norms / "cliniface_growth_norms.csv"):
         if r["measurement"].startswith("nasal root depth") and r["sex"] in ("female", "male"):
-            rows.append(row("se-en-depth", "se", "en_r", "z", SEX[r["sex"]], r["age_years"], r["mean_mm"],
-                            r["sd_mm"], r["n"], "North American Caucasians", FARKAS81,
-                            "nasal root depth: sagittal (z) distance of sellion from the en-en line"))
+            for side in ("r", "l"):   # one row per side, so both inner canthi are held alike
+                rows.append(row(f"se-en-depth_{side}", "se", f"en_{side}", "z", SEX[r["sex"]], r["age_years"],
+                                r["mean_mm"], r["sd_mm"], r["n"], "North American Caucasians", FARKAS81,
+                                "nasal root depth: sagittal (z) distance of sellion from the en-en line"))
     return rows
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import itertools
 import time
+from functools import lru_cache
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -15,14 +16,16 @@ from ..anthropometry.surface import circumference_section
 from ..errors import Cancelled, HeadShopError, InputError, NormTableError
 from ..warp import ThinPlateSpline
 from .arcs import half_arcs, virtual_landmarks
-from .solver import Constraint, Solution, circumference_of, solve_landmarks, tps_weights
+from .solver import Constraint, Solution, circumference_of, soft_pairs, solve_landmarks, tps_weights
 from .strength import muscle_strength_scale
 from .targets import CIRCUMFERENCE_ID, CRANIAL, DERIVED_ARCS, Target, build_targets, puff_factor, repair_triangles
 
 CONTRADICTION_MM = 0.5       # a hard constraint missed on the aged mesh by more than this is reported
 CONFLICT_MM = 0.02           # the solve itself missing a target by more than this: the targets conflict
+REST_KEY = "aging_rest"     # metadata: the landmarks and values of the head before its first aging
 CHORD_STEPS = 6             # fixed-point steps that put landmarks on the warped mesh at their solved place
 PINS_PER_SECTION = 12       # circumference tape points held in the final warp
+PIN_CLEARANCE_MM = 3.0      # ... unless that close to a landmark
 ANCHOR = ("t_r", "t_l")      # the ear canals stay put: the head grows around the Frankfurt plane's ear end
 
 
@@ -36,6 +39,8 @@ class Prepared:
     sections: dict            # measurement id -> (section hull points (k,3) in tape order, normal, TPS weights)
     arcs: dict                # measurement id -> half_arcs(...)
     unmeasured: dict          # measurement id -> reason
+    rest: np.ndarray = None       # (n, 3) the shape the soft constraints keep: the head as first aged
+    rest_values: dict = None      # measurement id -> value on that shape
     corners: np.ndarray = None    # (n, 3, 3) the skin triangle each landmark rides on
     bary: np.ndarray = None       # (n, 3) its barycentric coordinates there
 
@@ -110,9 +115,19 @@ def prepare(head, norms: NormSet) -> Prepared:
     for mid, (pts, normal) in list(sections.items()):
         hull = pts[circumference_of(pts, normal)[1]]   # the tape touches only the hull; keep its order
         sections[mid] = (hull, normal, tps_weights(points, hull))
+    rest, rest_values = rest_shape(head, names, points, values)
     sp = head.skin_landmarks.points
-    return Prepared(names, points, values, sections, arcs, unmeasured,
+    return Prepared(names, points, values, sections, arcs, unmeasured, rest, rest_values,
                     head.skin.vertices[head.skin.faces[sp.triangles]], sp.barycentric)
+
+
+def rest_shape(head, names, points, values):
+    """The soft constraints' rest shape: the landmarks the head had before it was first aged (kept in its
+    metadata), so aging 5 → 20 → 5 solves against one shape and comes back to where it started."""
+    rest = head.metadata.get(REST_KEY)
+    if not rest or any(n not in rest.get("landmarks", {}) for n in names):
+        return points.copy(), dict(values)
+    return np.array([rest["landmarks"][n] for n in names], float), {**values, **rest.get("values", {})}
 
 
 def _constraints(targets: list[Target], prep: Prepared) -> list[Constraint]:
@@ -132,13 +147,15 @@ def _constraints(targets: list[Target], prep: Prepared) -> list[Constraint]:
     return out
 
 
-def global_scale(targets: list[Target]) -> float:
-    """Head-size change: geometric mean of the cranial targets' ratios (all hard ones if none are cranial)."""
-    hard = [t for t in targets if t.hard and t.current and t.target]
+def global_scale(targets: list[Target], rest_values: dict | None = None) -> float:
+    """Head-size change from the rest shape: geometric mean of the cranial targets' ratios to their rest
+    values (all hard targets if none are cranial)."""
+    base = rest_values or {}
+    hard = [t for t in targets if t.hard and t.target and (base.get(t.id) or t.current)]
     cranial = [t for t in hard if t.id in CRANIAL or t.id == CIRCUMFERENCE_ID] or hard
     if not cranial:
         return 1.0
-    return float(np.exp(np.mean([np.log(t.target / t.current) for t in cranial])))
+    return float(np.exp(np.mean([np.log(t.target / (base.get(t.id) or t.current)) for t in cranial])))
 
 
 def solve_targets(prep: Prepared, targets: list[Target], dense_lstsq: bool = False):
@@ -147,9 +164,33 @@ def solve_targets(prep: Prepared, targets: list[Target], dense_lstsq: bool = Fal
     index = {n: i for i, n in enumerate(prep.names)}
     anchor = [index[n] for n in ANCHOR if n in index] or None
     midline = [i for i, n in enumerate(prep.names) if not n.endswith(("_r", "_l"))]
-    scale = global_scale(targets)
-    return solve_landmarks(prep.points, constraints, scale, anchor=anchor, midline=midline,
-                           dense_lstsq=dense_lstsq), scale, constraints
+    rest = prep.points if prep.rest is None else prep.rest
+    scale = global_scale(targets, prep.rest_values)
+    pairs = reference_pairs(prep.names, anchor)
+    return solve_landmarks(rest, constraints, scale, anchor=anchor, midline=midline, pairs=pairs,
+                           dense_lstsq=dense_lstsq, start=prep.points), scale, constraints
+
+
+@lru_cache(maxsize=4)
+def _reference_pairs(names: tuple, anchor: tuple):
+    from ..resources import load_reference
+
+    from ..landmarks import catalogue
+
+    ref = load_reference("f")
+    pos = ref.skin_landmark_positions()
+    pairs = soft_pairs(np.array([pos[n] for n in names]), anchor=np.array(anchor) if anchor else None)
+    mirror = np.array(catalogue().mirror_map(names))   # mirrored pairs too: ties in the k-NN break one-sided
+    return np.unique(np.sort(np.vstack([pairs, mirror[pairs]]), 1), axis=0)
+
+
+def reference_pairs(names, anchor):
+    """Soft pairs chosen once, on the reference head: the same pairs at every age, so aging there and back
+    solves the same system (nearest pairs of a child's face would differ from an adult's)."""
+    try:
+        return _reference_pairs(tuple(names), tuple(anchor or ()))
+    except (HeadShopError, KeyError):
+        return None
 
 
 def arc_warp_points(prep: Prepared, targets: list[Target], q: np.ndarray, factor: float):
@@ -212,6 +253,9 @@ def age_head(head, to_age: float, sex: str | None = None, from_age: float | None
     _record_achieved(result, aged, norms, constraints)
     aged.metadata = dict(aged.metadata)
     aged.metadata.update({"age": float(age_to), "sex": sex, "muscle_strength_scale": muscle_strength_scale(age_to)})
+    aged.metadata[REST_KEY] = head.metadata.get(REST_KEY) or {
+        "age": age_from, "landmarks": {n: [float(x) for x in p] for n, p in zip(prep.names, prep.points)},
+        "values": {k: float(v) for k, v in prep.values.items()}}
     aged.metadata.setdefault("history", [])
     aged.metadata["history"] = list(aged.metadata["history"]) + [
         {"operation": "age", "from": age_from, "to": age_to, "sex": sex, "norms": norms.names,
@@ -233,6 +277,9 @@ def final_warp(prep: Prepared, targets: list[Target], q: np.ndarray, puff: float
     pins_src, pins_dst = [], []
     for hull, _, weights in prep.sections.values():
         pick = np.linspace(0, len(hull), PINS_PER_SECTION, endpoint=False).astype(int)
+        # The tape passes through g and op: a pin on a landmark would duplicate it in the warp.
+        near = np.linalg.norm(hull[pick][:, None] - prep.points[None], axis=2).min(1) < PIN_CLEARANCE_MM
+        pick = pick[~near]
         pins_src.append(hull[pick])
         pins_dst.append(weights[pick] @ q)
     src = np.vstack([prep.points, v_src, *pins_src])

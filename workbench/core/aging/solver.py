@@ -175,18 +175,23 @@ class _Passes:
 
 
 def solve_landmarks(points: np.ndarray, constraints: list[Constraint], scale: float, anchor=None, midline=None,
-                    pairs: np.ndarray | None = None, condition: float = CONDITION,
-                    hard_weight: float = HARD_WEIGHT, scale_weight: float = SCALE_WEIGHT,
-                    dense_lstsq: bool = False, polish: bool = True, explicit_lambda: bool = False) -> Solution:
+                    pairs: np.ndarray | None = None, condition: float | None = None,
+                    hard_weight: float | None = None, scale_weight: float | None = None,
+                    dense_lstsq: bool = False, polish: bool = True, explicit_lambda: bool = False,
+                    start: np.ndarray | None = None) -> Solution:
     """New positions (n, 3) meeting ``constraints``, other near distances scaled by about ``scale``.
 
     The three axis matrices do not change between passes (only right-hand sides do), so each is decomposed
-    once. Each hard constraint carries an effective length that is corrected by its remaining error after
+    once. ``points`` is the rest shape the soft rows keep (scaled by ``scale``); the passes start from
+    ``start`` (default: the rest shape). Each hard constraint carries an effective length that is corrected by its remaining error after
     every pass (the re-projection of §7.3 with the miss fed back), so conflicting directions of Euclidean
     constraints settle in a few passes instead of creeping.
     """
     p = np.asarray(points, float)
     n = len(p)
+    condition = CONDITION if condition is None else condition
+    hard_weight = HARD_WEIGHT if hard_weight is None else hard_weight
+    scale_weight = SCALE_WEIGHT if scale_weight is None else scale_weight
     if not np.isfinite(scale) or scale <= 0:
         raise InputError(f"the global scale factor must be positive; got {scale}.")
     anchor = np.arange(n) if anchor is None else np.asarray(anchor)
@@ -211,7 +216,7 @@ def solve_landmarks(points: np.ndarray, constraints: list[Constraint], scale: fl
         target = np.array([c.target for c in constraints], float)
         passes = _Passes(constraints, rows, p)
         effective = target.copy()
-        q = p.copy()
+        q = p.copy() if start is None else np.asarray(start, float).copy()
         it = 0
         for it in range(1, MAX_ITERATIONS + 1):
             u = passes.directions(q)
@@ -235,44 +240,43 @@ def solve_landmarks(points: np.ndarray, constraints: list[Constraint], scale: fl
 
 
 def polish_landmarks(p, q0, constraints, pairs, anchor, midline, scale, hard_weight, scale_weight,
-                     steps: int = 12):
-    """Where split directions of nearly degenerate figures (a baby's flat nose triangle) make the per-axis
-    passes creep, finish with Levenberg–Marquardt on the same objective, all axes at once, λ eliminated.
+                     steps: int = 15):
+    """Finish the per-axis passes with Gauss–Newton on the same objective, all axes at once, λ eliminated:
+    soft, gauge and midline rows are linear (their normal matrix is formed once), the hard rows are
+    re-linearised each step. The soft rows make the normal matrix definite, so nearly dependent hard rows (a
+    straight en–ex chain, a flat nose triangle) neither stall the step nor let the face buckle sideways.
 
-    The soft and gauge rows are linear, so their normal matrix is formed once; a step only rebuilds the
-    hard rows (one per constraint)."""
-    n, h = len(p), len(constraints)
+    Where split directions make the per-axis passes creep, this lands on the hard targets; and it minimises
+    the soft energy on them, so the result does not depend on where the passes started (5 → 20 → 5 returns)."""
+    n = len(p)
     static, b_static = _static_rows(p, pairs, anchor, midline, scale, hard_weight, scale_weight)
     sts, stb = static.T @ static, static.T @ b_static
     target = np.array([c.target for c in constraints])
+    w2 = hard_weight ** 2
 
     def objective(q):
-        return float(np.sum((hard_weight * (_values(constraints, q) - target)) ** 2)
-                     + np.sum((static @ q.ravel() - b_static) ** 2))
+        r = _values(constraints, q) - target
+        return float(w2 * r @ r + np.sum((static @ q.ravel() - b_static) ** 2))
 
     q = q0.copy()
-    damping, done = 1e-3, 0
+    done = 0
     with _THREADS.limit(limits=1):
+        f = objective(q)
         for done in range(1, steps + 1):
-            jac = _hard_jacobian(constraints, q, n) * hard_weight
-            r_hard = hard_weight * (_values(constraints, q) - target)
-            jtj = jac.T @ jac + sts
-            grad = jac.T @ r_hard + sts @ q.ravel() - stb
-            diag = np.diag(jtj).copy() + 1e-12
-            f0 = objective(q)
-            for _ in range(8):   # Levenberg–Marquardt: damp until the objective falls
-                delta = np.linalg.solve(jtj + damping * np.diag(diag), -grad).reshape(n, 3)
-                f1 = objective(q + delta)
-                if f1 < f0:
-                    damping = max(damping / 3.0, 1e-9)
+            jac = _hard_jacobian(constraints, q, n)
+            r_hard = _values(constraints, q) - target
+            normal = sts + w2 * (jac.T @ jac)
+            grad = sts @ q.ravel() - stb + w2 * (jac.T @ r_hard)
+            step = np.linalg.solve(normal, -grad).reshape(n, 3)
+            for _ in range(10):              # back off where the linearisation overshoots
+                f_new = objective(q + step)
+                if f_new <= f:
                     break
-                damping *= 10.0
+                step *= 0.5
             else:
                 break
-            q = q + delta
-            if f0 - f1 < 1e-6 * f0:      # settled: what is left is a real conflict between targets
-                break
-            if h == 0 or np.abs(_values(constraints, q) - target).max() < TOLERANCE_MM:
+            q, f = q + step, f_new
+            if np.abs(step).max() < 1e-5:
                 break
     return q, done
 
