@@ -367,8 +367,15 @@ class HeadScene:
             n = 0 if poly is None else poly.n_points
             raise InputError(f"new {part} vertices must be ({n}, 3), got {v.shape}.")
         poly.points[:] = v
-        _set_normals(poly, self._normals[part](v))
+        normals = self._normals[part](v)
+        _set_normals(poly, normals)
         poly.Modified()
+        if part == "skin" and "scalars" in self.actors:
+            # pyvista maps a shallow copy for the colour map: same points, but its own normals array.
+            shown = pv.wrap(self.actors["scalars"].GetMapper().GetInput())
+            if shown is not poly and shown.n_points == len(v):
+                _set_normals(shown, normals)
+                shown.Modified()
         setattr(self.head, part, self.head.part(part).with_vertices(v))   # our own copy of the head
         for layer, lms in (("landmarks", self.head.skin_landmarks), ("skull_landmarks", self.head.skull_landmarks)):
             if layer in self._landmark_polys and part in lms.meshes:
