@@ -190,7 +190,7 @@ def _measure_section(title: str, records: list, missing: str, note: str) -> Sect
     rows = [[r["id"], r["kind"], hard.get(r["hard"], "—"), _fmt(r["value"]), _fmt(r["norm_mean"]),
              _fmt(r["norm_sd"]), _fmt(r["z"]), _fmt(r["target"]), _fmt(r["achieved"]), _fmt(r["error"])]
             for r in records if r["value"] is not None]
-    skipped = [r["skipped"] if r["skipped"].startswith(r["id"]) else f"{r['id']}: {r['skipped']}"
+    skipped = [(r["skipped"] if r["skipped"].startswith(r["id"]) else f"{r['id']}: {r['skipped']}").rstrip(".")
                for r in records if r["skipped"]]
     if skipped:
         note += f" Not used ({len(skipped)}): " + "; ".join(skipped[:6]) + ("; …" if len(skipped) > 6 else "")
