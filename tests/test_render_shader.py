@@ -198,3 +198,22 @@ def test_shader_installs_on_a_plain_pyvista_actor_as_the_gui_makes_them(head, vt
     assert "error" not in vtk_messages.GetOutput().lower()
     assert _diff(after, before).mean() > 3.0
     assert _diff(back, before).mean() < 0.5 * _diff(after, before).mean()
+
+
+def test_wrinkles_survive_a_switch_to_plain_and_back_and_remove_clears_the_plotter(head):
+    plotter = offscreen_plotter((200, 200))
+    try:
+        scene = build_scene(plotter, head)
+        scene.set_view("front")
+        scene.set_contractions({"frontalis_r": 1.0, "frontalis_l": 1.0})
+        wrinkled = snapshot(plotter)
+        scene.set_shading("plain")
+        plain = snapshot(plotter)
+        scene.set_shading("skin")
+        again = snapshot(plotter)
+        assert _diff(wrinkled, plain).mean() > 3.0
+        assert _diff(again, wrinkled).max() == 0
+        scene.remove()
+        assert not scene.actors and len(plotter.renderer.actors) == 0
+    finally:
+        plotter.close()

@@ -113,6 +113,9 @@ class HeadScene:
         self._normals: dict = {}
         self._maps = None
         self._shading = None
+        self._wrinkles = (np.zeros(3), np.zeros(3))
+        self._rest_head = head                            # maps and skin pattern stay fixed to the rest shape
+        self._rest_skin = head.skin.vertices.copy()
         self._add_parts()
         self._add_landmarks()
         self._add_muscles()
@@ -276,9 +279,10 @@ class HeadScene:
             return
         if shading == "skin":
             if self._maps is None:
-                self._maps = compute_skin_maps(self.head)
+                self._maps = compute_skin_maps(self._rest_head)
             skin_shader.apply_skin_shader(actor, polydata=self._skin_poly, maps=self._maps,
-                                          rest_vertices=self.head.skin.vertices, params=self.params)
+                                          rest_vertices=self._rest_skin, params=self.params)
+            skin_shader.set_wrinkles(actor, *self._wrinkles)              # keep the expression across switches
         else:
             skin_shader.remove_skin_shader(actor)
             actor.prop.specular = 0.25
@@ -292,6 +296,7 @@ class HeadScene:
 
     def set_wrinkles(self, right, left=None) -> None:
         """Wrinkle strengths 0..1 (forehead, crow's feet, nasolabial) directly."""
+        self._wrinkles = (np.asarray(right, dtype=float), np.asarray(right if left is None else left, dtype=float))
         if self._shading == "skin" and "skin" in self.actors:
             skin_shader.set_wrinkles(self.actors["skin"], right, left)
 
@@ -382,6 +387,13 @@ class HeadScene:
                 poly = self._landmark_polys[layer]
                 poly.points[:] = self._landmark_glyphs(lms.array(self.head)).points
                 poly.Modified()
+
+    def remove(self) -> None:
+        """Take every actor of this scene (and its scalar bar) out of the plotter."""
+        self.clear_scalars()
+        for actor in self.actors.values():
+            self.plotter.remove_actor(actor, reset_camera=False)
+        self.actors.clear()
 
     # -- cameras ------------------------------------------------------------------------------------
     def visible_points(self) -> np.ndarray:

@@ -55,6 +55,8 @@ def frame_camera(plotter, points: np.ndarray, view="front", parallel: bool = Fal
     d, u = view_vectors(view)
     r = np.cross(u, d)                                            # the picture's rightward axis
     pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    if not len(pts) or not np.isfinite(pts).all():
+        raise InputError(f"cannot frame the camera on {len(pts)} points (empty or not finite); nothing to show.")
     a, b, c = pts @ r, pts @ u, pts @ d
     width, height = plotter.window_size
     aspect = width / max(height, 1)
