@@ -3,12 +3,14 @@ triangles), on one core, and the real-time factor at the default time step.
 
     .venv/bin/python benchmarks/bench_simulation.py [--steps 2000]
 
-Baseline in the same run: the same edge-spring forces computed with a gather and ``np.add.at`` scatter instead
-of the sparse incidence products, so the table shows what the sparse formulation buys on this machine.
+Both integrators are timed in the same run: the numpy/scipy step (sparse incidence products) and the compiled
+numba kernel (same arithmetic, used when numba is installed). Baseline, also in the same run: the edge-spring
+forces alone computed with a gather and ``np.add.at`` scatter, the obvious numpy alternative to the sparse form.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -70,18 +72,22 @@ def main(argv=None) -> int:
             t0 = time.perf_counter()
             system = build_system(head)
             build = time.perf_counter() - t0
-            sim = Simulator(system, DEFAULT_DT)
-            sim.set_controls(smile.arrays(system.layer.names)[0])
-            sps = time_steps(sim, args.steps)
+            speeds = []
+            for compiled in (False, True):
+                sim = Simulator(system, DEFAULT_DT, compiled=compiled)
+                sim.set_controls(smile.arrays(system.layer.names)[0])
+                speeds.append(time_steps(sim, args.steps) if sim.compiled or not compiled else float("nan"))
             base = baseline_edges(head, max(200, args.steps // 5))
-            rows.append((label, head.skin.n_vertices, head.skin.n_faces, build, system.largest_stable_dt(), sps,
-                         sps * DEFAULT_DT, base))
-    print(f"one core (threadpoolctl limit 1), default dt = {DEFAULT_DT * 1000:.1f} ms, {args.steps} steps, smile")
-    print("| mesh | vertices | triangles | build (s) | stable dt (ms) | steps/s | real-time factor "
-          "| baseline: edge forces only, np.add.at (evals/s) |")
+            rows.append((label, head.skin.n_vertices, head.skin.n_faces, build, system.largest_stable_dt(),
+                         speeds[0], speeds[1], base))
+    print(f"one core (threadpoolctl limit 1), default dt = {DEFAULT_DT * 1000:.1f} ms, {args.steps} steps, smile; "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    print("| mesh | vertices | triangles | build (s) | stable dt (ms) | numpy/scipy steps/s (real-time x) "
+          "| compiled steps/s (real-time x) | baseline: edge forces only, np.add.at (evals/s) |")
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]:.2f} | {r[4] * 1000:.2f} | {r[5]:.0f} | {r[6]:.1f}x | {r[7]:.0f} |")
+        print(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]:.2f} | {r[4] * 1000:.2f} | {r[5]:.0f} ({r[5] * DEFAULT_DT:.1f}x) "
+              f"| {r[6]:.0f} ({r[6] * DEFAULT_DT:.1f}x) | {r[7]:.0f} |")
     return 0
 
 

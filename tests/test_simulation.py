@@ -272,3 +272,21 @@ def test_bad_run_lengths(head):
         Timeline([0.0, 0.5, 0.5], [Pose(), Pose(), Pose()])
     with pytest.raises(InputError, match="jaw opening"):
         Pose(jaw=80).validate([])
+
+
+def test_compiled_and_numpy_steps_agree(system):
+    from workbench.core.simulation import kernels
+
+    if not kernels.AVAILABLE:
+        pytest.skip("numba is not installed; only the numpy/scipy integrator runs")
+    c, jaw, shift = load_expression("broad_smile").arrays(system.layer.names)
+    out = []
+    for compiled in (False, True):
+        sim = Simulator(system, compiled=compiled)
+        assert sim.compiled is compiled
+        sim.set_controls(c, 15.0, shift)
+        sim.step(120)
+        out.append((sim.x.copy(), sim.v.copy()))
+    assert np.abs(out[0][0] - out[1][0]).max() < 1e-8
+    assert np.abs(out[0][1] - out[1][1]).max() < 1e-6
+    assert np.abs(out[0][0] - system.rest).max() > 5.0       # and they did move

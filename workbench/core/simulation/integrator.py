@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import Cancelled, InputError
+from . import kernels
 from .jaw import jaw_rotation
 from .muscle_layer import MAX_ACTIVATION, TONE
 from .parameters import DEFAULT_DT
@@ -17,8 +18,10 @@ class Simulator:
     and the shift in [-1, 1] of each movable sphincter centre along its line (lip protrusion > 0).
     """
 
-    def __init__(self, system: SpringSystem, dt: float | None = None):
+    def __init__(self, system: SpringSystem, dt: float | None = None, compiled: bool | None = None):
         self.system = system
+        # The compiled kernel when numba is installed (same arithmetic, one pass); numpy/scipy otherwise.
+        self.compiled = kernels.AVAILABLE if compiled is None else bool(compiled and kernels.AVAILABLE)
         limit = system.largest_stable_dt()
         if dt is None:
             dt = min(DEFAULT_DT, 0.9 * limit)
@@ -101,6 +104,7 @@ class Simulator:
         self._normal = s.normal.copy()
         self._normal[s.skin_on_mandible] = s.normal[s.skin_on_mandible] @ rot.T
         self._kv = s.params.stiffness("volume_stiffness") * s.volume_on
+        self._kv_vec = np.ascontiguousarray(self._kv, dtype=float)
 
     def _apply_muscles(self):
         """Drive targets, drive stiffness (activation) and the contracting axis rest lengths."""
@@ -146,6 +150,8 @@ class Simulator:
             c = self._damping * (dt / 2)                # damping taken semi-implicitly (stable for any c)
             self._coeffs = (dt, (1 - c) / (1 + c), (dt / (1 + c)) / s.mass[:, None])
         _, keep, gain = self._coeffs
+        if self.compiled:
+            return self._step_compiled(n, cancel)
         for i in range(n):
             self.v *= keep
             self.v += gain * self.forces(self.x)
@@ -159,6 +165,25 @@ class Simulator:
             self._since_check = 0
             if not np.isfinite(self.x).all():
                 raise InputError("the simulation diverged (NaN positions); lower the stiffness or the time step.")
+        return self.x[:V]
+
+    def _step_compiled(self, n: int, cancel):
+        s, (_, keep, gain) = self.system, self._coeffs
+        V = s.n_skin
+        clearance = np.where(np.isfinite(s.clearance), s.clearance, -1e30)
+        done = 0
+        while done < n:
+            chunk = min(256, n - done)
+            kernels.leapfrog_steps(
+                chunk, self.x, self.v, keep[:, 0], gain[:, 0], self.dt, s.dx1.indptr, s.dx1.indices, s.dx1.data,
+                self._c1, s.k1, self._kl, s.a2.indptr, s.a2.indices, s.a2.data, self._r2, self._anchor,
+                self._normal, self._kv_vec, s.depth, clearance, self._kd[:, 0], self._target, V)
+            done += chunk
+            if cancel is not None and cancel():
+                raise Cancelled("simulation cancelled; no output was written.")
+        self.time += n * self.dt
+        if not np.isfinite(self.x).all():
+            raise InputError("the simulation diverged (NaN positions); lower the stiffness or the time step.")
         return self.x[:V]
 
     def _constrain(self, V: int):

@@ -1,0 +1,87 @@
+"""Compiled leapfrog steps (numba), used when numba is installed: the same arithmetic as
+``Simulator.forces`` + ``Simulator.step`` in one pass over the springs, without temporary arrays.
+
+benchmarks/bench_simulation.py shows why: the numpy/scipy step is several times short of the 10x real-time
+goal on one core, the compiled one is not. Without numba the numpy path runs (same results, slower).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+try:
+    from numba import njit
+except ImportError:          # numba is optional: Simulator falls back to numpy/scipy
+    njit = None
+
+
+def _steps(n, x, v, keep, gain, dt, ip1, ix1, dv1, c1, k1, kl, ip2, ix2, dv2, r2,
+           anchor, normal, kv, depth0, clearance, kd, target, n_skin):
+    N = x.shape[0]
+    f = np.empty_like(x)
+    for _ in range(n):
+        for i in range(N):
+            f[i, 0] = -r2[i, 0]
+            f[i, 1] = -r2[i, 1]
+            f[i, 2] = -r2[i, 2]
+        # length springs: d = Dx x + c1, f -= Dxᵀ (k (1 - L0/|d|) d)
+        for e in range(ip1.shape[0] - 1):
+            d0, d1, d2 = c1[e, 0], c1[e, 1], c1[e, 2]
+            for p in range(ip1[e], ip1[e + 1]):
+                j = ix1[p]
+                w = dv1[p]
+                d0 += w * x[j, 0]
+                d1 += w * x[j, 1]
+                d2 += w * x[j, 2]
+            length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            s = k1[e] - kl[e] / max(length, 1e-12)
+            for p in range(ip1[e], ip1[e + 1]):
+                j = ix1[p]
+                w = dv1[p] * s
+                f[j, 0] -= w * d0
+                f[j, 1] -= w * d1
+                f[j, 2] -= w * d2
+        # zero-length springs with offsets: f -= A x (+ r, above)
+        for i in range(N):
+            a0 = 0.0
+            a1 = 0.0
+            a2 = 0.0
+            for p in range(ip2[i], ip2[i + 1]):
+                j = ix2[p]
+                w = dv2[p]
+                a0 += w * x[j, 0]
+                a1 += w * x[j, 1]
+                a2 += w * x[j, 2]
+            f[i, 0] -= a0
+            f[i, 1] -= a1
+            f[i, 2] -= a2
+        # volume springs along the normal, drive springs on the muscle nodes
+        for i in range(n_skin):
+            h = ((x[i, 0] - anchor[i, 0]) * normal[i, 0] + (x[i, 1] - anchor[i, 1]) * normal[i, 1]
+                 + (x[i, 2] - anchor[i, 2]) * normal[i, 2])
+            g = kv[i] * (h - depth0[i])
+            f[i, 0] -= g * normal[i, 0]
+            f[i, 1] -= g * normal[i, 1]
+            f[i, 2] -= g * normal[i, 2]
+        for i in range(n_skin, N):
+            m = i - n_skin
+            for c in range(3):
+                f[i, c] -= kd[m] * (x[i, c] - target[m, c])
+        # damped leapfrog
+        for i in range(N):
+            for c in range(3):
+                v[i, c] = keep[i] * v[i, c] + gain[i] * f[i, c]
+                x[i, c] += dt * v[i, c]
+        # skull non-penetration
+        for i in range(n_skin):
+            h = ((x[i, 0] - anchor[i, 0]) * normal[i, 0] + (x[i, 1] - anchor[i, 1]) * normal[i, 1]
+                 + (x[i, 2] - anchor[i, 2]) * normal[i, 2]) - clearance[i]
+            if h < 0.0:
+                vn = v[i, 0] * normal[i, 0] + v[i, 1] * normal[i, 1] + v[i, 2] * normal[i, 2]
+                for c in range(3):
+                    x[i, c] -= h * normal[i, c]
+                    if vn < 0.0:
+                        v[i, c] -= vn * normal[i, c]
+
+
+leapfrog_steps = njit(cache=True, fastmath=True, nogil=True)(_steps) if njit is not None else None
+AVAILABLE = leapfrog_steps is not None
