@@ -1,0 +1,43 @@
+"""`headshop measure HEAD --sex f --age 7 [--table T] [--json OUT]`: every tabulated measurement with its z-score."""
+from __future__ import annotations
+
+import json
+
+
+def register(sub) -> None:
+    p = sub.add_parser("measure", help="measure a head's landmarks against the anthropometric norm tables")
+    p.add_argument("head", help="a head file, or 'reference' (reference:m for the male reference)")
+    p.add_argument("--sex", choices=None, help="f or m (default: the head's own)")
+    p.add_argument("--age", type=float, help="age in years for the z-scores (default: the head's own)")
+    p.add_argument("--table", action="append", metavar="T",
+                   help="a norm table (bundled name or CSV path) laid over the defaults; may be repeated")
+    p.add_argument("--only-table", action="store_true", help="use only the --table tables, not the defaults")
+    p.add_argument("--json", metavar="OUT", help="write the measurements as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from workbench.core.anthropometry.measure import measure_head
+    from workbench.core.anthropometry.norms import load_norms
+    from workbench.core.atomic import atomic_open
+    from workbench.core.resources import load_head_or_reference
+
+    head = load_head_or_reference(args.head)
+    norms = load_norms(args.table, only=args.only_table)
+    sex = args.sex or head.sex
+    age = head.age if args.age is None else args.age
+    values = measure_head(head, norms, sex, age)
+    print(f"{'measurement':20s} {'kind':13s} {'value':>8s} {'mean':>8s} {'sd':>6s} {'z':>6s}")
+    for v in values:
+        if v.value is None:
+            print(f"{v.id:20s} {v.kind:13s} {'—':>8s}   skipped: {v.skipped}")
+        elif v.z is None:
+            print(f"{v.id:20s} {v.kind:13s} {v.value:8.2f}   no z-score: {v.skipped}")
+        else:
+            print(f"{v.id:20s} {v.kind:13s} {v.value:8.2f} {v.mean:8.2f} {v.sd:6.2f} {v.z:+6.2f}")
+    if args.json:
+        doc = {"head": args.head, "sex": sex, "age": age, "tables": norms.names,
+               "measurements": [v.as_dict() for v in values]}
+        with atomic_open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(doc, fh, indent=1)
+    return 0
