@@ -56,12 +56,15 @@ def test_cli_rejects_bad_size_and_suffix(tmp_path, capsys):
 def test_turntable_video_has_every_frame_and_they_turn(tmp_path, suffix):
     import imageio.v3 as iio
 
-    path = render_turntable(load_reference("f"), tmp_path / f"turn{suffix}", frames=4, size=(96, 96))
+    path = render_turntable(load_reference("f"), tmp_path / f"turn{suffix}", frames=6, size=(96, 96))
     frames = iio.imread(path, index=None)
-    assert frames.shape[0] == 4 and frames.shape[1:3] == (96, 96)
-    # Front and back (frames 0 and 2) differ; every frame shows the head.
-    assert np.abs(frames[0].astype(int) - frames[2].astype(int)).mean() > 3
+    assert frames.shape[0] == 6 and frames.shape[1:3] == (96, 96)
+    # Front and back (frames 0 and 3) differ; every frame shows the head.
+    assert np.abs(frames[0].astype(int) - frames[3].astype(int)).mean() > 3
     assert all((f[..., :3].sum(axis=2) < 3 * 240).mean() > 0.1 for f in frames)
+    # The head keeps its size while it turns: the silhouette's height is the same in every frame.
+    heights = [np.ptp(np.nonzero((f[..., :3].sum(axis=2) < 3 * 240).any(axis=1))[0]) for f in frames]
+    assert max(heights) - min(heights) <= 0.06 * 96
 
 
 def test_age_series_morphs_between_heads(tmp_path):

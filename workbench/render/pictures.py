@@ -13,7 +13,7 @@ from workbench.core.atomic import atomic_path
 from workbench.core.errors import InputError
 
 from .scene import DEFAULT_VISIBLE, HeadScene
-from .views import azimuth_view
+from .views import azimuth_view, frame_camera
 
 TRANSLUCENT_SKIN = 0.35     # skin opacity when the skull or the muscles are to be seen through it
 
@@ -174,16 +174,17 @@ def render_turntable(head, path, frames: int = 36, size=(480, 480), fps: float =
     plotter = offscreen_plotter(size)
     try:
         scene = build_scene(plotter, head, **options)
-        # Frame once on the widest view so the head keeps its size while it turns.
+        # Frame a vertical cylinder around the head: it projects to the same size from every azimuth, so the
+        # head keeps its size while it turns.
         pts = scene.visible_points()
-        radius = np.max(np.linalg.norm(pts[:, [0, 2]] - pts[:, [0, 2]].mean(0), axis=1))
         centre = pts.mean(0)
-        box = np.array([[dx, y, dz] for dx in (-radius, radius) for dz in (-radius, radius)
-                        for y in (pts[:, 1].min(), pts[:, 1].max())]) + [centre[0], 0.0, centre[2]]
+        radius = np.max(np.linalg.norm(pts[:, [0, 2]] - centre[[0, 2]], axis=1))
+        angle = np.linspace(0.0, 2.0 * np.pi, 48, endpoint=False)
+        ring = np.column_stack([centre[0] + radius * np.sin(angle), np.zeros_like(angle),
+                                centre[2] + radius * np.cos(angle)])
+        box = np.vstack([ring + [0.0, pts[:, 1].min(), 0.0], ring + [0.0, pts[:, 1].max(), 0.0]])
         images = []
         for k in range(frames):
-            from .views import frame_camera
-
             frame_camera(plotter, box, azimuth_view(360.0 * k / frames), margin=1.0)
             images.append(snapshot(plotter))
     finally:
@@ -212,10 +213,7 @@ def render_age_series(heads, path, ages=None, view="front", size=(480, 480), fps
     images = []
     try:
         scene = build_scene(plotter, heads[0], **options)
-        pts = np.vstack([h.skin.vertices for h in heads])
-        from .views import frame_camera
-
-        frame_camera(plotter, pts, view)
+        frame_camera(plotter, np.vstack([h.skin.vertices for h in heads]), view)
         for k, head in enumerate(heads):
             steps = transition if k > 0 else 1
             for s in range(1, steps + 1):
