@@ -223,3 +223,30 @@ def test_bad_export_requests_are_clear_errors(aged_case, tmp_path):
     assert main(["export", str(path), "--head", "40", "--meshes", str(tmp_path / "x.obj")]) == 1
     assert main(["export", str(path)]) == 1
     assert not (tmp_path / "x.obj").exists()
+
+
+def test_animation_glb_has_a_morph_target_per_frame(aged_case, tmp_path):
+    case, path = aged_case
+    out = tmp_path / "smile.glb"
+    assert main(["export", str(path), "--animation", str(out), "--expression", "smile", "--seconds", "0.2"]) == 0
+    doc, accessor = _read_glb(out)
+    prim = doc["meshes"][0]["primitives"][0]
+    base = accessor(prim["attributes"]["POSITION"]).astype(float)
+    scale = 1000.0 if np.ptp(base[:, 1]) < 1.0 else 1.0          # metres (glTF) or mm, whichever it wrote
+    np.testing.assert_allclose(base * scale, case.head.skin.vertices, atol=2e-3)
+    assert len(prim["targets"]) == 6                              # 0.2 s at 30 frames/s after the rest frame
+    last = accessor(prim["targets"][-1]["POSITION"]).astype(float) * scale
+    assert np.linalg.norm(last, axis=1).max() > 0.5               # the smile moves the skin
+    assert doc.get("animations")                                  # and plays as an animation
+
+
+def test_age_video_gif_morphs_between_the_ages(aged_case, tmp_path):
+    import imageio.v3 as iio
+    from workbench.commands.export import age_heads
+    from workbench.report.export_media import write_age_video
+
+    case, _ = aged_case
+    out = write_age_video(age_heads(case), tmp_path / "ages.gif", size=(96, 96))
+    frames = iio.imread(out, index=None)
+    assert frames.shape[0] >= 8 and frames.shape[1:3] == (96, 96)       # GIF merges the held frames
+    assert np.abs(frames[0].astype(float) - frames[-1].astype(float)).mean() > 0.5   # 25 y and 12 y differ

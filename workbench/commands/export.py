@@ -24,6 +24,11 @@ def register(sub) -> None:
     p.add_argument("--show-landmarks", action="store_true", help="draw the landmarks on the picture")
     p.add_argument("--turntable", metavar="OUT", help="a turntable video of the head (.mp4 or .gif)")
     p.add_argument("--age-video", metavar="OUT", help="a video through the case's ages (.mp4 or .gif)")
+    p.add_argument("--animation", metavar="OUT.glb",
+                   help="simulate the case's expression (or --expression) and write it as a GLB, one morph "
+                        "target per frame")
+    p.add_argument("--expression", help="expression for --animation (e.g. smile; default: the case's setting)")
+    p.add_argument("--seconds", type=float, help="simulated time for --animation (default: the case's, 1 s)")
     p.set_defaults(func=run)
 
 
@@ -55,6 +60,24 @@ def age_heads(case) -> list:
     return ([(start, base)] if base is not None else []) + sorted(case.aged.items())
 
 
+def _animation(case, head, args):
+    from pathlib import Path
+
+    from workbench.core.errors import InputError
+    from workbench.core.simulation.export import write_animation
+    from workbench.document.operations import simulate_animation, simulation_parameters
+
+    params = simulation_parameters(case)
+    if args.expression:
+        params["expression"] = args.expression
+    if args.seconds:
+        params["seconds"] = args.seconds
+    if not (params["expression"] or params["contractions"] or params["jaw"]):
+        raise InputError("--animation needs an expression (--expression smile) or the case's muscle settings.")
+    write_animation(head, simulate_animation(head, params), args.animation)
+    return Path(args.animation)
+
+
 def run(args) -> int:
     from workbench.core.errors import InputError
     from workbench.report import export_media, export_meshes, export_tables
@@ -82,9 +105,11 @@ def run(args) -> int:
         written.append(export_media.write_turntable(head, args.turntable))
     if args.age_video:
         written.append(export_media.write_age_video(age_heads(case), args.age_video))
+    if args.animation:
+        written.append(_animation(case, head, args))
     if not written:
         raise InputError("nothing to export: give --meshes, --age-series, --landmarks, --scan-landmarks, "
-                         "--measurements, --png, --turntable or --age-video.")
+                         "--measurements, --png, --turntable, --age-video or --animation.")
     for path in written:
         print(f"wrote {path}")
     return 0

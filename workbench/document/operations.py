@@ -71,7 +71,8 @@ def _execute_age(head, p: dict, progress=None, cancel=None):
     return result.head, result.metrics()
 
 
-def _execute_simulate(head, p: dict, progress=None, cancel=None):
+def simulate_animation(head, p: dict, progress=None, cancel=None):
+    """The core simulation's Animation for logged/case parameters (expression or contractions + jaw)."""
     try:
         from workbench.core.simulation import Pose, Timeline, load_expression, simulate
     except ImportError as exc:
@@ -81,10 +82,20 @@ def _execute_simulate(head, p: dict, progress=None, cancel=None):
     else:
         pose = Pose(muscles=dict(p.get("contractions", {})), jaw=float(p.get("jaw", 0.0)), name="pose")
     seconds = float(p.get("seconds", 1.0))
-    anim = simulate(head, Timeline.expression(pose, seconds), seconds=seconds, fps=float(p.get("fps", 30.0)),
+    return simulate(head, Timeline.expression(pose, seconds), seconds=seconds, fps=float(p.get("fps", 30.0)),
                     progress=progress, cancel=cancel)
+
+
+def _execute_simulate(head, p: dict, progress=None, cancel=None):
+    anim = simulate_animation(head, p, progress, cancel)
     return anim.head_at(head, -1), {"frames": int(len(anim.times)), "dt_s": float(anim.dt),
-                                    "seconds": seconds}
+                                    "seconds": float(p.get("seconds", 1.0))}
+
+
+def simulation_parameters(case: Case) -> dict:
+    s = case.simulation
+    return {"contractions": dict(s.contractions), "jaw": s.jaw, "expression": s.expression, "seconds": s.seconds,
+            "fps": 30.0}
 
 
 EXECUTE = {"fit": _execute_fit, "age": _execute_age, "simulate": _execute_simulate}
@@ -130,7 +141,6 @@ def run_simulation(case: Case, head=None, progress=None, cancel=None) -> Outcome
     head = head if head is not None else case.head
     if head is None:
         raise InputError("this case has no head to animate.")
-    params = {"contractions": dict(case.simulation.contractions), "jaw": case.simulation.jaw,
-              "expression": case.simulation.expression, "seconds": case.simulation.seconds, "fps": 30.0}
+    params = simulation_parameters(case)
     out, metrics = _execute_simulate(head, params, progress, cancel)
     return Outcome("simulate", out, params, {"head": head_sha256(head)}, metrics)
