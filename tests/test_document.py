@@ -242,3 +242,17 @@ def test_recent_files_most_recent_first_without_duplicates(tmp_path):
     assert got[0] == files[3].resolve() and len(got) == 10 and len(set(got)) == 10
     files[11].unlink()
     assert files[11].resolve() not in recent_files()
+
+
+def test_case_from_a_scan_round_trips_before_any_head(reference_head, tmp_path):
+    from workbench.core.meshio import write_mesh
+    from workbench.document.audit import file_sha256
+
+    scan = write_mesh(reference_head.skin, tmp_path / "scan.ply")
+    case = Case.from_scan(scan, {"unit": "mm", "confidence": "high"})
+    PlaceLandmark("prn", [0.5, -20.0, 100.0]).do(case)
+    back = open_case(save_case(case, tmp_path / "s.hcase"))
+    assert back.head is None and back.fitted is None
+    assert back.scan.sha256 == file_sha256(scan) and back.scan.unit_report == {"unit": "mm", "confidence": "high"}
+    assert back.landmarks["prn"].position.tolist() == [0.5, -20.0, 100.0]
+    assert back.audit.entries[0].inputs == {"scan": file_sha256(scan)}
