@@ -8,20 +8,14 @@ import numpy as np
 
 from workbench.core.mesh import closest_points
 
-from .pictures import _write_png, build_scene, offscreen_plotter, render_head, render_sheet, snapshot
+from .pictures import _write_png, build_scene, caption_row, offscreen_plotter, render_head, render_sheet, snapshot
 from .views import frame_camera
 
 SIZE = (900, 900)
 
 
 def _side_by_side(images, path, captions):
-    from PIL import Image, ImageDraw
-
-    sheet = Image.fromarray(np.hstack(images))
-    draw = ImageDraw.Draw(sheet)
-    for k, text in enumerate(captions):
-        draw.text((k * images[0].shape[1] + 12, 10), text, fill=(30, 30, 30))
-    _write_png(np.asarray(sheet), path)
+    _write_png(caption_row(images, captions), path)
 
 
 def make_pictures(head, out: Path) -> list[Path]:

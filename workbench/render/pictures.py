@@ -131,19 +131,25 @@ def render_views(head, views=("front", "right", "three-quarter"), size=(640, 640
 def render_sheet(head, path=None, views=("front", "right", "three-quarter"), size=(640, 640),
                  captions=True, **options) -> np.ndarray:
     """The views side by side, each captioned with its name, for reports; PNG to ``path`` if given."""
-    from PIL import Image, ImageDraw
-
     images = render_views(head, views, size=size, **options)
-    sheet = Image.fromarray(np.hstack(images))
-    if captions:
-        draw = ImageDraw.Draw(sheet)
-        width = images[0].shape[1]
-        for k, view in enumerate(views):
-            draw.text((k * width + 12, 10), str(view), fill=(40, 40, 40))
-    out = np.asarray(sheet)
+    out = caption_row(images, [str(v) for v in views] if captions else None)
     if path is not None:
         _write_png(out, path)
     return out
+
+
+def caption_row(images, captions=None) -> np.ndarray:
+    """Images side by side, each with its caption in the top-left corner (font scaled to the image)."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    sheet = Image.fromarray(np.hstack(images))
+    if captions:
+        width, height = images[0].shape[1], images[0].shape[0]
+        font = ImageFont.load_default(size=max(12, height // 28))
+        draw = ImageDraw.Draw(sheet)
+        for k, text in enumerate(captions):
+            draw.text((k * width + height // 40, height // 40), text, fill=(30, 30, 30), font=font)
+    return np.asarray(sheet)
 
 
 def write_video(frames, path, fps: float = 12) -> Path:
