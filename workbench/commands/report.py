@@ -12,6 +12,9 @@ def register(sub) -> None:
     p.add_argument("--template", metavar="T", help="report template: standard (default), brief, a plugin's "
                                                    "template name, or a template JSON file")
     p.add_argument("--no-pictures", action="store_true", help="leave out the rendered pictures (faster)")
+    p.add_argument("--landmarks", dest="landmarks", action="store_true", default=None,
+                   help="draw the landmarks on the pictures (default: as the template says; standard: yes)")
+    p.add_argument("--no-landmarks", dest="landmarks", action="store_false", help="pictures without landmarks")
     p.add_argument("--quiet", action="store_true", help="no progress on the terminal")
     p.set_defaults(func=run)
 
@@ -28,7 +31,7 @@ def run(args) -> int:
             print(f"\r[{fraction * 100:3.0f}%] {message:<60}", end="", file=sys.stderr, flush=True)
 
     path = build_report(case, args.output, template=args.template, progress=progress,
-                        pictures=not args.no_pictures)
+                        pictures=not args.no_pictures, landmarks=args.landmarks)
     if not args.quiet:
         print(file=sys.stderr)
     print(f"wrote {path} in {time.perf_counter() - t0:.1f} s")

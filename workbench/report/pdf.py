@@ -6,6 +6,7 @@ uncertainty map with its scale, landmark and measurement tables, fit quality, au
 from __future__ import annotations
 
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 from xml.sax.saxutils import escape
 
@@ -208,9 +209,13 @@ def _page_decor(content: ReportContent, case_number: str):
     return draw
 
 
-def build_report(case: Case, path, template=None, progress=None, cancel=None, pictures: bool = True) -> Path:
-    """Write the report PDF of ``case`` to ``path`` (atomic). ``template``: name, JSON path or Template."""
+def build_report(case: Case, path, template=None, progress=None, cancel=None, pictures: bool = True,
+                 landmarks: bool | None = None) -> Path:
+    """Write the report PDF of ``case`` to ``path`` (atomic). ``template``: name, JSON path or Template;
+    ``landmarks`` (True/False) overrides whether the template draws landmarks on the pictures."""
     tpl = get_template(template)
+    if landmarks is not None:
+        tpl = replace(tpl, landmarks_on_pictures=bool(landmarks))
     path = Path(path)
     st = _styles()
 
