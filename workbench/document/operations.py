@@ -52,10 +52,10 @@ def _execute_fit(head, p: dict, progress=None, cancel=None):
         raise InputError(f"the scan {scan_path} has changed since the fit (SHA-256 differs).")
     reference = head if head is not None else load_head_or_reference(p.get("reference", "reference"))
     landmarks = {k: np.asarray(v, dtype=float) for k, v in p.get("landmarks", {}).items()} or None
-    scan, units = read_mesh(scan_path, units=p.get("units", "auto"))
+    scan, _units = read_mesh(scan_path, units=p.get("units", "auto"))
     result = fit_head(scan, reference, landmarks=landmarks, iterations=int(p.get("iterations", 3)),
-                      progress=progress, cancel=cancel, scale_known=not units.arbitrary)
-    return result.head, fit_metrics(result)
+                      progress=progress, cancel=cancel, scale_known=bool(p.get("scale_known", True)))
+    return result, fit_metrics(result)
 
 
 def _execute_age(head, p: dict, progress=None, cancel=None):
@@ -105,24 +105,33 @@ def execute(operation: str, head, parameters: dict, progress=None, cancel=None):
     """(head, metrics) of a replayable operation on ``head`` (the fit's reference; None: from parameters)."""
     if operation not in EXECUTE:
         raise Unavailable(f"operation {operation!r} cannot be re-run.")
-    return EXECUTE[operation](head, parameters, progress, cancel)
+    out, metrics = EXECUTE[operation](head, parameters, progress, cancel)
+    return getattr(out, "head", out), metrics
 
 
 def run_fit(case: Case, iterations: int = 3, progress=None, cancel=None) -> Outcome:
     """Fit the case's reference head to its scan with the placed (and locked) landmarks."""
+    return run_fit_result(case, iterations, progress, cancel)[0]
+
+
+def run_fit_result(case: Case, iterations: int = 3, progress=None, cancel=None):
+    """(Outcome, FitResult): the GUI keeps the FitResult to show the iterations; the Outcome goes in the case."""
     if case.scan is None:
         raise InputError("this case has no scan; add a scan before fitting.")
+    from workbench.core.meshio import read_mesh
     from workbench.core.resources import load_head_or_reference
 
     reference = load_head_or_reference(case.reference)
+    units = str(case.scan.unit_report.get("requested", "auto"))
+    _, report = read_mesh(case.scan.path, units=units)
     landmarks = {n: lm.position for n, lm in case.landmarks.items() if lm.status == "placed" or lm.locked}
     params = {"scan": case.scan.path, "scan_sha256": case.scan.sha256, "reference": case.reference,
-              "iterations": int(iterations), "units": str(case.scan.unit_report.get("requested", "auto")),
+              "iterations": int(iterations), "units": units, "scale_known": not report.arbitrary,
               "landmarks": {k: v.tolist() for k, v in landmarks.items()}}
-    head, metrics = _execute_fit(reference, params, progress, cancel)
+    result, metrics = _execute_fit(reference, params, progress, cancel)
     inputs = {"scan": case.scan.sha256, "reference": head_sha256(reference),
               "landmarks": landmarks_sha256(landmarks)}
-    return Outcome("fit", head, params, inputs, metrics)
+    return Outcome("fit", result.head, params, inputs, metrics), result
 
 
 def run_age(case: Case, to_age: float, head=None, progress=None, cancel=None) -> Outcome:

@@ -34,9 +34,12 @@ def write_turntable(head, path, size=(480, 480), frames: int = 36) -> Path:
 
 
 def write_age_video(heads: list, path, size=(480, 480)) -> Path:
-    """``heads``: [(age, head)] in the order to show."""
+    """``heads``: [(age, head)] or heads (at their metadata ages), in the order to show."""
     from workbench.render.pictures import render_age_series
 
+    from .export_meshes import age_pairs
+
+    heads = age_pairs(heads)
     if len(heads) < 2:
         raise InputError("an age-series video needs the current head and at least one aged head.")
     return render_age_series([h for _, h in heads], path, ages=[a for a, _ in heads], size=size)

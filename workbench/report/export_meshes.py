@@ -91,8 +91,14 @@ def write_glb_scene(head, path, parts=PARTS) -> list[Path]:
     return [Path(path)]
 
 
+def age_pairs(heads) -> list:
+    """[(age, head)] from (age, head) pairs or plain heads (each then at its metadata age)."""
+    return [(float(h[0]), h[1]) if isinstance(h, tuple) else (h.age, h) for h in heads]
+
+
 def write_age_series_glb(heads: list, path, parts=("skin",), names=None) -> list[Path]:
-    """``heads``: [(age, head)], the first is the base shape; every other age is one morph target."""
+    """``heads``: [(age, head)] or heads, the first is the base shape; every other age is one morph target."""
+    heads = age_pairs(heads)
     if len(heads) < 2:
         raise InputError("an age series needs the current head and at least one aged head; age the case first.")
     base_age, base = heads[0]
