@@ -250,3 +250,23 @@ def test_age_video_gif_morphs_between_the_ages(aged_case, tmp_path):
     frames = iio.imread(out, index=None)
     assert frames.shape[0] >= 8 and frames.shape[1:3] == (96, 96)       # GIF merges the held frames
     assert np.abs(frames[0].astype(float) - frames[-1].astype(float)).mean() > 0.5   # 25 y and 12 y differ
+
+
+def test_scan_frame_export_applies_standard_to_scan(aged_case, tmp_path):
+    from workbench.core.headfile import save_head
+
+    case, _ = aged_case
+    head = case.head.copy()
+    c, s = np.cos(0.3), np.sin(0.3)
+    head.standard_to_scan = np.array([[0.1 * c, 0, 0.1 * s, 5.0], [0, 0.1, 0, -2.0], [-0.1 * s, 0, 0.1 * c, 1.0],
+                                      [0, 0, 0, 1]])                       # a scan in cm, turned 17°
+    save_head(head, tmp_path / "h.head")
+    assert main(["export", str(tmp_path / "h.head"), "--frame", "scan", "--meshes", str(tmp_path / "s.ply"),
+                 "--parts", "skin", "--landmarks", str(tmp_path / "s.csv")]) == 0
+    m = meshio.read(tmp_path / "s.ply")
+    m4 = head.standard_to_scan
+    np.testing.assert_allclose(m.points, head.skin.vertices @ m4[:3, :3].T + m4[:3, 3], atol=1e-9)
+    with open(tmp_path / "s.csv", newline="") as fh:
+        prn = next(r for r in csv.DictReader(fh) if r["name"] == "prn")
+    want = head.landmark_positions()["prn"] @ m4[:3, :3].T + m4[:3, 3]
+    np.testing.assert_allclose([float(prn[k]) for k in "xyz"], want, atol=1e-6)

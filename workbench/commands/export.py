@@ -11,6 +11,9 @@ def register(sub) -> None:
     p.add_argument("case", help="a case file (.hcase), a head file (.head), or 'reference'")
     p.add_argument("--head", default="current",
                    help="which head: current (default), fitted, or a target age of the case (e.g. 12)")
+    p.add_argument("--frame", choices=("standard", "scan"), default="standard",
+                   help="standard: anthropometric frame in mm (default); scan: the scan's own frame and units "
+                        "(the head's standard_to_scan), to overlay the scan in other tools")
     p.add_argument("--meshes", metavar="OUT", help="OUT.obj (+ .mtl), OUT.ply / OUT.stl (one per part), OUT.glb")
     p.add_argument("--parts", default="all", help="parts to export: skin,skull,mandible,eyes,teeth,tongue or all")
     p.add_argument("--age-series", metavar="OUT.glb", help="GLB with one morph target per aged head of the case")
@@ -53,6 +56,21 @@ def choose_head(case, which: str):
     return head
 
 
+def in_scan_frame(head):
+    """A copy of ``head`` with every part and landmark moved by its standard_to_scan similarity."""
+    import numpy as np
+
+    from workbench.core.head import PARTS
+
+    m = np.asarray(head.standard_to_scan, dtype=float)
+    out = head.copy()
+    for part in PARTS:
+        mesh = head.part(part)
+        setattr(out, part, mesh.with_vertices(mesh.vertices @ m[:3, :3].T + m[:3, 3]))
+    out.standard_to_scan = np.eye(4)
+    return out
+
+
 def age_heads(case) -> list:
     """[(age, head)]: the current head at the case's age, then each aged head by age."""
     base = case.fitted if case.fitted is not None else case.head
@@ -86,6 +104,8 @@ def run(args) -> int:
 
     case = load_case(args.case)
     head = choose_head(case, args.head)
+    if args.frame == "scan":
+        head = in_scan_frame(head)
     written = []
     if args.meshes:
         written += export_meshes.write_meshes(head, args.meshes, export_meshes.parse_parts(args.parts))
