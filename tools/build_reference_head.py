@@ -79,7 +79,7 @@ def build_skin(anny: Source, sex: str):
     skin, ids = head_skin(mh, -140.0)
     helpers = helper_meshes(mh)
     lm = place_skin_landmarks(skin, region_masks(mh, ids), helpers["eyes"], eye_centres(mh))
-    skin, ids = head_skin(mh, lm["gn"][1] - NECK_BELOW_GN, lm["gn"][2])
+    skin, ids = head_skin(mh, lm["gn"][1] - NECK_BELOW_GN)
     lm = place_skin_landmarks(skin, region_masks(mh, ids), helpers["eyes"], eye_centres(mh))
     log(f"skin: {skin.n_vertices} vertices, {skin.n_faces} triangles; Frankfurt pitch "
         f"{np.degrees(frankfurt_pitch(lm)):.3f}° after levelling")

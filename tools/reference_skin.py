@@ -17,7 +17,7 @@ HELPERS = {"eye_r": "helper-r-eye", "eye_l": "helper-l-eye", "upper_teeth": "hel
 # Feature regions: vertices a MakeHuman translation target moves (almost) rigidly, and the fraction used.
 REGION_TARGETS = {
     "ear": (["targets/ears/r-ear-trans-up.target.gz", "targets/ears/l-ear-trans-up.target.gz"], 0.99),
-    "nose": (["targets/nose/nose-trans-up.target.gz"], 0.9),
+    "nose": (["targets/nose/nose-trans-up.target.gz"], 0.99),
     # The auricle proper: what the ear-wing (protrusion) and lobe targets move at all.
     "auricle": (["targets/ears/r-ear-wing-incr.target.gz", "targets/ears/l-ear-wing-incr.target.gz",
                  "targets/ears/r-ear-lobe-incr.target.gz", "targets/ears/l-ear-lobe-incr.target.gz"], 0.05),
@@ -93,13 +93,83 @@ def neck_axis(mh: MakeHumanHead) -> np.ndarray:
     return axis / np.linalg.norm(axis)
 
 
-def head_skin(mh: MakeHumanHead, y_cut: float, z_cut: float = 0.0) -> tuple[Mesh, np.ndarray]:
-    """Body quads entirely above the plane across the neck through (0, y_cut, z_cut) perpendicular to the neck
-    axis: head and neck, cut along the neck's own edge rings (they run across the neck axis)."""
+def _edge_quads(quads: np.ndarray) -> dict:
+    """Sorted edge (a, b) -> indices of the quads that have it."""
+    out: dict = {}
+    for q, quad in enumerate(quads):
+        for k in range(4):
+            a, b = int(quad[k]), int(quad[(k + 1) % 4])
+            out.setdefault((min(a, b), max(a, b)), []).append(q)
+    return out
+
+
+def neck_ring(vertices: np.ndarray, quads: np.ndarray, axis: np.ndarray, seed: int) -> tuple[list, set]:
+    """The ring of quads around the neck through quad ``seed``: walk across the quads' side edges (those
+    running along the neck axis) until back at the seed. Returns (ring quads, their lower edges)."""
+    edges = _edge_quads(quads)
+
+    def sides(q):
+        quad = quads[q]
+        e = [(int(quad[k]), int(quad[(k + 1) % 4])) for k in range(4)]
+        along = [abs(np.dot(vertices[b] - vertices[a], axis)) / np.linalg.norm(vertices[b] - vertices[a])
+                 for a, b in e]
+        return e, along
+
+    ring, lower = [seed], set()
+    e, along = sides(seed)
+    k = int(np.argmax([along[0] + along[2], along[1] + along[3]]))   # the pair of edges along the axis
+    came = e[k + 2]
+    q = seed
+    for _ in range(len(quads)):
+        e, _ = sides(q)
+        i = [tuple(sorted(x)) for x in e].index(tuple(sorted(came)))
+        nxt = e[(i + 2) % 4]                                            # the opposite side edge
+        h = [np.dot(vertices[list(x)].mean(0), axis) for x in (e[(i + 1) % 4], e[(i + 3) % 4])]
+        low = e[(i + 1) % 4] if h[0] < h[1] else e[(i + 3) % 4]
+        lower.add(tuple(sorted(low)))
+        others = [o for o in edges[tuple(sorted(nxt))] if o != q]
+        if not others:
+            raise RuntimeError("the neck ring ran into an open edge")
+        q, came = others[0], nxt
+        if q == seed:
+            return ring, lower
+        ring.append(q)
+    raise RuntimeError("the neck ring did not close")
+
+
+def head_skin(mh: MakeHumanHead, y_cut: float) -> tuple[Mesh, np.ndarray]:
+    """Head and neck, cut cleanly along one of the neck's own edge rings: the ring of quads through the front
+    of the neck at height y_cut, walked around the neck; everything above its lower edges is kept."""
     quads = mh.base.group_quads("body")
-    height = (mh.vertices - np.array([0.0, y_cut, z_cut])) @ neck_axis(mh)
-    keep = (height[quads] > 0).all(axis=1)
-    mesh, ids = submesh(mh.vertices, quads[keep], "skin")
+    v = mh.vertices
+    axis = neck_axis(mh)
+    centres = v[quads].mean(axis=1)
+    # Seed: the most anterior midline quad at that height (below the chin, that is the front of the neck).
+    front = np.flatnonzero((np.abs(centres[:, 0]) < 8.0) & (np.abs(centres[:, 1] - y_cut) < 6.0))
+    if not len(front):
+        raise RuntimeError(f"no neck quads at height {y_cut:.1f} mm")
+    seed = int(front[np.argmax(centres[front, 2])])
+    ring, lower = neck_ring(v, quads, axis, seed)
+    edges = _edge_quads(quads)
+    # Flood from the top of the head over shared edges, never crossing the ring's lower edges.
+    top = int(np.argmax(centres[:, 1]))
+    keep = np.zeros(len(quads), bool)
+    keep[top] = True
+    stack = [top]
+    while stack:
+        q = stack.pop()
+        quad = quads[q]
+        for k in range(4):
+            e = (min(int(quad[k]), int(quad[(k + 1) % 4])), max(int(quad[k]), int(quad[(k + 1) % 4])))
+            if e in lower:
+                continue
+            for o in edges[e]:
+                if not keep[o]:
+                    keep[o] = True
+                    stack.append(o)
+    if keep.mean() > 0.6:
+        raise RuntimeError("the neck ring does not separate the head from the body")
+    mesh, ids = submesh(v, quads[keep], "skin")
     mesh.vertex_data["hm08_index"] = ids
     return mesh, ids
 

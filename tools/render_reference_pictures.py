@@ -43,37 +43,41 @@ def draw(head, view: str, path: Path, skin_opacity: float = 1.0, skull: bool = F
     p.add_mesh(polydata(head.eyes), color=(0.3, 0.35, 0.45), smooth_shading=True)
     if muscles:
         _draw_muscles(p, head)
-    if labels:
-        pos = head.skin_landmark_positions()
-        names = list(pos)
-        pts = np.array([pos[n] for n in names])
-        p.add_points(pts, color="red", point_size=9, render_points_as_spheres=True)
-        side = np.asarray(VIEWS[view])
-        show = [i for i, n in enumerate(names) if _faces_camera(pts[i], side) or view == "front"]
-        if show:
-            p.add_point_labels(pts[show], [names[i] for i in show], font_size=13, point_size=1,
-                               shape_opacity=0.6, always_visible=True)
-        if skull:
-            bpos = head.skull_landmark_positions()
-            bn = list(bpos)
-            bp = np.array([bpos[n] for n in bn])
-            p.add_points(bp, color="blue", point_size=9, render_points_as_spheres=True)
-            sel = [i for i in range(len(bn)) if _faces_camera(bp[i], side) or view == "front"]
-            p.add_point_labels(bp[sel], [bn[i] for i in sel], font_size=12, point_size=1, text_color="navy",
-                               shape_opacity=0.5, always_visible=True)
     centre = head.skin.vertices.mean(0) if focus is None else np.asarray(focus)
     d = np.asarray(VIEWS[view], float)
     d /= np.linalg.norm(d)
+    camera = centre + d * 700 / scale
+    if labels:
+        _labels(p, head.skin_landmark_positions(), [head.skin], camera, "red", "black")
+        if skull:
+            _labels(p, head.skull_landmark_positions(), [head.skull, head.mandible], camera, "blue", "navy")
     p.camera.focal_point = centre
-    p.camera.position = centre + d * 700 / scale
+    p.camera.position = camera
     p.camera.up = (0, 1, 0)
     p.camera.view_angle = 30
     p.screenshot(str(path))
     p.close()
 
 
-def _faces_camera(point, side) -> bool:
-    return True if side is None else float(np.dot(point[[0, 2]], np.asarray(side)[[0, 2]])) > -20
+def _labels(p, positions: dict, occluders: list, camera: np.ndarray, colour: str, text: str) -> None:
+    """Points and names of the landmarks that the camera sees (no occluder between them and the camera)."""
+    from workbench.core.mesh import Mesh
+    from workbench.core.surface_probe import Probe
+
+    offsets = np.cumsum([0] + [m.n_vertices for m in occluders[:-1]])
+    probe = Probe(Mesh(np.vstack([m.vertices for m in occluders]),
+                       np.vstack([m.faces + o for m, o in zip(occluders, offsets)])))
+    names = list(positions)
+    pts = np.array([positions[n] for n in names])
+    to_cam = camera - pts
+    dist = np.linalg.norm(to_cam, axis=1)
+    t, _ = probe.cast(pts + 2.0 * to_cam / dist[:, None], to_cam)     # 2 mm: clear of the lid it sits on
+    seen = ~(t < dist - 1.0)
+    if abs(camera[0] - positions[names[0]][0]) > 3 * abs(camera[2]):  # a profile: midline points are on the outline
+        seen |= np.array([not n.endswith(("_r", "_l")) for n in names])
+    p.add_points(pts[seen], color=colour, point_size=9, render_points_as_spheres=True)
+    p.add_point_labels(pts[seen], [names[i] for i in np.flatnonzero(seen)], font_size=13, point_size=1,
+                       text_color=text, shape_opacity=0.6, always_visible=True)
 
 
 def _draw_muscles(p, head):

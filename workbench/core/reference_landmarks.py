@@ -19,6 +19,7 @@ BILATERAL = ("eu", "ft", "sci", "os", "en", "ex", "ps", "pi", "or", "pu", "zy", 
 SKIN_NAMES = MIDLINE + tuple(f"{c}_{s}" for c in BILATERAL for s in ("r", "l"))
 
 # Documented judgement where the surface alone does not fix a point (see docs/reference-head.md).
+CHIN_DEPTH = 40.0           # mm behind labiale inferius still counted as chin (not throat) for gnathion
 NASION_FRACTION = 0.35      # n lies this far from se towards g along the profile height (n over the suture)
 ORBITALE_BELOW_PI = 9.0     # mm: the infraorbital rim lies about 9 mm below the lower lid margin
 MF_X_FRACTION = 0.55        # mf lies at 55 % of en's distance from the midline (mf-mf ≈ 0.55 en-en)
@@ -27,6 +28,7 @@ FT_ABOVE_G = 20.0           # mm: frontotemporale is sought on the horizontal se
 CPH_X_FRACTION = 0.22       # philtrum column at 22 % of the mouth half-width
 CPH_ABOVE_LS = 1.0          # mm: Cupid's bow peak slightly above ls
 SCI_ABOVE_OS = 8.0          # mm: the eyebrow's upper edge above the supraorbital rim (no brows on the mesh)
+TRAGION_ABOVE_CONCHA = 4.0  # mm: the tragal notch sits a little above the concha's deepest point
 GO_IN_FRONT_OF_SBA = 10.0   # mm: the jaw angle lies a little in front of the ear lobe's lowest point
 
 
@@ -61,8 +63,7 @@ def midline_landmarks(probe: Probe, skin: Mesh, mouth_y: float) -> dict:
     out["n"] = prof[np.argmin(np.abs(y - (y[i_se] + NASION_FRACTION * (y[i_g] - y[i_se]))))]
     # Below the nose, by bands: sn deepest within 25 mm under the tip; sto at the mouth corners' height (the
     # deepest sample there, or the middle of the oral fissure where frontal rays pass between the lips);
-    # ls most forward between sn and sto; li most forward within 15 mm under sto; sl deepest within 20 mm
-    # under li; pg most forward within 20 mm under sl.
+
     def band(lo, hi):
         return np.flatnonzero((y >= lo) & (y <= hi))
 
@@ -84,26 +85,52 @@ def midline_landmarks(probe: Probe, skin: Mesh, mouth_y: float) -> dict:
         out["sto"] = prof[best(lips, "min", "sto")]
         sto_y = out["sto"][1]
     solid = z >= face_z
-    i_ls = best(band(sto_y + 1, y[i_sn])[solid[band(sto_y + 1, y[i_sn])]], "max", "ls")
-    i_li = best(band(sto_y - 15, sto_y - 1)[solid[band(sto_y - 15, sto_y - 1)]], "max", "li")
-    i_sl = best(band(y[i_li] - 20, y[i_li] - 1), "min", "sl")
-    i_pg = best(band(y[i_sl] - 20, y[i_sl] - 1), "max", "pg")
+    # ls, li: the most prominent points of the lips in front of the chords sn-sto and sto-(15 mm under sto)
+    # (chords, not depth: the Frankfurt-level face leans, so the most anterior point rides up the philtrum).
+    i_ls = _off_chord(prof, prof[i_sn], out["sto"], behind=False)
+    below_lip = band(sto_y - 15.5, sto_y - 14.5)
+    below_lip = below_lip[solid[below_lip]]
+    if not len(below_lip):
+        raise LandmarkError("no lower-lip profile below stomion for labiale inferius.")
+    i_li = _off_chord(prof, out["sto"], prof[below_lip[0]], behind=False)
+    # The chin: gn is the lowest midline point of the chin (in front of the throat); sl the deepest point
+    # behind the chord li-gn; pg the most prominent point in front of the chord sl-gn. Chords, not depth
+    # alone, because the Frankfurt-level chin recedes (the most anterior chin point would sit on sl).
+    v = skin.vertices
+    mid = np.abs(v[:, 0]) < 1e-6
+    chin = mid & (v[:, 2] > z[i_li] - CHIN_DEPTH) & (v[:, 1] < y[i_li])
+    low = v[chin][np.argmin(v[chin, 1])]
+    out["gn"] = probe.from_below([[0.0, low[2]]])[0]
+    i_sl = _off_chord(prof, prof[i_li], out["gn"], behind=True)
+    i_pg = _off_chord(prof, prof[i_sl], out["gn"], behind=False)
     for name, i in (("sn", i_sn), ("ls", i_ls), ("li", i_li), ("sl", i_sl), ("pg", i_pg)):
         out[name] = prof[i]
     # c': on the columella crest halfway (in height) between subnasale and pronasale, seen from below.
     y_c = 0.5 * (out["sn"][1] + out["prn"][1])
     cands = prof[(y < y[i_prn]) & (y > out["sn"][1])]
     out["c'"] = cands[np.argmin(np.abs(cands[:, 1] - y_c))]
-    # gn: lowest midline point of the chin within 15 mm behind pogonion.
-    chin = mid & (v[:, 2] > out["pg"][2] - 15) & (v[:, 1] < out["pg"][1])
-    low = v[chin][np.argmin(v[chin, 1])]
-    out["gn"] = probe.from_below([[0.0, low[2]]])[0]
     # op: midline point farthest from glabella.
     back = v[mid & (v[:, 2] < out["prn"][2] - 120) & (v[:, 1] > out["prn"][1])]   # occiput, above the nose tip
     out["op"] = back[np.argmax(np.linalg.norm(back - out["g"], axis=1))]
     for k2 in out:
         out[k2] = np.array([0.0, out[k2][1], out[k2][2]])
     return out
+
+
+def _off_chord(prof: np.ndarray, a: np.ndarray, b: np.ndarray, behind: bool) -> int:
+    """Index of the profile sample between points a and b (in height, and not behind b: the throat) farthest
+    behind (or in front of) the chord a-b."""
+    y, z = prof[:, 1], prof[:, 2]
+    lo, hi = sorted((a[1], b[1]))
+    idx = np.flatnonzero((y > lo) & (y < hi) & (z > min(a[2], b[2]) - 5.0))
+    if not len(idx):
+        raise LandmarkError("the chin profile is too short to place sublabiale and pogonion.")
+    t = (b - a)[1:]
+    normal = np.array([-t[1], t[0]]) / np.linalg.norm(t)          # in (y, z)
+    if normal[1] < 0:
+        normal = -normal                                           # pointing forward
+    d = (prof[idx, 1:] - a[1:]) @ normal
+    return int(idx[np.argmin(d) if behind else np.argmax(d)])
 
 
 def eye_landmarks(probe: Probe, eyes: Mesh, centre: np.ndarray, skin_pos) -> dict:
@@ -143,24 +170,19 @@ def right_landmarks(probe: Probe, skin: Mesh, regions: dict, eyes_r: Mesh, eye_c
     out["sci"] = probe.from_front([[pu_x, out["os"][1] + SCI_ABOVE_OS]])[0]
     # mf: beside the nasal root, medial and a little above the endocanthion.
     out["mf"] = probe.from_front([[MF_X_FRACTION * out["en"][0], out["en"][1] + MF_ABOVE_EN]])[0]
-    ear = regions["ear"] & _right(v)
+    ear = regions["auricle"] & _right(v)
     ev = v[ear]
     out["sa"] = ev[np.argmax(ev[:, 1])]
     out["sba"] = ev[np.argmin(ev[:, 1])]
     out["pa"] = ev[np.argmin(ev[:, 2])]
-    # pra: front of the ear's attachment: the most anterior ear-region point.
+    # pra: the front end of the auricle's attachment: its most anterior vertex.
     out["pra"] = ev[np.argmax(ev[:, 2])]
-    # t: tragal notch: the most medial ear point in the front third of the ear at 45-65 % of its height.
-    h = (ev[:, 1] - out["sba"][1]) / (out["sa"][1] - out["sba"][1])
-    front = ev[:, 2] > out["pra"][2] - (out["pra"][2] - out["pa"][2]) / 3
-    cand = front & (h > 0.45) & (h < 0.65)
-    far = cand & (np.linalg.norm(ev - out["pra"], axis=1) > 3.0)
-    out["t"] = ev[far][np.argmax(ev[far, 0])]
+    out["t"] = _tragion(probe, out)
     # eu: most lateral point of the head above the ears.
     above = _right(v) & (v[:, 1] > out["sa"][1] + 5)
     out["eu"] = v[above][np.argmin(v[above, 0])]
     # zy: most lateral point of the face between the tragus and the outer eye corner, 0-25 mm below orbitale.
-    cheek = _right(v) & ~regions["ear"] & (v[:, 2] > out["t"][2] + 8) & (v[:, 2] < out["ex"][2]) \
+    cheek = _right(v) & ~regions["auricle"] & (v[:, 2] > out["t"][2] + 8) & (v[:, 2] < out["ex"][2]) \
         & (v[:, 1] < out["or"][1] + 2) & (v[:, 1] > out["or"][1] - 25)
     out["zy"] = v[cheek][np.argmin(v[cheek, 0])]
     # ft: on the horizontal section FT_ABOVE_G above glabella, where the surface turns 45° from front to side.
@@ -185,6 +207,25 @@ def right_landmarks(probe: Probe, skin: Mesh, regions: dict, eyes_r: Mesh, eye_c
         raise LandmarkError("no skin found at the jaw angle for gonion.")
     out["go"] = go
     return out
+
+
+def _tragion(probe: Probe, ear: dict) -> np.ndarray:
+    """Right tragion: find the concha (deepest point of the side view inside the auricle's box), then walk
+    forward at TRAGION_ABOVE_CONCHA above it to the first lateral crest: the top of the tragus."""
+    h, d = ear["sa"][1] - ear["sba"][1], ear["pra"][2] - ear["pa"][2]
+    # The concha lies in the middle band of the ear's height, in its front two thirds (behind the auricle,
+    # side rays slip between ear and head and would look deeper).
+    ys = np.arange(ear["sba"][1] + 0.3 * h, ear["sba"][1] + 0.7 * h, 0.5)
+    zs = np.arange(ear["pa"][2] + 0.35 * d, ear["pra"][2], 0.5)
+    gy, gz = np.meshgrid(ys, zs, indexing="ij")
+    hits = probe.from_side(np.column_stack([gy.ravel(), gz.ravel()]), side=-1.0)
+    depth = np.where(np.isfinite(hits[:, 0]), hits[:, 0], -np.inf)       # larger x: deeper on the right side
+    concha = hits[int(np.argmax(depth))]
+    zs = np.arange(concha[2], ear["pra"][2] + 10.0, 0.25)
+    line = probe.from_side(np.column_stack([np.full(len(zs), concha[1] + TRAGION_ABOVE_CONCHA), zs]), side=-1.0)
+    lateral = -line[:, 0]
+    crest = local_extrema(np.nan_to_num(lateral, nan=-1e9), "max", window=4)
+    return line[crest[0]] if len(crest) else line[np.nanargmax(lateral)]
 
 
 def _corner(skin: Mesh, width_offsets: np.ndarray) -> np.ndarray:
