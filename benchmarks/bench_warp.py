@@ -100,7 +100,7 @@ def main() -> None:
     print(f"m = {args.points} points; ours: best of {args.repeats}; VTK: one run\n")
     head = ("n", "ours fit s", "ours transform s", "ours total s", "VTK fit s", "VTK transform s",
             "transform ratio", "total ratio", "ours CPU s (fit+transform)", "VTK CPU s", "CPU ratio transform",
-            "max |ours - VTK| mm")
+            "max diff vs VTK mm")
     print("| " + " | ".join(head) + " |\n|" + "---|" * len(head))
     measured: list[tuple[int, float, float]] = []  # (n, VTK transform wall s, CPU s) for the fitted sizes
     for n in args.sizes:
