@@ -27,6 +27,8 @@ CONDITION = 1.0e8        # singular values are clamped to σ_max / CONDITION bef
 MIN_ITERATIONS = 3       # the paper's "three iterations suffice", kept as the floor
 _THREADS = ThreadpoolController()   # found once: building a threadpool_limits costs ~10 ms of library scans
 MAX_ITERATIONS = 6        # per-axis passes; what they leave is polished (see polish_landmarks)
+POLISH_MISS_MM = 2e-3    # the polish stops when every hard constraint is met this closely ...
+POLISH_GAIN = 1e-3       # ... and a step lowers the objective by less than this fraction
 TOLERANCE_MM = 1e-3      # mm: stop when every hard constraint is met this closely
 
 
@@ -240,14 +242,14 @@ def solve_landmarks(points: np.ndarray, constraints: list[Constraint], scale: fl
 
 
 def polish_landmarks(p, q0, constraints, pairs, anchor, midline, scale, hard_weight, scale_weight,
-                     steps: int = 15):
+                     steps: int = 12):
     """Finish the per-axis passes with Gauss–Newton on the same objective, all axes at once, λ eliminated:
     soft, gauge and midline rows are linear (their normal matrix is formed once), the hard rows are
     re-linearised each step. The soft rows make the normal matrix definite, so nearly dependent hard rows (a
     straight en–ex chain, a flat nose triangle) neither stall the step nor let the face buckle sideways.
 
     Where split directions make the per-axis passes creep, this lands on the hard targets; and it minimises
-    the soft energy on them, so the result does not depend on where the passes started (5 → 20 → 5 returns)."""
+    the soft energy on them, so the result hardly depends on where the passes started (5 → 20 → 5 returns)."""
     n = len(p)
     static, b_static = _static_rows(p, pairs, anchor, midline, scale, hard_weight, scale_weight)
     sts, stb = static.T @ static, static.T @ b_static
@@ -265,9 +267,8 @@ def polish_landmarks(p, q0, constraints, pairs, anchor, midline, scale, hard_wei
         for done in range(1, steps + 1):
             jac = _hard_jacobian(constraints, q, n)
             r_hard = _values(constraints, q) - target
-            normal = sts + w2 * (jac.T @ jac)
-            grad = sts @ q.ravel() - stb + w2 * (jac.T @ r_hard)
-            step = np.linalg.solve(normal, -grad).reshape(n, 3)
+            step = np.linalg.solve(sts + w2 * (jac.T @ jac), stb - sts @ q.ravel() - w2 * (jac.T @ r_hard))
+            step = step.reshape(n, 3)
             for _ in range(10):              # back off where the linearisation overshoots
                 f_new = objective(q + step)
                 if f_new <= f:
@@ -275,8 +276,8 @@ def polish_landmarks(p, q0, constraints, pairs, anchor, midline, scale, hard_wei
                 step *= 0.5
             else:
                 break
-            q, f = q + step, f_new
-            if np.abs(step).max() < 1e-5:
+            q, f, gain = q + step, f_new, (f - f_new) / max(f, 1e-300)
+            if np.abs(_values(constraints, q) - target).max() < POLISH_MISS_MM and gain < POLISH_GAIN:
                 break
     return q, done
 
