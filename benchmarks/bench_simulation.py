@@ -37,11 +37,13 @@ def subdivided(head):
     return out
 
 
-def time_steps(sim, steps: int) -> float:
-    sim.step(50)                                     # warm caches
-    start = time.perf_counter()
+def time_steps(sim, steps: int) -> tuple[float, float]:
+    """(steps per wall-clock second, steps per CPU second of this process): on a shared machine the second
+    is what one core delivers while this process holds it."""
+    sim.step(50)                                     # warm caches (and compile the kernel)
+    wall, cpu = time.perf_counter(), time.process_time()
     sim.step(steps)
-    return steps / (time.perf_counter() - start)
+    return steps / (time.perf_counter() - wall), steps / (time.process_time() - cpu)
 
 
 def baseline_edges(head, steps: int) -> float:
@@ -76,18 +78,24 @@ def main(argv=None) -> int:
             for compiled in (False, True):
                 sim = Simulator(system, DEFAULT_DT, compiled=compiled)
                 sim.set_controls(smile.arrays(system.layer.names)[0])
-                speeds.append(time_steps(sim, args.steps) if sim.compiled or not compiled else float("nan"))
+                speeds.append(time_steps(sim, args.steps) if sim.compiled or not compiled
+                              else (float("nan"), float("nan")))
             base = baseline_edges(head, max(200, args.steps // 5))
             rows.append((label, head.skin.n_vertices, head.skin.n_faces, build, system.largest_stable_dt(),
                          speeds[0], speeds[1], base))
     print(f"one core (threadpoolctl limit 1), default dt = {DEFAULT_DT * 1000:.1f} ms, {args.steps} steps, smile; "
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    print("steps/s per wall-clock second / per CPU second of the process; real-time factor = steps/s x dt")
     print("| mesh | vertices | triangles | build (s) | stable dt (ms) | numpy/scipy steps/s (real-time x) "
           "| compiled steps/s (real-time x) | baseline: edge forces only, np.add.at (evals/s) |")
     print("|---|---|---|---|---|---|---|---|")
+
+    def cell(pair):
+        return (f"{pair[0]:.0f} / {pair[1]:.0f} ({pair[0] * DEFAULT_DT:.1f}x / {pair[1] * DEFAULT_DT:.1f}x)")
+
     for r in rows:
-        print(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]:.2f} | {r[4] * 1000:.2f} | {r[5]:.0f} ({r[5] * DEFAULT_DT:.1f}x) "
-              f"| {r[6]:.0f} ({r[6] * DEFAULT_DT:.1f}x) | {r[7]:.0f} |")
+        print(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]:.2f} | {r[4] * 1000:.2f} | {cell(r[5])} | {cell(r[6])} "
+              f"| {r[7]:.0f} |")
     return 0
 
 

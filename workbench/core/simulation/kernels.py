@@ -14,6 +14,20 @@ except ImportError:          # numba is optional: Simulator falls back to numpy/
     njit = None
 
 
+def _row(ip, ix, dv, x, r):
+    """Row r of a CSR matrix times x (N, 3): three sums."""
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    for p in range(ip[r], ip[r + 1]):
+        j = ix[p]
+        w = dv[p]
+        a0 += w * x[j, 0]
+        a1 += w * x[j, 1]
+        a2 += w * x[j, 2]
+    return a0, a1, a2
+
+
 def _steps(n, x, v, keep, gain, dt, ip1, ix1, dv1, c1, k1, kl, ip2, ix2, dv2, r2,
            anchor, normal, kv, depth0, clearance, kd, target, n_skin):
     N = x.shape[0]
@@ -25,13 +39,10 @@ def _steps(n, x, v, keep, gain, dt, ip1, ix1, dv1, c1, k1, kl, ip2, ix2, dv2, r2
             f[i, 2] = -r2[i, 2]
         # length springs: d = Dx x + c1, f -= Dxᵀ (k (1 - L0/|d|) d)
         for e in range(ip1.shape[0] - 1):
-            d0, d1, d2 = c1[e, 0], c1[e, 1], c1[e, 2]
-            for p in range(ip1[e], ip1[e + 1]):
-                j = ix1[p]
-                w = dv1[p]
-                d0 += w * x[j, 0]
-                d1 += w * x[j, 1]
-                d2 += w * x[j, 2]
+            d0, d1, d2 = _row(ip1, ix1, dv1, x, e)
+            d0 += c1[e, 0]
+            d1 += c1[e, 1]
+            d2 += c1[e, 2]
             length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
             s = k1[e] - kl[e] / max(length, 1e-12)
             for p in range(ip1[e], ip1[e + 1]):
@@ -42,15 +53,7 @@ def _steps(n, x, v, keep, gain, dt, ip1, ix1, dv1, c1, k1, kl, ip2, ix2, dv2, r2
                 f[j, 2] -= w * d2
         # zero-length springs with offsets: f -= A x (+ r, above)
         for i in range(N):
-            a0 = 0.0
-            a1 = 0.0
-            a2 = 0.0
-            for p in range(ip2[i], ip2[i + 1]):
-                j = ix2[p]
-                w = dv2[p]
-                a0 += w * x[j, 0]
-                a1 += w * x[j, 1]
-                a2 += w * x[j, 2]
+            a0, a1, a2 = _row(ip2, ix2, dv2, x, i)
             f[i, 0] -= a0
             f[i, 1] -= a1
             f[i, 2] -= a2
@@ -83,5 +86,9 @@ def _steps(n, x, v, keep, gain, dt, ip1, ix1, dv1, c1, k1, kl, ip2, ix2, dv2, r2
                         v[i, c] -= vn * normal[i, c]
 
 
-leapfrog_steps = njit(cache=True, fastmath=True, nogil=True)(_steps) if njit is not None else None
+if njit is not None:
+    _row = njit(cache=True, fastmath=True, nogil=True)(_row)      # called from the kernel as a global
+    leapfrog_steps = njit(cache=True, fastmath=True, nogil=True)(_steps)
+else:
+    leapfrog_steps = None
 AVAILABLE = leapfrog_steps is not None
