@@ -22,7 +22,7 @@ SECTIONS = ("Case identification", "Inputs and their SHA-256", "Method", "Refere
             "Measurements", "Fit quality", "Scan-to-skin distance map", "Audit log", "Examiner")
 
 
-def build_fitted_case(folder, iterations: int = 3) -> Case:
+def build_fitted_case(folder, iterations: int = 3, samples: int = 4) -> Case:
     """A typical case: a synthetic face scan made from the reference head (smooth warp, cropped to the face),
     eight landmarks placed at their true positions, the reference fitted to it, aged 25 → 12 with samples."""
     from workbench.core.mesh import Mesh
@@ -45,7 +45,7 @@ def build_fitted_case(folder, iterations: int = 3) -> Case:
     for cmd in [PlaceLandmark(n, truth.transform(lms[n][None])[0]) for n in
                 ("prn", "ex_r", "ex_l", "ch_r", "ch_l", "sn", "n", "pg")] + [
             SetParameter("info.case_number", "HS-2026-0107"), SetParameter("age", 25),
-            SetParameter("target_ages", [12]), SetParameter("aging.samples", 4)]:
+            SetParameter("target_ages", [12]), SetParameter("aging.samples", samples)]:
         cmd.do(case)
     ApplyOutcome(run_fit(case, iterations=iterations)).do(case)
     ApplyOutcome(run_age(case, 12.0)).do(case)
@@ -113,7 +113,7 @@ def test_report_pages_show_pictures(fitted_report):
 @pytest.fixture(scope="module")
 def fitted_report(tmp_path_factory):
     folder = tmp_path_factory.mktemp("fitted")
-    case = build_fitted_case(folder, iterations=1)
+    case = build_fitted_case(folder, iterations=1, samples=2)      # fewer than typical: the suite stays fast
     path = save_case(case, folder / "case.hcase")
     assert main(["report", str(path), "-o", str(folder / "report.pdf"), "--quiet"]) == 0
     return case, folder / "report.pdf", folder

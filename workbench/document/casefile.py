@@ -75,12 +75,12 @@ def case_payload(case: Case) -> tuple[dict, dict]:
     return manifest, members
 
 
-def write_case(case: Case, path) -> Path:
+def write_case(case: Case, path, compresslevel: int = 6) -> Path:
     """Write the case to ``path`` atomically; the case itself (path, dirty flag) is not changed."""
     manifest, members = case_payload(case)
     path = Path(path)
     with atomic_path(path, suffix=".tmp") as tmp:
-        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=6) as zf:
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=compresslevel) as zf:
             zf.writestr("manifest.json", json.dumps(_jsonable(manifest), indent=1))
             for name in sorted(members):
                 zf.writestr(name, members[name])
