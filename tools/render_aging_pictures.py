@@ -15,8 +15,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 VIEWS = {"front": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)), "profile": ((-1.0, 0.0, 0.0), (0.0, 1.0, 0.0))}
-FOCUS = np.array([0.0, 12.0, -9.0])   # mm, standard frame: about the middle of the adult head
-SCALE = 118.0                          # parallel scale (half the picture height, mm), equal for every panel
+FOCUS = np.array([0.0, 0.0, -9.0])   # mm, standard frame: about the middle of the adult head
+SCALE = 135.0                          # parallel scale (half the picture height, mm), equal for every panel
 
 
 def polydata(mesh):
@@ -39,7 +39,7 @@ def panel(p, head, view: str, title: str) -> None:
     import pyvista as pv
 
     lateral = np.cross(np.asarray(up), np.asarray(direction))
-    base = FOCUS - 110.0 * np.asarray(up) - 50.0 * lateral
+    base = FOCUS - 128.0 * np.asarray(up) - 50.0 * lateral
     p.add_mesh(pv.Line(base, base + 100.0 * lateral), color="black", line_width=4)
 
 
