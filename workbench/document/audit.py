@@ -94,7 +94,7 @@ class AuditLog:
     def append(self, operation: str, parameters: dict | None = None, inputs: dict | None = None,
                outputs: dict | None = None, undoes: int | None = None) -> AuditEntry:
         next_id = self.entries[-1].id + 1 if self.entries else 1
-        entry = AuditEntry(next_id, utc_now(), operation, _jsonable(parameters or {}), dict(inputs or {}),
+        entry = AuditEntry(next_id, utc_now(), operation, jsonable(parameters or {}), dict(inputs or {}),
                            dict(outputs or {}), software_version(), undoes)
         self.entries.append(entry)
         return entry
@@ -112,12 +112,12 @@ class AuditLog:
         return AuditLog([AuditEntry.from_json(d) for d in items])
 
 
-def _jsonable(value):
+def jsonable(value):
     """Parameters as plain JSON (numpy arrays and scalars converted, paths as strings)."""
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):

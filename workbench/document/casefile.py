@@ -14,7 +14,7 @@ from workbench.core.errors import HeadFileError
 from workbench.core.headfile import head_from_payload, head_to_payload
 from workbench.core.atomic import atomic_path
 
-from .audit import AuditLog, _jsonable, head_sha256
+from .audit import AuditLog, jsonable, head_sha256
 from .case import AgingSettings, Case, CaseInfo, PlacedLandmark, ScanInput, SimulationSettings
 
 FORMAT = "headshop-case"
@@ -34,7 +34,7 @@ class _Prefixed:
 
 
 def _case_state(case: Case, locations: dict) -> dict:
-    return _jsonable({
+    return jsonable({
         "scans": [vars(s) for s in case.scans],
         "sources": [vars(s) for s in case.sources],
         "reference": case.reference,
@@ -65,7 +65,7 @@ def case_payload(case: Case) -> tuple[dict, dict]:
             sub_manifest, sub_members = head_to_payload(head)
             # Only the exact arrays: the PLY copies are for other tools and the top-level head has them.
             members.update({prefix + k: v for k, v in sub_members.items() if k.startswith("arrays/")})
-            members[prefix + "manifest.json"] = json.dumps(sub_manifest, default=_jsonable).encode()
+            members[prefix + "manifest.json"] = json.dumps(sub_manifest, default=jsonable).encode()
             stored[sha] = prefix
         locations[role] = stored[sha]
     from workbench import __version__
@@ -81,7 +81,7 @@ def write_case(case: Case, path, compresslevel: int = 6) -> Path:
     path = Path(path)
     with atomic_path(path, suffix=".tmp") as tmp:
         with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=compresslevel) as zf:
-            zf.writestr("manifest.json", json.dumps(_jsonable(manifest), indent=1))
+            zf.writestr("manifest.json", json.dumps(jsonable(manifest), indent=1))
             for name in sorted(members):
                 zf.writestr(name, members[name])
     return path
