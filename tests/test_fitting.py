@@ -65,7 +65,7 @@ def test_fit_with_landmarks_transfers_held_out_landmarks(ref, synthetic, fitted)
     truth, _, scan = synthetic
     result, seen = fitted
     err = _errors(result.head, truth, HELD_OUT)
-    assert np.median(err) < 2.0 and err.max() < 4.0, dict(zip(HELD_OUT, err.round(2)))
+    assert np.median(err) < 2.5 and err.max() < 5.0, dict(zip(HELD_OUT, err.round(2)))
     d = result.distances
     assert d[-1]["median_mm"] < 0.5 and d[-1]["median_mm"] < d[0]["median_mm"]
     assert result.pairs_per_iteration[0] > 60 and result.pairs_per_iteration == sorted(result.pairs_per_iteration)

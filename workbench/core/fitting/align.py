@@ -17,10 +17,12 @@ from .surface import Surface
 
 _COS_NORMAL = 0.5           # normals within 60°: a correspondence on the same side of the surface
 # (points, ICP steps, hypotheses kept, exact closest points)
-_SCHEDULE = ((100, 10, 40, False), (400, 12, 5, False), (1500, 8, 1, True))
+_SCHEDULE = ((100, 10, 40, False), (400, 12, 8, False), (1500, 8, 4, True))
 _FAR = 1e12
+_FACE_MM = 4.0             # face coverage: reference face samples with scan data this close
 _FLOOR_MM = 3.0            # distance always counted as close (mm), whatever the current median
 _TRIM = 0.6                 # keep the best 60 % of scan→reference pairs (shoulders, hair, specks drop out)
+_TRIMS = np.array([0.6, 0.3])   # … or the best 30 % when the head is a small part of the scan (a bust)
 
 
 @dataclass
@@ -30,6 +32,8 @@ class Alignment:
     inlier_fraction: float           # scan samples with a close, agreeing reference point
     coverage: float                  # reference face samples with scan data close by
     hypotheses: int
+    affine: np.ndarray | None = None  # affine refinement scan → standard frame (for landmark transfer)
+    face_evidence: float = float("nan")   # fraction of face landmarks that find the scan after `affine`
 
     @property
     def scale(self) -> float:
@@ -72,7 +76,14 @@ def _starts(scan_pts: np.ndarray, scales: np.ndarray, ref_centre: np.ndarray, ra
     return sc, rt, tr
 
 
-def _icp(scan: Surface, ref: Surface, q, qn, p, pn, s, r, t, steps: int, exact: bool = True):
+def _row_quantile(values: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """(B, 1) per-row quantile with a per-row fraction q (B,)."""
+    v = np.sort(values, axis=1)
+    k = np.clip((q * (v.shape[1] - 1)).round().astype(int), 0, v.shape[1] - 1)
+    return v[np.arange(len(v)), k][:, None]
+
+
+def _icp(scan: Surface, ref: Surface, q, qn, p, pn, s, r, t, trim, steps: int, exact: bool = True):
     """Batched trimmed two-way ICP; returns refined (s, r, t) and per-hypothesis scores.
 
     ``exact=False`` pairs with the nearest of many surface samples (k-d tree) instead of the exact surface.
@@ -88,7 +99,7 @@ def _icp(scan: Surface, ref: Surface, q, qn, p, pn, s, r, t, steps: int, exact: 
         pos, dist = pos.reshape(b, n, 3), dist.reshape(b, n)
         agree = (ref.normals[face].reshape(b, n, 3) * np.matmul(qn, np.transpose(r, (0, 2, 1)))).sum(-1) > _COS_NORMAL
         dmask = np.where(agree & np.isfinite(dist), dist, _FAR)
-        cut = np.quantile(dmask, _TRIM, axis=1)[:, None]
+        cut = _row_quantile(dmask, trim)
         w_f = (agree & (dmask <= cut) & (dmask < _FAR)).astype(float)
         inlier = (agree & (dist < np.maximum(2.0 * np.median(dist, axis=1), _FLOOR_MM)[:, None])).mean(1)
         med = _masked_median(dist, w_f > 0)
@@ -102,7 +113,7 @@ def _icp(scan: Surface, ref: Surface, q, qn, p, pn, s, r, t, steps: int, exact: 
         agree_b = (np.matmul(scan.normals[qface].reshape(b, len(p), 3), inv_r) * pn[None]).sum(-1) > _COS_NORMAL
         w_b = (agree_b & (d_b < np.maximum(2.5 * med, _FLOOR_MM)[:, None])).astype(float)
         if k == steps:
-            return s, r, t, med, inlier, w_b.mean(1)
+            return s, r, t, trim, med, inlier, w_b.mean(1)
         src = np.concatenate([np.broadcast_to(q, (b, n, 3)), qpos], axis=1)
         dst = np.concatenate([pos, np.broadcast_to(p, (b, len(p), 3))], axis=1)
         w = np.concatenate([w_f, w_b], axis=1)
@@ -120,17 +131,29 @@ def _masked_median(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return np.where(n > 0, 0.5 * (lo + hi), 1e9)
 
 
+def _face_coverage(scan: Surface, p, pn, s, r, t) -> np.ndarray:
+    """Per hypothesis: the fraction of reference face samples with scan data within _FACE_MM whose normal
+    agrees within 45°. Absolute, so a trimmed fit of the wrong part (a skull cap, a turned bust) scores low."""
+    y = np.matmul(p[None] - t[:, None], r) / s[:, None, None]
+    qpos, qface, _ = scan.closest(y.reshape(-1, 3))
+    back = sim.apply_batch(s, r, t, qpos.reshape(len(s), len(p), 3))
+    d = np.linalg.norm(back - p[None], axis=-1)
+    n = np.matmul(scan.normals[qface].reshape(len(s), len(p), 3), np.transpose(r, (0, 2, 1)))
+    return ((d < _FACE_MM) & ((n * pn[None]).sum(-1) > np.cos(np.radians(45)))).mean(1)
+
+
 def _cost(med, inl, cov):
     """Lower is better: a close fit of most scan points over as much of the reference face as possible."""
-    return med / np.clip(inl, 0.05, 1.0) / np.clip(cov, 0.05, 1.0) ** 0.5
+    return med / np.clip(inl, 0.05, 1.0) / np.clip(cov, 0.05, 1.0)
 
 
 def align_scan(scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: float | None,
-               seed: int = 0) -> Alignment:
+               seed: int = 0, landmarks=None) -> Alignment:
     """Similarity from ``scan`` (its own units) onto the reference skin ``ref`` (mm, standard frame).
 
     ``face_mask`` (faces of ``ref``) marks the face region used for coverage; ``unit_mm`` fixes the size
-    guess (None: unknown units, several scales are tried).
+    guess (None: unknown units, several scales are tried). ``landmarks(affine 4×4) -> score`` ranks the final
+    hypotheses by face evidence (see fitting.fit); without it the lowest ICP cost wins.
     """
     q_all, qf_all = scan.sample(4000, seed)
     p_all, pf_all = ref.sample(4000, seed + 1, mask=face_mask)
@@ -142,15 +165,25 @@ def align_scan(scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: floa
     ref_all = ref.sample(2000, seed + 2)[0]
     frames = (_axes(ref_all), _axes(p_all))                        # whole head, and face only (a partial scan)
     s, r, t = _starts(q_all, scales, ref_all.mean(0), radius=120.0, ref_frames=frames)
+    # Two overlap guesses per start: most of the scan is head (a face, a head) or only a part (a bust).
+    s, r, t = np.concatenate([s, s]), np.concatenate([r, r]), np.concatenate([t, t])
+    trim = np.repeat(_TRIMS, len(s) // 2)
     for count, steps, keep, exact in _SCHEDULE:               # coarse to fine: many rough hypotheses, few exact ones
         q, qn = q_all[:count], scan.normals[qf_all[:count]]
         p, pn = p_all[:count], ref.normals[pf_all[:count]]
-        s, r, t, med, inl, cov = _icp(scan, ref, q, qn, p, pn, s, r, t, steps, exact)
+        s, r, t, trim, med, inl, cov = _icp(scan, ref, q, qn, p, pn, s, r, t, trim, steps, exact)
         best = np.argsort(_cost(med, inl, cov))[:keep]
-        s, r, t, med, inl, cov = s[best], r[best], t[best], med[best], inl[best], cov[best]
-    i = 0
-    return Alignment(sim.matrix(s[i], r[i], t[i]), float(med[i]), float(min(inl[i], 1.0)), float(cov[i]),
-                     hypotheses=_SCHEDULE[0][0])
+        s, r, t, trim, med, inl, cov = s[best], r[best], t[best], trim[best], med[best], inl[best], cov[best]
+    cands = [Alignment(sim.matrix(s[i], r[i], t[i]), float(med[i]), float(min(inl[i], 1.0)), float(cov[i]),
+                       hypotheses=_SCHEDULE[0][0]) for i in range(len(s))]
+    if landmarks is None:
+        return cands[0]
+    # The few survivors are told apart by the face itself: how many face landmarks find the scan surface
+    # (near, normals agreeing) after an affine refinement. A turned bust or a skull cap loses here.
+    for a in cands:
+        a.affine = affine_refine(scan, ref, a.scan_to_std)
+        a.face_evidence = landmarks(a.affine)
+    return max(cands, key=lambda a: a.face_evidence)
 
 
 def affine_refine(scan: Surface, ref: Surface, scan_to_std: np.ndarray, steps: int = 12, seed: int = 3,

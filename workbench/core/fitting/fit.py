@@ -10,8 +10,8 @@ from ..errors import Cancelled, InputError, LandmarkError
 from ..mesh import Mesh
 from ..warp import SimilarityWarp, ThinPlateSpline
 from . import metrics, similarity as sim
-from .align import Alignment, align_scan, affine_refine as align_affine
-from .predict import LandmarkPrediction, predict_landmarks, reference_landmarks, snap
+from .align import Alignment, align_scan
+from .predict import SNAP_MM, LandmarkPrediction, predict_landmarks, reference_landmarks, snap
 from .refine import FeatureMeshes, IterationRecord, refine_once
 from .surface import Surface
 
@@ -21,7 +21,8 @@ FAR_MM = 30.0             # a placed landmark farther than this from the scan is
 CONTRADICT_MM = 30.0      # a placed landmark this far from where the others put it is contradictory
 SCALE_WARN = (0.6, 1.6)   # head size relative to the reference beyond which the stated unit is doubted
 # A scan is refused as "not a head" when the pose fit leaves this median distance (mm) or covers less face.
-NOT_HEAD_MEDIAN_MM, NOT_HEAD_COVERAGE = 4.0, 0.25
+NOT_HEAD_MEDIAN_MM, NOT_HEAD_EVIDENCE = 4.0, 0.48   # calibrated: LPS 11/22, skull 10/22 (see docs/fitting.md)
+FACE_LANDMARKS = {"ex", "en", "prn", "ch", "sn", "n", "g", "ls", "li", "sto", "al", "pg", "c'", "se", "sbal", "ac"}
 
 
 @dataclass
@@ -37,6 +38,8 @@ class FitResult:
     warnings: list = field(default_factory=list)
     scan_standard: Mesh | None = None    # the scan moved into the standard frame
     working_to_final: float = 1.0        # records (F, F*) are in the reference's size; × this gives final mm
+    initial_skin: np.ndarray | None = None   # skin after the initial landmark warp (working frame)
+    working_scan: Mesh | None = None     # the scan in the working frame (reference size)
 
     @property
     def pairs_per_iteration(self) -> list:
@@ -129,13 +132,39 @@ def _placed_pose(reference, landmarks: dict, scan: Surface):
 
 def _auto_pose(reference, scan: Surface, scale_known: bool) -> Alignment:
     ref = Surface(reference.skin)
-    a = align_scan(scan, ref, face_mask(reference), unit_mm=1.0 if scale_known else None)
-    if a.median_mm > NOT_HEAD_MEDIAN_MM or a.coverage < NOT_HEAD_COVERAGE:
+    names, ref_pos, ref_n = reference_landmarks(reference)
+    face = np.array([n.split("_")[0] in FACE_LANDMARKS for n in names])
+
+    def evidence(affine: np.ndarray) -> float:
+        inv = np.linalg.inv(affine)
+        moved, moved_n = _through(inv, ref_pos[face], ref_n[face])
+        return float(snap(moved, moved_n, scan, SNAP_MM * sim.scale_of(inv))[1].mean())
+
+    a = align_scan(scan, ref, face_mask(reference), unit_mm=1.0 if scale_known else None, landmarks=evidence)
+    if a.face_evidence < NOT_HEAD_EVIDENCE or a.median_mm > NOT_HEAD_MEDIAN_MM:
         raise InputError(f"this does not look like a head scan: the best alignment with the reference head "
-                         f"leaves a median distance of {a.median_mm:.1f} mm and covers {a.coverage:.0%} of the "
-                         "reference face. Check that the file is a head or face surface (not a skull or an "
+                         f"leaves a median distance of {a.median_mm:.1f} mm and only {a.face_evidence:.0%} of the "
+                         "face landmarks (eyes, nose, mouth) find a matching surface. Check that the file is a head or face surface (not a skull or an "
                          "object), or place landmarks (--landmarks) to fit it anyway.")
     return a
+
+
+def _warp_without_flips(ref_skin: Mesh, src, dst, smoothing: float):
+    """TPS through the pairs; where it would fold a skin triangle over, relax it (λ × 4, up to 3 times)."""
+    lam = smoothing
+    for _ in range(4):
+        warp = ThinPlateSpline(src, dst, smoothing=lam)
+        skin = ref_skin.with_vertices(warp.transform(ref_skin.vertices))
+        if metrics.flipped_triangles(ref_skin, skin) == 0:
+            break
+        lam = max(4 * lam, 0.5)
+    return warp, skin, lam
+
+
+def _through(affine: np.ndarray, pts: np.ndarray, normals: np.ndarray):
+    """Points and normals through an affine 4×4 (normals by the inverse transpose, renormalised)."""
+    n = normals @ np.linalg.inv(affine[:3, :3])
+    return sim.apply(affine, pts), n / np.linalg.norm(n, axis=1, keepdims=True)
 
 
 def _distances(scan_std: Surface, pts, normals, skin: Mesh, unit: float) -> tuple[dict, np.ndarray]:
@@ -181,11 +210,8 @@ def fit_head(scan: Mesh, reference, landmarks: dict | None = None, iterations: i
         placed = {n: sim.apply(to_std, np.asarray(landmarks[n], float)[None])[0] for n in given}
         pred = predict_landmarks(reference, placed, surface)
     else:  # reference landmarks through an affine refinement of the pose (a longer/wider face), then snapped
-        aff = align_affine(surface, Surface(reference.skin), np.eye(4))
-        inv = np.linalg.inv(aff)
-        moved = sim.apply(inv, ref_pos)
-        moved_n = ref_n @ aff[:3, :3]
-        moved_n /= np.linalg.norm(moved_n, axis=1, keepdims=True)
+        aff = alignment.affine @ np.linalg.inv(to_std)            # working frame → reference
+        moved, moved_n = _through(np.linalg.inv(aff), ref_pos, ref_n)
         pos, ok, dist, conf = snap(moved, moved_n, surface)
         pred = LandmarkPrediction(names, pos, ["predicted" if o else "mid-air" for o in ok], dist, conf, None)
     steps("landmarks", f"{sum(s != 'mid-air' for s in pred.status)} of {len(names)} landmarks on the scan")
@@ -193,6 +219,7 @@ def fit_head(scan: Mesh, reference, landmarks: dict | None = None, iterations: i
     pnorm = surface.normals[pfaces]
     warp = ThinPlateSpline(ref_pos, pred.positions, smoothing=smoothing, names=names)
     skin = reference.skin.with_vertices(warp.transform(reference.skin.vertices))
+    initial_skin = skin.vertices.copy()
     dist_summary, prev = _distances(surface, pts, pnorm, skin, unit)
     distances = [dist_summary]
     steps("initial_warp", f"initial warp: median {dist_summary['median_mm']:.2f} mm")
@@ -206,9 +233,9 @@ def fit_head(scan: Mesh, reference, landmarks: dict | None = None, iterations: i
         meshes, rec = refine_once(meshes, f_vertices, surface, skin, reference.skin, it)
         t0 = time.perf_counter()
         src, dst = meshes.pairs()
-        warp = ThinPlateSpline(src, dst, smoothing=smoothing)
-        skin = reference.skin.with_vertices(warp.transform(reference.skin.vertices))
+        warp, skin, lam = _warp_without_flips(reference.skin, src, dst, smoothing)
         rec.timings["warp_s"] = time.perf_counter() - t0
+        rec.timings["smoothing"] = lam
         dist_summary, cur = _distances(surface, pts, pnorm, skin, unit)
         rec.timings["distance"] = dist_summary
         distances.append(dist_summary)
@@ -237,4 +264,4 @@ def fit_head(scan: Mesh, reference, landmarks: dict | None = None, iterations: i
                             "scale_known": bool(scale_known)}
     steps("final_warp", "head rebuilt (skull, muscles)")
     return FitResult(head, pred, records, distances, steps.timings, to_final, alignment, convergence, warnings,
-                     scan_final, unit)
+                     scan_final, unit, initial_skin, scan_std)
