@@ -156,3 +156,29 @@ def test_simulate_api_matches_cli_frames(head):
     assert len(anim.times) == 5 and anim.contraction.shape == (5, len(head.muscles))
     k = anim.muscle_names.index("zygomaticus_major_r")
     assert anim.contraction[0, k] == 0 and anim.contraction[-1, k] == pytest.approx(0.7)
+
+
+def test_keyframe_file_drives_a_sequence(tmp_path, head):
+    import json
+
+    from workbench.core.simulation import load_keyframes
+
+    spec = {"keyframes": [{"time": 0.0, "expression": "neutral"}, {"time": 0.2, "expression": "viseme_o"},
+                          {"time": 0.4, "expression": "smile", "jaw": 5, "muscles": {"frontalis_r": 0.5}}]}
+    path = tmp_path / "seq.json"
+    path.write_text(json.dumps(spec))
+    tl = load_keyframes(path)
+    names = [m.name for m in head.muscles]
+    c, jaw, shift = tl.sample([0.2, 0.4], names)
+    assert shift[0, names.index("orbicularis_oris_upper")] == pytest.approx(0.6)    # viseme O at 0.2 s
+    assert c[1, names.index("frontalis_r")] == pytest.approx(0.5) and jaw[1] == pytest.approx(5.0)
+    out = tmp_path / "seq.glb"
+    assert main(["simulate", "reference", "--keyframes", str(path), "--seconds", "0.5", "--fps", "10",
+                 "--export-animation", str(out)]) == 0
+    assert read_glb(out)["targets"].shape[0] == 5
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"keyframes": [{"time": 0.0, "expression": "grin"}]}))
+    assert main(["simulate", "reference", "--keyframes", str(bad), "--export-animation",
+                 str(tmp_path / "bad.glb")]) == 1
+    assert main(["simulate", "reference", "--keyframes", str(path), "--expression", "smile"]) == 1
+    assert not (tmp_path / "bad.glb").exists()

@@ -32,6 +32,8 @@ def register(sub) -> None:
     p.add_argument("head", metavar="HEAD", help="a .head file or 'reference' ('reference:m')")
     p.add_argument("--expression", default="neutral", help="library expression (smile, broad_smile, surprise, "
                    "anger, sadness, disgust, fear, jaw_open, neutral, viseme_a/e/i/o/u/mbp/fv) or a .json file")
+    p.add_argument("--keyframes", metavar="FILE.json", help="a keyframe file (times with expressions and/or "
+                   "muscle values, e.g. a speech sequence) instead of --expression")
     p.add_argument("--seconds", type=float, default=1.0, help="simulated time in s (default 1.0)")
     p.add_argument("--fps", type=float, default=30.0, help="frames kept per simulated second (default 30)")
     p.add_argument("--jaw", type=float, default=None, metavar="DEGREES", help="jaw opening, overrides the expression's")
@@ -69,7 +71,8 @@ def _check_outputs(args) -> None:
 
 def run(args) -> int:
     from workbench.core.resources import load_head_or_reference
-    from workbench.core.simulation import Timeline, load_expression, parameters_for_head, simulate
+    from workbench.core.simulation import (Timeline, load_expression, load_keyframes, parameters_for_head,
+                                           simulate)
     from workbench.core.simulation.export import write_animation, write_landmarks, write_skin
 
     _check_outputs(args)
@@ -78,18 +81,25 @@ def run(args) -> int:
         from workbench.commands.render import parse_size
 
         size = parse_size(args.size)
-    pose = load_expression(args.expression)
     muscles = dict(_assignment(t, "--muscle") for t in args.muscle)
     centres = dict(_assignment(t, "--lip-centre") for t in args.lip_centre)
-    pose = pose.overridden(muscles, args.jaw, centres)
+    if args.keyframes:
+        if args.expression != "neutral" or muscles or centres or args.jaw is not None:
+            raise InputError("--keyframes replaces --expression, --muscle, --lip-centre and --jaw; give one or "
+                             "the other.")
+        timeline = load_keyframes(args.keyframes)
+        label = Path(args.keyframes).stem
+    else:
+        pose = load_expression(args.expression).overridden(muscles, args.jaw, centres)
+        timeline, label = Timeline.expression(pose, args.seconds), pose.name
     head = load_head_or_reference(args.head)
     if not head.muscles:
         raise InputError(f"{args.head}: the head has no muscles, so it cannot be animated; use a head derived "
                          "from the reference head (its muscles are rebuilt by every deformation).")
-    pose.validate([m.name for m in head.muscles])
+    for pose in timeline.poses:
+        pose.validate([m.name for m in head.muscles])
     params = parameters_for_head(head)
     params = params.with_changes(stiffness_scale=params.stiffness_scale * args.stiffness)
-    timeline = Timeline.expression(pose, args.seconds)
     start = time.perf_counter()
     anim = simulate(head, timeline, seconds=args.seconds, fps=args.fps, dt=args.dt, params=params)
     wall = time.perf_counter() - start
@@ -106,8 +116,9 @@ def run(args) -> int:
 
         written.append(str(render_animation(head, anim, args.video, view=args.view, size=size)))
     moved = np.linalg.norm(anim.skin[-1] - anim.skin[0], axis=1)
-    print(f"simulated {anim.times[-1]:.2f} s of '{pose.name}' on {head.skin.n_vertices} skin vertices in "
-          f"{wall:.2f} s ({anim.times[-1] / max(wall, 1e-9):.1f}x real time; dt {anim.dt * 1000:.2f} ms, "
+    print(f"simulated {anim.times[-1]:.2f} s of '{label}' on {head.skin.n_vertices} skin vertices in "
+          f"{wall:.2f} s with set-up, {anim.step_seconds:.2f} s stepping "
+          f"({anim.times[-1] / max(anim.step_seconds, 1e-9):.1f}x real time; dt {anim.dt * 1000:.2f} ms, "
           f"stable up to {anim.largest_stable_dt * 1000:.2f} ms); largest skin displacement {moved.max():.2f} mm")
     for item in written:
         print(f"wrote {item}")

@@ -2,7 +2,7 @@
 
 ``simulate(head, Timeline.expression(load_expression("smile"), 1.0))`` gives an ``Animation`` (skin per frame).
 """
-from .expressions import list_expressions, load_expression, pose_from_dict
+from .expressions import list_expressions, load_expression, load_keyframes, pose_from_dict
 from .integrator import Simulator
 from .jaw import jaw_rotation, rotate_mandible
 from .keyframes import Pose, Timeline
@@ -12,4 +12,5 @@ from .tissue import SpringSystem, build_system
 
 __all__ = ["Animation", "DEFAULT_DT", "Pose", "Simulator", "SpringSystem", "Timeline", "TissueParameters",
            "age_scales", "build_system", "frame_times", "jaw_rotation", "list_expressions", "load_expression",
+           "load_keyframes",
            "parameters_for_head", "pose_from_dict", "rotate_mandible", "simulate"]

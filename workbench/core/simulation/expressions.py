@@ -11,7 +11,7 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..resources import resource_path
-from .keyframes import Pose
+from .keyframes import Pose, Timeline
 
 
 def expressions_dir() -> Path:
@@ -51,3 +51,33 @@ def pose_from_dict(data: dict, where: str = "expression") -> Pose:
                          "centres.")
     return Pose(dict(data.get("muscles", {})), data.get("jaw", 0.0), dict(data.get("centres", {})),
                 str(data.get("name", Path(where).stem)))
+
+
+def load_keyframes(path) -> Timeline:
+    """A keyframe file: {"keyframes": [{"time": 0.0, "expression": "neutral"},
+    {"time": 0.25, "expression": "viseme_o", "jaw": 10}, {"time": 0.5, "muscles": {...}}, ...]}.
+
+    Each keyframe is a library expression (or none), overridden by its own muscles / jaw / centres.
+    """
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise InputError(f"keyframe file {path} cannot be read as JSON ({exc}).") from None
+    frames = data.get("keyframes") if isinstance(data, dict) else None
+    if not isinstance(frames, list) or not frames:
+        raise InputError(f"{path}: a keyframe file is a JSON object with a non-empty 'keyframes' list.")
+    times, poses = [], []
+    for k, item in enumerate(frames):
+        where = f"{path}, keyframe {k}"
+        if not isinstance(item, dict) or not isinstance(item.get("time"), (int, float)):
+            raise InputError(f"{where}: each keyframe needs a 'time' in seconds.")
+        unknown = set(item) - {"time", "expression", "muscles", "jaw", "centres"}
+        if unknown:
+            raise InputError(f"{where}: unknown keys {sorted(unknown)}; allowed: time, expression, muscles, jaw, "
+                             "centres.")
+        base = load_expression(item["expression"]) if "expression" in item else Pose(name=f"keyframe {k}")
+        own = pose_from_dict({key: item[key] for key in ("muscles", "jaw", "centres") if key in item}, where)
+        poses.append(base.overridden(own.muscles, item.get("jaw"), own.centres))
+        times.append(float(item["time"]))
+    return Timeline(times, poses)

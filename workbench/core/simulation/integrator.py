@@ -172,13 +172,13 @@ class Simulator:
         V = s.n_skin
         clearance = np.where(np.isfinite(s.clearance), s.clearance, -1e30)
         done = 0
-        while done < n:
+        while done < n or (n == 0 and done == 0):                 # n == 0 only compiles the kernel
             chunk = min(256, n - done)
             kernels.leapfrog_steps(
                 chunk, self.x, self.v, keep[:, 0], gain[:, 0], self.dt, s.dx1.indptr, s.dx1.indices, s.dx1.data,
                 self._c1, s.k1, self._kl, s.a2.indptr, s.a2.indices, s.a2.data, self._r2, self._anchor,
                 self._normal, self._kv_vec, s.depth, clearance, self._kd[:, 0], self._target, V)
-            done += chunk
+            done += max(chunk, 1)
             if cancel is not None and cancel():
                 raise Cancelled("simulation cancelled; no output was written.")
         self.time += n * self.dt

@@ -1,6 +1,7 @@
 """Run a timeline on a head: frames of deformed skin at a chosen frame rate (the simulation's output)."""
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,6 +27,7 @@ class Animation:
     muscle_names: list
     dt: float
     largest_stable_dt: float
+    step_seconds: float = 0.0    # wall-clock time spent integrating (set-up excluded)
 
     def head_at(self, head, frame: int = -1):
         """The head with frame ``frame``'s skin and the mandible, lower teeth and tongue turned by the jaw."""
@@ -70,6 +72,8 @@ def simulate(head, timeline: Timeline, seconds: float = 1.0, fps: float = 30.0, 
     frames[0] = sim.skin
     c0, j0, _ = timeline.sample(times[:1], names)
     rec_c, rec_j = [c0[0]], [j0[0]]
+    sim.step(0)                                                  # compiles the kernel outside the timing
+    clock = time.perf_counter()
     for k, start in enumerate(ticks):
         if cancel is not None and cancel():
             raise Cancelled("simulation cancelled; no output was written.")
@@ -85,4 +89,5 @@ def simulate(head, timeline: Timeline, seconds: float = 1.0, fps: float = 30.0, 
                     progress(f / (len(times) - 1), f"simulated {times[f]:.2f} of {times[-1]:.2f} s")
     if not np.isfinite(frames).all():
         raise InputError("the simulation diverged (NaN positions); lower the stiffness or the time step.")
-    return Animation(times, frames, np.array(rec_c), np.array(rec_j), names, sim.dt, sim.largest_stable_dt)
+    return Animation(times, frames, np.array(rec_c), np.array(rec_j), names, sim.dt, sim.largest_stable_dt,
+                     time.perf_counter() - clock)
