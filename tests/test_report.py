@@ -84,7 +84,13 @@ def test_reference_only_report_has_every_section_and_says_what_is_missing(refere
         assert title in text, title
     assert "HS-2026-0042" in text and "Dr. Zoë Brandt" in text and "Reference head only" in text
     assert "No fit" in text and "No aging" in text and "No scan" in text
-    assert head_sha256(case.head) in text.replace("\n", "").replace(" ", "")
+    squashed = "".join(text.split())
+    assert head_sha256(case.head) in squashed
+    from workbench.core.resources import reference_head_path
+    from workbench.document.audit import file_sha256
+
+    assert file_sha256(reference_head_path("f")) in squashed            # the bundled files used, hashed
+    assert file_sha256(reference_head_path("f").parents[1] / "norms" / "facial_weinberg2016.csv") in squashed
     assert "Kähler K, Haber J, Yamauchi H, Seidel H-P (2002)" in text
     assert "Weinberg SM et al. (2016)" in text             # the default norm tables' sources are cited
     assert "10.25" in text and "placed" in text             # the landmark placed on the scan

@@ -92,12 +92,36 @@ def inputs_section(case: Case) -> Section:
     rows += [["input file", s.path, s.sha256] for s in case.sources]
     if case.path and Path(case.path).is_file():
         rows.append(["case file (as saved)", str(case.path), file_sha256(case.path)])
-    if case.norm_table and Path(case.norm_table).is_file():
-        rows.append(["norm table", case.norm_table, file_sha256(case.norm_table)])
+    rows += _resource_rows(case)
     for role, head in case.heads().items():
         rows.append([f"head: {role}", "geometry hash (see file-formats.md)", head_sha256(head)])
     return Section("Inputs and their SHA-256", ["role", "file", "SHA-256"], rows,
                    missing="" if rows else "no input files are recorded in this case.")
+
+
+def _resource_rows(case: Case) -> list:
+    """The bundled reference head the fit starts from and every norm table file in use, with their SHA-256."""
+    rows = []
+    spec = case.reference or "reference:f"
+    try:
+        from workbench.core.resources import reference_head_path
+
+        ref = reference_head_path(spec.split(":", 1)[1] if spec.startswith("reference:") else "f") \
+            if spec.startswith("reference") else Path(spec)
+        if ref.is_file():
+            rows.append(["reference head", str(ref), file_sha256(ref)])
+    except HeadShopError:
+        pass
+    try:
+        from workbench.core.anthropometry import load_norms
+
+        tables = load_norms([case.norm_table] if case.norm_table else None).tables
+    except (ImportError, HeadShopError):
+        tables = []
+    for table in tables:
+        if Path(table.origin).is_file():
+            rows.append(["norm table", str(table.origin), file_sha256(table.origin)])
+    return rows
 
 
 def landmark_section(case: Case) -> Section:
