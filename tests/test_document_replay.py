@@ -34,6 +34,7 @@ def test_audit_entries_record_parameters_and_hashes(chain_case):
     assert [e.parameters["to_age"] for e in ages] == [12.0, 5.0]
     assert ages[0].parameters["puffiness"] == 0.03 and ages[0].parameters["sex"] == "f"
     assert ages[0].inputs["head"] == head_sha256(case.head)                  # aged from the reference
+    assert ages[0].inputs["norm_tables"] == ages[1].inputs["norm_tables"]    # the same tables both times
     assert ages[0].outputs["head"] == head_sha256(case.aged[12.0])
     assert ages[1].inputs["head"] == ages[0].outputs["head"]                 # the chain is visible in the log
     assert all(len(h) == 64 for e in ages for h in (*e.inputs.values(), *e.outputs.values()))
@@ -86,11 +87,15 @@ def test_replay_of_a_changed_input_head_says_so(chain_case):
     other = open_case(path)
     entry = [e for e in other.audit if e.operation == "age"][0]
     entry.inputs["head"] = "0" * 64                                          # an input nobody has
+    second = [e for e in other.audit if e.operation == "age"][1]
+    second.inputs["norm_tables"] = "f" * 64                                  # as if a table file had changed
     report = replay(other)
     assert report.operations[0].status == "skipped"
     assert "not stored in the case" in report.operations[0].message
-    # The second step starts from the stored 12-year head named in the log, so it still reproduces.
+    # The second step starts from the stored 12-year head named in the log, so it still reproduces, and the
+    # changed norm tables are named.
     assert report.operations[1].status == "identical"
+    assert "norm tables differ" in report.operations[1].message and "norm tables differ" in report.summary()
 
 
 def test_simulated_expression_replays_identically(reference_head):

@@ -143,7 +143,21 @@ def run_age(case: Case, to_age: float, head=None, progress=None, cancel=None) ->
     params = {"sex": case.sex, "from_age": float(from_age), "to_age": float(to_age), "table": case.norm_table,
               "puffiness": case.aging.puffiness, "samples": case.aging.samples, "seed": case.aging.seed}
     aged, metrics = _execute_age(head, params, progress, cancel)
-    return Outcome("age", aged, params, {"head": head_sha256(head)}, metrics)
+    inputs = {"head": head_sha256(head), "norm_tables": norm_tables_sha256(case.norm_table)}
+    return Outcome("age", aged, params, inputs, metrics)
+
+
+def norm_tables_sha256(table: str = "") -> str:
+    """One SHA-256 over the files of the norm tables an aging step uses (bundled defaults + ``table``)."""
+    import hashlib
+
+    from workbench.core.anthropometry import load_norms
+
+    h = hashlib.sha256()
+    for t in load_norms([table] if table else None).tables:
+        h.update(t.name.encode())
+        h.update(file_sha256(t.origin).encode() if Path(t.origin).is_file() else t.origin.encode())
+    return h.hexdigest()
 
 
 def run_simulation(case: Case, head=None, progress=None, cancel=None) -> Outcome:

@@ -64,20 +64,27 @@ class ReplayReport:
             return "nothing to replay: the audit log has no fit, age or simulate operation."
         lines = []
         for o in self.operations:
-            what = {"identical": "identical (SHA-256 matches)",
-                    "within tolerance": (f"reproduced within {TOLERANCE_MM:g} mm (max vertex distance "
-                                         f"{o.max_distance_mm:.3g} mm, {o.worst_part}; not bit-identical)"),
-                    "differs": ("differs: max vertex distance "
-                                + (f"{o.max_distance_mm:.4g} mm ({o.worst_part})" if o.max_distance_mm is not None
-                                   else "unknown (the logged result is not stored in the case)")),
-                    }.get(o.status, f"{o.status}: {o.message}")
-            lines.append(f"#{o.entry} {o.operation}: {what}")
+            note = f" [{o.message}]" if o.message and o.status in ("identical", "within tolerance", "differs") else ""
+            lines.append(f"#{o.entry} {o.operation}: {_verdict(o)}{note}")
         n = len(self.operations)
         exact = sum(o.status == "identical" for o in self.operations)
         verdict = ("all identical" if self.identical else
                    f"all reproduced ({exact} of {n} bit-identical)" if self.all_reproduced else
                    f"{self.reproduced} of {n} reproduced")
         return "\n".join(lines + [f"replay: {verdict}"])
+
+
+def _verdict(o: OperationReplay) -> str:
+    if o.status == "identical":
+        return "identical (SHA-256 matches)"
+    if o.status == "within tolerance":
+        return (f"reproduced within {TOLERANCE_MM:g} mm (max vertex distance {o.max_distance_mm:.3g} mm, "
+                f"{o.worst_part}; not bit-identical)")
+    if o.status == "differs":
+        return "differs: max vertex distance " + (f"{o.max_distance_mm:.4g} mm ({o.worst_part})"
+                                                  if o.max_distance_mm is not None
+                                                  else "unknown (the logged result is not stored in the case)")
+    return f"{o.status}: {o.message}"
 
 
 def max_vertex_distance(a, b) -> tuple[float | None, str]:
@@ -130,6 +137,8 @@ def replay(case: Case, progress=None, cancel=None) -> ReplayReport:
         item.replayed_sha256 = head_sha256(head_out)
         if entry.operation == "fit":
             item.message = _check_reference(case, entry)
+        elif entry.operation == "age":
+            item.message = _check_norms(entry)
         replayed[logged] = head_out
         if item.replayed_sha256 == logged:
             item.status, item.max_distance_mm = "identical", 0.0
@@ -155,6 +164,19 @@ def _reference_with(case: Case, sha: str):
         if head_sha256(head) == sha:
             return head
     return None
+
+
+def _check_norms(entry) -> str:
+    from .operations import norm_tables_sha256
+
+    want = entry.inputs.get("norm_tables")
+    if not want:
+        return ""
+    try:
+        have = norm_tables_sha256(entry.parameters.get("table", ""))
+    except HeadShopError as exc:
+        return f"norm tables unavailable ({exc})"
+    return "" if have == want else "the norm tables differ from those logged (a table file changed)"
 
 
 def _check_reference(case: Case, entry) -> str:
