@@ -266,3 +266,21 @@ def test_reference_export_refuses_a_file_as_folder(tmp_path, capsys):
     assert main(["reference", "export", str(f)]) == 1
     assert "not a folder" in capsys.readouterr().err
     assert f.read_text() == "x"
+
+
+def test_male_reference_is_complete_and_sound():
+    male = load_reference("m")
+    assert male.metadata["sex"] == "m" and male.metadata["age"] == 25.0
+    assert len(male.skin_landmarks.names) == 60 and len(male.skull_landmarks.names) == 22
+    assert len(male.muscles) == 24
+    female = load_reference("f")
+    # A larger head than the female (MakeHuman male targets); both skins keep the hm08 vertex numbering.
+    assert np.isin(male.skin.vertex_data["hm08_index"], female.skin.vertex_data["hm08_index"]).mean() > 0.95
+    lm_m, lm_f = male.skin_landmark_positions(), female.skin_landmark_positions()
+    assert lm_m["v"][1] - lm_m["gn"][1] > lm_f["v"][1] - lm_f["gn"][1]
+    probe = Probe(_merge([capped(male.skin), male.eyes, male.upper_teeth, male.lower_teeth]))
+    assert not exposed(probe, male.skull.vertices).any() and not exposed(probe, male.mandible.vertices).any()
+    opened = open_mouth(male, 25.0)
+    teeth = cKDTree(male.lower_teeth.vertices).query(male.mandible.vertices)[0] < 6.0
+    off, _, _ = signed_offsets(opened.skin, opened.mandible.vertices)
+    assert off[~teeth].max() < 0.0

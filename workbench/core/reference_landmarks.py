@@ -93,16 +93,20 @@ def midline_landmarks(probe: Probe, skin: Mesh, mouth_y: float) -> dict:
     if not len(below_lip):
         raise LandmarkError("no lower-lip profile below stomion for labiale inferius.")
     i_li = _off_chord(prof, out["sto"], prof[below_lip[0]], behind=False)
-    # The chin: gn is the lowest midline point of the chin (in front of the throat); sl the deepest point
-    # behind the chord li-gn; pg the most prominent point in front of the chord sl-gn. Chords, not depth
+    # The chin: sl is the deepest point behind the chord from li to the chin's bulge (the most prominent point
+    # in front of the chord from li to the chin's lowest point); pg the most prominent point in front of the
+    # chord from sl to that lowest point; gn the most anterior-inferior point below pg (where a 45° down-forward
+    # tangent touches). Chords, not depth
     # alone, because the Frankfurt-level chin recedes (the most anterior chin point would sit on sl).
     v = skin.vertices
     mid = np.abs(v[:, 0]) < 1e-6
     chin = mid & (v[:, 2] > z[i_li] - CHIN_DEPTH) & (v[:, 1] < y[i_li])
-    low = v[chin][np.argmin(v[chin, 1])]
-    out["gn"] = probe.from_below([[0.0, low[2]]])[0]
-    i_sl = _off_chord(prof, prof[i_li], out["gn"], behind=True)
-    i_pg = _off_chord(prof, prof[i_sl], out["gn"], behind=False)
+    low = v[chin][np.argmin(v[chin, 1])]                            # the chin's lowest point
+    i_chin = _off_chord(prof, prof[i_li], low, behind=False)           # the chin's bulge, first guess
+    i_sl = _off_chord(prof, prof[i_li], prof[i_chin], behind=True)
+    i_pg = _off_chord(prof, prof[i_sl], low, behind=False)
+    under = chin & (v[:, 1] < prof[i_pg][1] - 2.0)
+    out["gn"] = v[under][np.argmax(v[under, 2] - v[under, 1])]        # 45° tangent point below pogonion
     for name, i in (("sn", i_sn), ("ls", i_ls), ("li", i_li), ("sl", i_sl), ("pg", i_pg)):
         out[name] = prof[i]
     # c': on the columella crest halfway (in height) between subnasale and pronasale, seen from below.
