@@ -302,6 +302,8 @@ def _record_achieved(result: AgingResult, aged, norms: NormSet, constraints) -> 
     pos = aged.landmark_positions()
     for t in result.targets:
         m = norms.measurements.get(t.id) or next(d for d in DERIVED_ARCS if d.id == t.id)
+        if t.rule == "skull check" and t.target is None and t.current is None:
+            continue
         try:
             t.achieved = measure_value(m, pos, aged.skin)
         except HeadShopError as exc:

@@ -85,7 +85,10 @@ def build_targets(norms: NormSet, values: dict, sex: str, age_from: float, age_t
     targets, skipped = [], []
     meas = norms.measurements
     for mid, m in meas.items():
-        if m.landmark_a in _SKULL or m.kind == "arc":
+        if m.kind == "arc":
+            continue
+        if m.landmark_a in _SKULL:      # bone measurements do not drive the solve: they check the skull after
+            targets.append(_skull_check(norms, m, sex, values.get(mid), age_from, age_to))
             continue
         cur = values.get(mid)
         t = Target(mid, [m.landmark_a, m.landmark_b], m.kind, True, "", cur, via=m.via)
@@ -123,6 +126,20 @@ def build_targets(norms: NormSet, values: dict, sex: str, age_from: float, age_t
             t.rule, t.source = "arc/chord ratio", "derived: arc/chord ratio kept (paper §8); no published figure"
         targets.append(t)
     return targets, skipped
+
+
+def _skull_check(norms, m, sex, current, age_from, age_to) -> Target:
+    """A skeletal measurement (Riolo 1974): where the z-score rule would put it, to compare after the warp."""
+    t = Target(m.id, [m.landmark_a, m.landmark_b], m.kind, False, "", current, rule="skull check")
+    if current is None:
+        t.skipped = "skull landmarks missing"
+        return t
+    try:
+        t = z_target(norms, m, sex, current, age_from, age_to)
+        t.hard, t.rule = False, "skull check"
+    except NormTableError as exc:
+        t.skipped = f"no skeletal figure at both ages ({exc}); reported as measured"
+    return t
 
 
 def _base(mid: str) -> str:
