@@ -256,3 +256,23 @@ def test_case_from_a_scan_round_trips_before_any_head(reference_head, tmp_path):
     assert back.scan.sha256 == file_sha256(scan) and back.scan.unit_report == {"unit": "mm", "confidence": "high"}
     assert back.landmarks["prn"].position.tolist() == [0.5, -20.0, 100.0]
     assert back.audit.entries[0].inputs == {"scan": file_sha256(scan)}
+
+
+def test_head_file_from_headshop_fit_opens_with_its_fit_and_scan(reference_head, tmp_path):
+    from workbench.core.meshio import write_mesh
+    from workbench.document.audit import file_sha256
+
+    write_mesh(reference_head.skin, tmp_path / "scan.ply")
+    head = reference_head
+    # The metadata `headshop fit` writes (workbench/commands/fit.py): its figures and the scan's name.
+    head.metadata.update({"fit": {"iterations": 3, "median_mm": 0.42, "p95_mm": 1.7},
+                          "scan": {"file": "scan.ply", "unit": "mm", "unit_confidence": "high"},
+                          "history": [{"operation": "age", "from": 25.0, "to": 12.0, "sex": "f"}]})
+    save_head(head, tmp_path / "fitted.head")
+    case = open_case(tmp_path / "fitted.head")
+    assert case.fitted is case.head and case.fit_metrics == {"iterations": 3, "median_mm": 0.42, "p95_mm": 1.7}
+    assert case.scan.path == str((tmp_path / "scan.ply").resolve())
+    assert case.scan.sha256 == file_sha256(tmp_path / "scan.ply") and case.scan.unit_report["unit"] == "mm"
+    recorded = [e for e in case.audit if e.operation == "age (recorded in the head file)"]
+    assert recorded and recorded[0].parameters == {"from": 25.0, "to": 12.0, "sex": "f"}
+    assert not recorded[0].replayable

@@ -174,6 +174,15 @@ def _case_from_head_file(head, path: Path) -> Case:
     if isinstance(meta.get("fit"), dict):              # written by `headshop fit`: the head is a fitted head
         case.fitted = head
         case.fit_metrics = {k: v for k, v in meta["fit"].items() if isinstance(v, (int, float, str, bool))}
+    scan = meta.get("scan")
+    if isinstance(scan, dict) and scan.get("file"):
+        # `headshop fit` names its scan; use it when it is found (absolute, or beside the head file).
+        named = Path(str(scan["file"]))
+        found = next((p for p in (named, path.parent / named) if p.is_file()), None)
+        if found is not None:
+            case.scans.append(ScanInput.from_file(found, {k: v for k, v in scan.items() if k != "file"}))
+        else:
+            case.audit.append("scan (recorded in the head file)", {**scan, "found": False})
     for item in meta.get("history", []) if isinstance(meta.get("history"), list) else []:
         if isinstance(item, dict) and item.get("operation"):
             # What the commands did before, as the head file tells it: shown in the log, not replayable.
