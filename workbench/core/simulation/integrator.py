@@ -43,6 +43,7 @@ class Simulator:
         self._linear = np.array([k == "linear" for k in system.layer.kinds])
         self._kl = system.k1 * system.len1
         self._damping = np.full((system.n_dyn, 1), system.params.damping)
+        self._clearance = np.where(np.isfinite(system.clearance), system.clearance, -1e30)   # kernel: no inf
         self._coeffs = None           # (dt, keep, gain) of the damped leapfrog, rebuilt when dt or damping change
         self._since_check = 0
         self._apply()
@@ -170,7 +171,7 @@ class Simulator:
     def _step_compiled(self, n: int, cancel):
         s, (_, keep, gain) = self.system, self._coeffs
         V = s.n_skin
-        clearance = np.where(np.isfinite(s.clearance), s.clearance, -1e30)
+        clearance = self._clearance
         done = 0
         while done < n or (n == 0 and done == 0):                 # n == 0 only compiles the kernel
             chunk = min(256, n - done)

@@ -130,13 +130,28 @@ def _size_scale(head) -> float:
         return 1.0
 
 
-def jaw_weights(head, on_mandible: np.ndarray) -> np.ndarray:
-    """Per skin vertex, the share of the jaw's motion its rest place follows: the reference's skinning weights
-    (``skin_fields['jaw_weight']``, carried by every derived head) if present, else 1 over the mandible."""
-    w = (head.skin_fields or {}).get("jaw_weight") if hasattr(head, "skin_fields") else None
-    if w is not None and np.shape(w) == (len(on_mandible),) and np.isfinite(w).all():
-        return np.clip(np.asarray(w, dtype=float), 0.0, 1.0)
-    return on_mandible.astype(float)
+def jaw_weights(head, on_mandible: np.ndarray, depth: np.ndarray, rounds: int = 3) -> np.ndarray:
+    """Per skin vertex, the share of the jaw's motion its rest place follows.
+
+    Skin lying on the mandible (nearest bone, within 3 median tissue depths: lips and chin, not the neck
+    below) follows it fully; the share is then smoothed over the mesh (``rounds`` neighbour
+    averages) so the border to the skin over the skull does not tear. The reference's own skinning weights
+    (``skin_fields['jaw_weight']``, carried by every derived head) raise it where they are larger (chin, neck);
+    they are not used alone because they leave the lower lip on the skull.
+    """
+    faces = head.skin.faces
+    n = len(on_mandible)
+    e = skin_edges(faces)
+    adj = sp.coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), (n, n)).tocsr()
+    adj = adj + sp.identity(n, format="csr")
+    avg = sp.diags(1.0 / np.asarray(adj.sum(axis=1)).ravel()) @ adj
+    w = (on_mandible & (depth < 3.0 * np.median(depth))).astype(float)
+    for _ in range(rounds):
+        w = avg @ w
+    rig = (head.skin_fields or {}).get("jaw_weight") if hasattr(head, "skin_fields") else None
+    if rig is not None and np.shape(rig) == (n,) and np.isfinite(rig).all():
+        w = np.maximum(w, np.asarray(rig, dtype=float))
+    return np.clip(w, 0.0, 1.0)
 
 
 def build_system(head, params: TissueParameters | None = None) -> SpringSystem:
@@ -154,7 +169,7 @@ def build_system(head, params: TissueParameters | None = None) -> SpringSystem:
     kin_rest = np.concatenate([anchors, skin, layer.origins, layer.rest])
     org_jaw = np.asarray([head.muscles[k].bone == "mandible" for k in layer.origin_muscle], bool)
     kin_mandible = np.concatenate([on_mandible, np.zeros(V, bool), org_jaw, layer.node_mandible])
-    home_weight = jaw_weights(head, on_mandible)
+    home_weight = jaw_weights(head, on_mandible, np.linalg.norm(skin - anchors, axis=1))
     K = len(kin_rest)
     k_bone, k_home, k_drive = 0, V, 2 * V + O        # offsets of the blocks in Kin
     tether = np.arange(V)
