@@ -188,3 +188,19 @@ def test_age_command_writes_head_skin_landmarks_and_metrics(tmp_path, capsys):
     bad = tmp_path / "bad.csv"
     bad.write_text("not a table\n")
     assert main(["age", "reference", "--to", "5", "--table", str(bad), "-o", str(tmp_path / "y.head")]) == 1
+
+
+def test_skeletal_norms_set_the_tissue_depth_where_they_exist(aged):
+    twelve = aged[0][12].head
+    result = age_head(twelve, 8)                      # Riolo 1974 tabulates 6-16 y: both ages covered
+    check = next(t for t in result.targets if t.id == "menton-nasion")
+    assert check.hard is False and check.rule == "skull check"
+    assert abs(check.achieved - check.target) < 0.5
+    factor = result.head.thickness_scale["menton"]
+    assert factor == result.head.thickness_scale["nasion"] and factor != 1.0
+    assert any("menton-nasion" in w and "scaled" in w for w in result.warnings)
+    assert result.head.soft_tissue_depths()["menton"] == pytest.approx(
+        twelve.soft_tissue_depths()["menton"] * factor, rel=0.25)
+    # From 25 y there is no skeletal figure: measured and reported, no factor.
+    adult = next(t for t in aged[0][12].targets if t.id == "menton-nasion")
+    assert adult.target is None and "no skeletal figure" in adult.skipped and adult.achieved > 0

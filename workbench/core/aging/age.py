@@ -17,6 +17,7 @@ from ..errors import Cancelled, HeadShopError, InputError, NormTableError
 from ..warp import ThinPlateSpline
 from .arcs import half_arcs, virtual_landmarks
 from .solver import Constraint, Solution, circumference_of, soft_pairs, solve_landmarks, tps_weights
+from .skull import thickness_scales
 from .strength import muscle_strength_scale
 from .targets import CIRCUMFERENCE_ID, CRANIAL, DERIVED_ARCS, Target, build_targets, puff_factor, repair_triangles
 
@@ -246,10 +247,12 @@ def age_head(head, to_age: float, sex: str | None = None, from_age: float | None
     t1 = time.perf_counter()
     warp = final_warp(prep, targets, solution.positions, puff_factor(puffiness, age_from, age_to))
     step(0.4, "warping the head")
-    aged = head.warped(warp)
+    thickness, notes = thickness_scales(head, warp, targets)
+    aged = head.warped(warp, thickness_scale=thickness or None)
     t2 = time.perf_counter()
     result = AgingResult(aged, targets, skipped, warnings, conflicts(constraints, solution), solution, scale,
                          {"solve_s": t1 - t0, "warp_s": t2 - t1}, age_from, age_to, sex)
+    result.warnings += notes
     _record_achieved(result, aged, norms, constraints)
     aged.metadata = dict(aged.metadata)
     aged.metadata.update({"age": float(age_to), "sex": sex, "muscle_strength_scale": muscle_strength_scale(age_to)})
