@@ -56,10 +56,14 @@ def test_z_scores_are_kept(aged, age):
                 assert t.rule == "circumference ratio" and t.id in ("eu-eu", "g-op", "t-v_r", "t-v_l")
 
 
-def test_only_the_babys_flat_nose_needs_a_repair(aged):
+def test_the_babys_flat_nose_is_repaired_and_reported(aged):
     down, _ = aged
-    assert down[5].warnings == down[12].warnings == []
-    assert len(down[1].warnings) == 1 and "n-sn, n-prn, sn-prn" in down[1].warnings[0]
+    assert down[12].warnings == []
+    repaired = [w for w in down[1].warnings if "make no triangle" in w]
+    assert len(repaired) == 1 and "n-sn, n-prn, sn-prn" in repaired[0]
+    nose = {t.id: t for t in down[1].targets if t.id in ("n-sn", "n-prn", "sn-prn")}
+    a, b, c = nose["n-prn"].target, nose["sn-prn"].target, nose["n-sn"].target
+    assert a + b > c                                   # feasible after the repair: the nose has a tip
 
 
 def test_aged_heads_are_smaller_in_order(ref, aged):

@@ -7,7 +7,7 @@ import json
 def register(sub) -> None:
     p = sub.add_parser("measure", help="measure a head's landmarks against the anthropometric norm tables")
     p.add_argument("head", help="a head file, or 'reference' (reference:m for the male reference)")
-    p.add_argument("--sex", choices=None, help="f or m (default: the head's own)")
+    p.add_argument("--sex", help="f or m (default: the head's own)")
     p.add_argument("--age", type=float, help="age in years for the z-scores (default: the head's own)")
     p.add_argument("--table", action="append", metavar="T",
                    help="a norm table (bundled name or CSV path) laid over the defaults; may be repeated")
