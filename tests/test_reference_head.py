@@ -215,7 +215,7 @@ def test_feature_mesh_covers_the_landmarks_without_slivers_or_folds(head):
     n = len(head.skin_landmarks.names)
     assert tri.min() >= 0 and tri.max() < n and len(np.unique(tri)) == n
     pts = head.skin_landmarks.array(head)
-    assert triangle_min_angles(pts, tri).min() > 0.5
+    assert triangle_min_angles(pts, tri).min() > 2.0          # 3.0° where al and ac lie 4 mm apart
     # Closed, consistently oriented, outward: every edge twice in opposite directions; normals point outward.
     e = np.vstack([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
     assert len({tuple(x) for x in e}) == len(e)

@@ -25,7 +25,47 @@ def feature_triangulation(points: np.ndarray, names: list) -> np.ndarray:
     if len(np.unique(tri)) != len(p):
         missing = sorted(set(range(len(p))) - set(np.unique(tri)))
         raise LandmarkError(f"feature mesh leaves out landmarks {[names[i] for i in missing]}.")
-    return tri.astype(np.int64)
+    return improve_angles(p, tri.astype(np.int64), centre)
+
+
+def _outward(p: np.ndarray, t, centre: np.ndarray) -> float:
+    a, b, c = p[list(t)]
+    return float(np.dot(np.cross(b - a, c - a), (a + b + c) / 3 - centre))
+
+
+def improve_angles(points: np.ndarray, tri: np.ndarray, centre: np.ndarray, sweeps: int = 500) -> np.ndarray:
+    """Flip edges while that raises the smaller of the two triangles' smallest 3-D angles and both new
+    triangles still face outwards (no fold): the sphere's Delaunay made good in the head's own shape."""
+    p = np.asarray(points, float)
+    tri = [tuple(int(i) for i in t) for t in tri]
+    for _ in range(sweeps):
+        changed = False
+        where = {}
+        for k, t in enumerate(tri):
+            for j in range(3):
+                where[(t[j], t[(j + 1) % 3])] = k
+        for (a, b), k in list(where.items()):
+            k2 = where.get((b, a))
+            if k2 is None or k2 == k or tri[k] is None or tri[k2] is None:
+                continue
+            t1, t2 = tri[k], tri[k2]
+            if (a, b) not in {(t1[j], t1[(j + 1) % 3]) for j in range(3)} or \
+                    (b, a) not in {(t2[j], t2[(j + 1) % 3]) for j in range(3)}:
+                continue
+            c = next(i for i in t1 if i not in (a, b))
+            d = next(i for i in t2 if i not in (a, b))
+            if c == d:
+                continue
+            n1, n2 = (a, d, c), (d, b, c)      # the flipped pair, same orientation
+            old = triangle_min_angles(p, np.array([t1, t2])).min()
+            new = triangle_min_angles(p, np.array([n1, n2])).min()
+            if new > old + 1e-6 and _outward(p, n1, centre) > 0 and _outward(p, n2, centre) > 0:
+                tri[k], tri[k2] = n1, n2
+                changed = True
+                break
+        if not changed:
+            break
+    return np.array(tri, dtype=np.int64)
 
 
 def triangle_min_angles(points: np.ndarray, tri: np.ndarray) -> np.ndarray:
