@@ -290,3 +290,23 @@ def test_compiled_and_numpy_steps_agree(system):
     assert np.abs(out[0][0] - out[1][0]).max() < 1e-8
     assert np.abs(out[0][1] - out[1][1]).max() < 1e-6
     assert np.abs(out[0][0] - system.rest).max() > 5.0       # and they did move
+
+
+def test_smile_on_an_aged_child_head(head, smile):
+    """The aging step's head (age 5) smiles with the same muscles: same direction, magnitude scaled by its size
+    and by the strength factor the aging step wrote (paper §8)."""
+    from workbench.core.aging import age_head
+
+    child = age_head(head, 5.0).head
+    strength = child.metadata["muscle_strength_scale"]
+    assert 0.6 < strength < 1.0
+    system = build_system(child, parameters_for_head(child))
+    assert system.params.strength_scale == pytest.approx(strength)
+    moved = landmark_moves(child, settle(system, load_expression("smile")).skin, ["ch_r", "ch_l"])
+    lm, c_lm = head.skin_landmark_positions(), child.skin_landmark_positions()
+    size = np.linalg.norm(c_lm["zy_r"] - c_lm["zy_l"]) / np.linalg.norm(lm["zy_r"] - lm["zy_l"])
+    for side in ("ch_r", "ch_l"):
+        a, b = smile[side], moved[side]
+        assert a @ b / np.linalg.norm(a) / np.linalg.norm(b) > 0.9
+        ratio = np.linalg.norm(b) / np.linalg.norm(a)
+        assert abs(ratio / (size * strength) - 1.0) < 0.15, (ratio, size, strength)
