@@ -95,7 +95,7 @@ class ThinPlateSpline:
         b = np.zeros((n + 4, 3))
         b[:n] = target
         try:
-            lu = scipy.linalg.lu_factor(a, check_finite=False)
+            lu = scipy.linalg.lu_factor(a, overwrite_a=True, check_finite=False)  # a is ours: no copy
             x = scipy.linalg.lu_solve(lu, b, check_finite=False)
         except (np.linalg.LinAlgError, ValueError) as exc:  # pragma: no cover - guarded by checks above
             raise WarpError(f"the landmark system is singular: {exc}") from exc
