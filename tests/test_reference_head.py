@@ -175,18 +175,18 @@ def test_upper_teeth_on_the_maxilla_lower_on_the_mandible(head):
         _, _, on = closest_points(head.part(bone), v[side])
         return np.median(np.linalg.norm(on - v[side], axis=1))
 
-    # The root side of each row sits on its own bone (measured: upper ~1.5 mm, lower ~9 mm from the cut crest).
+    # The root side of each row sits on its own bone (measured median: upper 2.4 mm, lower 1.8 mm).
     assert root_gap("upper_teeth", "skull", True) < 4.0
-    assert root_gap("lower_teeth", "mandible", False) < 10.0
+    assert root_gap("lower_teeth", "mandible", False) < 4.0
     assert root_gap("upper_teeth", "skull", True) < root_gap("upper_teeth", "mandible", True)
     assert root_gap("lower_teeth", "mandible", False) < root_gap("lower_teeth", "skull", False)
     # One dentition: no OpenSim crowns left below the upper alveolar crest in the dental arch (faces that
-    # straddle the crest keep a corner up to one face, ~8 mm on this mesh, below it).
+    # straddle the crest keep a corner up to one face, ≤ 10 mm on this mesh, below it).
     pr = head.skull_landmark_positions()["prosthion"]
     arch = head.upper_teeth.vertices
     sk = head.skull.vertices
     inside_arch = (np.abs(sk[:, 0]) < np.abs(arch[:, 0]).max()) & (sk[:, 2] > arch[:, 2].min())
-    assert not (inside_arch & (sk[:, 1] < pr[1] - 8.0)).any()
+    assert not (inside_arch & (sk[:, 1] < pr[1] - 10.0)).any()
     assert head.skull.n_vertices < 3343                               # the crowns' vertices are gone
 
 
@@ -280,7 +280,7 @@ def test_male_reference_is_complete_and_sound():
     assert lm_m["v"][1] - lm_m["gn"][1] > lm_f["v"][1] - lm_f["gn"][1]
     probe = Probe(_merge([capped(male.skin), male.eyes, male.upper_teeth, male.lower_teeth]))
     assert not exposed(probe, male.skull.vertices).any() and not exposed(probe, male.mandible.vertices).any()
-    opened = open_mouth(male, 25.0)
+    opened = open_mouth(male, 28.0)
     teeth = cKDTree(male.lower_teeth.vertices).query(male.mandible.vertices)[0] < 6.0
     off, _, _ = signed_offsets(opened.skin, opened.mandible.vertices)
     assert off[~teeth].max() < 0.0

@@ -20,7 +20,7 @@ TOOLS = Path(__file__).resolve().parent
 ROOT = TOOLS.parent
 sys.path[:0] = [str(TOOLS), str(ROOT)]
 
-from reference_fit import fit_bones, remove_bone_teeth, thickness_targets  # noqa: E402
+from reference_fit import crown_masks, fit_bones, remove_bone_teeth, thickness_targets  # noqa: E402
 from reference_skin import (NECK_BELOW_GN, apply_frame, head_skin, helper_meshes, load_makehuman,  # noqa: E402
                             region_masks, rotation_x)
 from reference_sources import (ANNY, JAW_STL, M_TO_MM, MPFB_LICENCE, POSE2SIM, POSE2SIM_LICENCE,  # noqa: E402
@@ -162,11 +162,12 @@ def build(sex: str, cache: Path, out_dir: Path) -> Path:
     targets, _ = thickness_targets(skin, skin_lm, PAIRS)
     skin_lm.update(skin_gonion(skin, bones["mandible"], bone_lm, targets))
     targets, depths = thickness_targets(skin, skin_lm, PAIRS)
+    crowns = crown_masks(bones, bone_lm)
     fitted, warp = fit_bones(bones, bone_lm, targets, helpers, skin, condyle_centres(bones["mandible"]),
-                             mh.jaw_weight[skin.vertex_data["hm08_index"]], log=log)
+                             mh.jaw_weight[skin.vertex_data["hm08_index"]], crowns, log=log)
     hinge = warp.transform(condyle_centres(bones["mandible"]))
     bone_pos = {n: p for n, p in zip(SKULL_NAMES, warp.transform(np.array([bone_lm[n] for n in SKULL_NAMES])))}
-    fitted = remove_bone_teeth(fitted, bone_pos)
+    fitted = remove_bone_teeth(fitted, crowns)
     skin_set = surface_set({"skin": skin}, skin_lm, SKIN_NAMES, lambda n: "skin")
     bone_set = surface_set(fitted, bone_pos, SKULL_NAMES, mesh_of)
     feature = feature_triangulation(np.array([skin_lm[n] for n in SKIN_NAMES]), list(SKIN_NAMES))

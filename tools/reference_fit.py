@@ -68,6 +68,8 @@ CLEARANCE_ROUNDS = 12
 CLEARANCE_SPACING = (8.0, 6.0, 5.0, 4.0, 4.0, 3.0, 3.0, 2.5, 2.5, 2.0, 2.0, 2.0)
 OPENINGS = (10.0, 20.0, 28.0)   # degrees of mouth opening the mandible must stay under the skin through
 OPEN_CLEARANCE = 0.5   # mm under the skin required in the opened poses
+ARCH_HALF_WIDTH = 35.0  # mm: half the width of the OpenSim dental arch region (crowns), each side of the midline
+ARCH_DEPTH = 50.0      # mm: depth of the dental arch behind the front teeth (to the last molars)
 ROOT_SAMPLES = 10      # per jaw: points of the teeth's root side that the alveolar bone is drawn onto
 ROOT_GAP = 1.5         # mm: the bone ends this close to the teeth's root side
 GUM_ZONE = 6.0         # mm: alveolar bone this close to the MakeHuman teeth borders the mouth (no gums modelled)
@@ -98,7 +100,7 @@ def _root_samples(teeth: np.ndarray, up: bool) -> np.ndarray:
 
 
 def fit_bones(bones: dict, bone_lm: dict, targets: dict, helpers: dict, skin: Mesh, condyles: np.ndarray,
-              jaw_weight: np.ndarray, log=print):
+              jaw_weight: np.ndarray, crowns: dict, log=print):
     """Warp the bones so their paired landmarks land on the targets, then keep them under the skin.
 
     One TPS: the landmark pairs, plus, round by round, bone vertices that come closer than CLEARANCE to the
@@ -112,6 +114,7 @@ def fit_bones(bones: dict, bone_lm: dict, targets: dict, helpers: dict, skin: Me
     dst = np.array([targets[n] for n in names])
     pool = np.vstack([bones["skull"].vertices, bones["mandible"].vertices])
     on_mandible = np.r_[np.zeros(bones["skull"].n_vertices, bool), np.ones(bones["mandible"].n_vertices, bool)]
+    crown = np.r_[crowns["skull"], crowns["mandible"]]          # removed afterwards: they constrain nothing
     teeth = np.vstack([helpers["upper_teeth"].vertices, helpers["lower_teeth"].vertices])
     roots = np.vstack([_root_samples(helpers["upper_teeth"].vertices, up=True),
                        _root_samples(helpers["lower_teeth"].vertices, up=False)])
@@ -135,14 +138,14 @@ def fit_bones(bones: dict, bone_lm: dict, targets: dict, helpers: dict, skin: Me
             goal[miss] = rot.inv().apply(o_p[miss] - (OPEN_CLEARANCE + 1.0) * o_n[miss] - c) + c
         # The teeth sit on their bone: each root sample pulls the nearest bone vertex of its jaw onto it.
         for k, r in enumerate(roots):
-            cand = np.flatnonzero(on_mandible == root_bone[k])
+            cand = np.flatnonzero((on_mandible == root_bone[k]) & ~crown)
             j = cand[np.argmin(np.linalg.norm(moved[cand] - r, axis=1))]
             gap = np.linalg.norm(moved[j] - r)
             if gap > ROOT_GAP and gap - ROOT_GAP > need[j]:
                 need[j] = gap - ROOT_GAP
                 goal[j] = r + (moved[j] - r) * (ROOT_GAP / gap)
                 gum[j] = False
-        bad = np.flatnonzero(np.isfinite(need) & ~gum)
+        bad = np.flatnonzero(np.isfinite(need) & ~gum & ~crown)
         log(f"bone fit round {round_}: {len(bad)} bone vertices too close to the skin at rest or opened "
             f"(worst by {need[bad].max() if len(bad) else 0.0:.2f} mm), {len(extra_src)} clearance constraints")
         if not len(bad) or round_ == CLEARANCE_ROUNDS:
@@ -166,24 +169,29 @@ def _drop_faces(mesh: Mesh, drop: np.ndarray) -> Mesh:
     return Mesh(mesh.vertices[used], inv.reshape(faces.shape), mesh.name)
 
 
-def remove_bone_teeth(fitted: dict, bone_pos: dict, margin: float = 3.0) -> dict:
-    """One dentition: the MakeHuman teeth stay (they fit the MakeHuman lips, tongue and mouth), the OpenSim
-    crowns go. Crowns are the bone faces on the occlusal side of the alveolar crest inside the MakeHuman
-    dental arch (+ margin): below prosthion's height on the cranium; above the lower crest on the mandible
-    (the lower incisal edge minus LOWER_INCISOR_CROWN)."""
+def crown_masks(bones: dict, bone_lm: dict) -> dict:
+    """The OpenSim tooth crowns, on the unfitted bones: cranium vertices below prosthion's height, mandible
+    vertices above the lower alveolar crest (lower incisal edge − LOWER_INCISOR_CROWN), both within the
+    dental arch (ARCH_HALF_WIDTH to each side, ARCH_DEPTH behind the front teeth)."""
     from workbench.core.reference_skull import LOWER_INCISOR_CROWN
 
+    out = {}
+    v = bones["skull"].vertices
+    pr = bone_lm["prosthion"]
+    out["skull"] = (v[:, 1] < pr[1]) & (np.abs(v[:, 0]) < ARCH_HALF_WIDTH) & (v[:, 2] > pr[2] - ARCH_DEPTH)
+    v = bones["mandible"].vertices
+    pg = bone_lm["pogonion"]
+    front = (np.abs(v[:, 0]) < 5) & (v[:, 2] > pg[2] - 15)
+    crest = v[front, 1].max() - LOWER_INCISOR_CROWN
+    out["mandible"] = (v[:, 1] > crest) & (np.abs(v[:, 0]) < ARCH_HALF_WIDTH) & (v[:, 2] > pg[2] - ARCH_DEPTH)
+    return out
+
+
+def remove_bone_teeth(fitted: dict, crowns: dict) -> dict:
+    """One dentition: the MakeHuman teeth stay (they fit the MakeHuman lips, tongue and mouth), the OpenSim
+    crowns (``crown_masks``) go: every bone face whose corners are all crown vertices."""
     out = dict(fitted)
-    for part, teeth, sign, level in (
-            ("skull", "upper_teeth", -1.0, bone_pos["prosthion"][1]),
-            ("mandible", "lower_teeth", 1.0, None)):
-        mesh, arch = fitted[part], fitted[teeth].vertices
-        v = mesh.vertices
-        if level is None:
-            front = (np.abs(v[:, 0]) < 5) & (v[:, 2] > bone_pos["pogonion"][2] - 15)
-            level = v[front, 1].max() - LOWER_INCISOR_CROWN
-        half = np.abs(arch[:, 0]).max() + margin
-        in_arch = (np.abs(v[:, 0]) < half) & (v[:, 2] > arch[:, 2].min() - margin)
-        crown = in_arch & (sign * (v[:, 1] - level) > 0)
-        out[part] = _drop_faces(mesh, crown[mesh.faces].all(axis=1))
+    for part in ("skull", "mandible"):
+        mesh = fitted[part]
+        out[part] = _drop_faces(mesh, crowns[part][mesh.faces].all(axis=1))
     return out
