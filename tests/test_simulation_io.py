@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from workbench.cli import main
+from workbench.core.errors import InputError
 from workbench.core.simulation import Timeline, load_expression, simulate
 from workbench.core.simulation.gltf import read_glb, write_glb
 
@@ -182,3 +183,18 @@ def test_keyframe_file_drives_a_sequence(tmp_path, head):
                  str(tmp_path / "bad.glb")]) == 1
     assert main(["simulate", "reference", "--keyframes", str(path), "--expression", "smile"]) == 1
     assert not (tmp_path / "bad.glb").exists()
+
+
+def test_mp4_video_of_a_short_animation(tmp_path, head):
+    import imageio.v3 as iio
+
+    from workbench.render.animation import render_animation
+
+    anim = simulate(head, Timeline.expression(load_expression("jaw_open"), 0.2), seconds=0.2, fps=10)
+    path = render_animation(head, anim, tmp_path / "jaw.mp4", size=(96, 96))
+    frames = iio.imread(path, index=None)
+    assert frames.shape[0] == 3 and frames.shape[1:3] == (96, 96)
+    assert np.abs(frames[-1].astype(int) - frames[0].astype(int)).mean() > 0.5    # the jaw moved on screen
+    with pytest.raises(InputError, match=r"\.mp4 or \.gif"):
+        render_animation(head, anim, tmp_path / "jaw.avi")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["jaw.mp4"]
