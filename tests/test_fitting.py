@@ -1,10 +1,14 @@
 """Fitting the reference head to scans: synthetic scans from the reference head (truth known), bad input."""
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from fitting_synth import GIVEN, HELD_OUT, face_scan, random_pose, smooth_warp, truth_landmarks
+sys.path.insert(0, str(Path(__file__).resolve().parent))   # helper beside the tests, package or not
+from fitting_synth import GIVEN, HELD_OUT, face_scan, random_pose, smooth_warp, truth_landmarks  # noqa: E402
 from workbench.core.errors import Cancelled, InputError, LandmarkError
 from workbench.core.fitting import fit_head, metrics, predict_landmarks
 from workbench.core.fitting import featuremesh as fm

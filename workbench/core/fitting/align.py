@@ -19,6 +19,7 @@ _COS_NORMAL = 0.5           # normals within 60°: a correspondence on the same 
 # (points, ICP steps, hypotheses kept, exact closest points)
 _SCHEDULE = ((100, 10, 40, False), (400, 12, 8, False), (1500, 8, 4, True))
 _FAR = 1e12
+FACE_FOCUS = True         # the affine refinement pairs only on the reference face region
 _FACE_MM = 4.0             # face coverage: reference face samples with scan data this close
 _FLOOR_MM = 3.0            # distance always counted as close (mm), whatever the current median
 _TRIM = 0.6                 # keep the best 60 % of scan→reference pairs (shoulders, hair, specks drop out)
@@ -181,17 +182,17 @@ def align_scan(scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: floa
     # The few survivors are told apart by the face itself: how many face landmarks find the scan surface
     # (near, normals agreeing) after an affine refinement. A turned bust or a skull cap loses here.
     for a in cands:
-        a.affine = affine_refine(scan, ref, a.scan_to_std)
+        a.affine = affine_refine(scan, ref, a.scan_to_std, face_mask=face_mask if FACE_FOCUS else None)
         a.face_evidence = landmarks(a.affine)
     return max(cands, key=lambda a: a.face_evidence)
 
 
 def affine_refine(scan: Surface, ref: Surface, scan_to_std: np.ndarray, steps: int = 12, seed: int = 3,
-                  count: int = 2000) -> np.ndarray:
+                  count: int = 2000, face_mask: np.ndarray | None = None) -> np.ndarray:
     """A 3×4 affine map (as 4×4) from the scan onto the reference skin, refined from a similarity by two-way
     trimmed ICP: it absorbs a longer or wider face than the reference's, so landmarks transfer closer."""
     q, qf = scan.sample(count, seed)
-    p, pf = ref.sample(count, seed + 1)
+    p, pf = ref.sample(count, seed + 1, mask=face_mask)
     qn, pn = scan.normals[qf], ref.normals[pf]
     m = scan_to_std.copy()
     lin0 = m[:3, :3]
@@ -204,6 +205,8 @@ def affine_refine(scan: Surface, ref: Surface, scan_to_std: np.ndarray, steps: i
         agree = (ref.normals[face] * nq).sum(1) > _COS_NORMAL
         cut = np.quantile(np.where(agree, dist, np.inf), _TRIM)
         f_ok = agree & (dist <= cut)
+        if face_mask is not None:                                 # only pairs on the face: features decide
+            f_ok &= face_mask[face]
         med = float(np.median(dist[f_ok])) if f_ok.any() else 1.0
         y = np.linalg.solve(m[:3, :3], (p - m[:3, 3]).T).T
         qpos, qface, _ = scan.closest(y)

@@ -21,7 +21,7 @@ FAR_MM = 30.0             # a placed landmark farther than this from the scan is
 CONTRADICT_MM = 30.0      # a placed landmark this far from where the others put it is contradictory
 SCALE_WARN = (0.6, 1.6)   # head size relative to the reference beyond which the stated unit is doubted
 # A scan is refused as "not a head" when the pose fit leaves this median distance (mm) or covers less face.
-NOT_HEAD_MEDIAN_MM, NOT_HEAD_EVIDENCE = 4.0, 0.48   # calibrated: LPS 11/22, skull 10/22 (see docs/fitting.md)
+NOT_HEAD_MEDIAN_MM, NOT_HEAD_EVIDENCE = 4.0, 0.6   # calibrated: heads 0.77-0.82, bare skull 0.45 (docs/fitting.md)
 FACE_LANDMARKS = {"ex", "en", "prn", "ch", "sn", "n", "g", "ls", "li", "sto", "al", "pg", "c'", "se", "sbal", "ac"}
 
 
