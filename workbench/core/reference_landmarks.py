@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import LandmarkError
-from .mesh import Mesh, SurfacePoints, closest_points
+from .mesh import Mesh, closest_points
 from .surface_probe import Probe, front_profile, local_extrema
 
 MIDLINE = ("v", "g", "n", "se", "prn", "c'", "sn", "ls", "sto", "li", "sl", "pg", "gn", "op")
@@ -190,7 +190,7 @@ def right_landmarks(probe: Probe, skin: Mesh, regions: dict, eyes_r: Mesh, eye_c
         & (v[:, 1] < out["or"][1] + 2) & (v[:, 1] > out["or"][1] - 25)
     out["zy"] = v[cheek][np.argmin(v[cheek, 0])]
     # ft: on the horizontal section FT_ABOVE_G above glabella, where the surface turns 45° from front to side.
-    out["ft"] = _turning_point(skin, mid["g"][1] + FT_ABOVE_G)
+    out["ft"] = turning_point(skin, mid["g"][1] + FT_ABOVE_G)
     # Nose: the nose region of the MakeHuman nose targets.
     nose = regions["nose"] & _right(v) & (v[:, 1] < mid["prn"][1] + 5) & (v[:, 1] > mid["sn"][1] - 3)
     nv = v[nose]
@@ -238,7 +238,7 @@ def _corner(skin: Mesh, width_offsets: np.ndarray) -> np.ndarray:
     return skin.vertices[int(np.argmax(dx))]
 
 
-def _turning_point(skin: Mesh, y: float) -> np.ndarray:
+def turning_point(skin: Mesh, y: float) -> np.ndarray:
     """On the right front of the horizontal section at height y, the point whose normal is 45° off forward."""
     import trimesh
 
@@ -273,7 +273,3 @@ def place_skin_landmarks(skin: Mesh, regions: dict, eyes: Mesh, eye_centres: np.
     pts = np.array([out[n] for n in names])
     _, _, snapped = closest_points(skin, pts)
     return dict(zip(names, snapped))
-
-
-def surface_points(mesh: Mesh, positions: dict, names) -> SurfacePoints:
-    return SurfacePoints.from_points(mesh, np.array([positions[n] for n in names]))

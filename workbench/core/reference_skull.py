@@ -9,6 +9,7 @@ import numpy as np
 
 from .errors import LandmarkError
 from .mesh import Mesh, closest_points
+from .reference_landmarks import turning_point
 from .surface_probe import Probe, front_profile, local_extrema
 
 SKULL_MIDLINE = ("vertex", "glabella", "nasion", "rhinion", "subspinale", "prosthion", "supramentale",
@@ -127,12 +128,6 @@ def orbitale_right(probe: Probe, skull: Mesh, glabella: np.ndarray) -> np.ndarra
     return below
 
 
-def _turning_point(probe_mesh: Mesh, y: float) -> np.ndarray:
-    from .reference_landmarks import _turning_point as tp
-
-    return tp(probe_mesh, y)
-
-
 def porion_right(probe: Probe, skull: Mesh, condyle_top: np.ndarray) -> np.ndarray:
     """Right porion. The OpenSim cranium models no ear canal, so the meatus is placed where it lies relative to
     the mandibular condyle: PORION_BEHIND_CONDYLE behind and PORION_ABOVE_CONDYLE above the condyle's top,
@@ -158,7 +153,7 @@ def place_skull_landmarks(skull: Mesh, mandible: Mesh, condyles: np.ndarray) -> 
     arch = (v[:, 0] < 0) & (v[:, 1] < right["orbitale"][1] + 2) & (v[:, 1] > right["orbitale"][1] - 30) \
         & (v[:, 2] > right["porion"][2]) & (v[:, 2] < right["orbitale"][2])
     right["zygion"] = v[arch][np.argmin(v[arch, 0])]
-    right["frontotemporale"] = _turning_point(skull, out["glabella"][1] + FT_ABOVE_GLABELLA)
+    right["frontotemporale"] = turning_point(skull, out["glabella"][1] + FT_ABOVE_GLABELLA)
     # Gonion: the point of the right mandibular angle farthest down and back (bisector of ramus and base).
     side = mv[:, 0] < -20
     score = -(mv[side, 1] + mv[side, 2])

@@ -67,16 +67,6 @@ def front_profile(probe: Probe, y_min: float, y_max: float, step: float = 0.25, 
     return pts[np.isfinite(pts).all(1)]
 
 
-def horizontal_section(probe: Probe, y: float, centre_xz, n: int = 720) -> np.ndarray:
-    """Outer contour of the horizontal section at height ``y``: rays inward from a circle around ``centre_xz``."""
-    ang = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
-    cx, cz = centre_xz
-    far = np.column_stack([cx + 400 * np.sin(ang), np.full(n, y), cz + 400 * np.cos(ang)])
-    t, hits = probe.cast(far, np.column_stack([-np.sin(ang), np.zeros(n), -np.cos(ang)]))
-    hits[~np.isfinite(t)] = np.nan
-    return hits
-
-
 def local_extrema(values: np.ndarray, kind: str, window: int = 8) -> np.ndarray:
     """Indices of local maxima (kind='max') or minima of a 1-D series over ±window samples."""
     v = np.asarray(values, float)
@@ -88,20 +78,6 @@ def local_extrema(values: np.ndarray, kind: str, window: int = 8) -> np.ndarray:
     idx = np.flatnonzero((v >= peak) & (np.arange(len(v)) > 0) & (np.arange(len(v)) < len(v) - 1))
     # A plateau counts once: keep the first index of each run.
     return idx[np.r_[True, np.diff(idx) > 1]] if len(idx) else idx
-
-
-def inside_upward(probe: Probe, points) -> np.ndarray:
-    """True where ``points`` lie inside a head surface that is closed except below (the neck cut): an odd number
-    of crossings on the ray straight up. Rays slightly tilted in three ways vote, so grazing hits do not decide."""
-    p = np.asarray(points, float).reshape(-1, 3)
-    votes = np.zeros(len(p), int)
-    o3d = probe._o3d
-    for d in ((0.013, 1.0, 0.007), (-0.011, 1.0, 0.012), (0.004, 1.0, -0.015)):
-        d = np.asarray(d) / np.linalg.norm(d)
-        rays = np.hstack([p, np.broadcast_to(d, p.shape)]).astype(np.float32)
-        n = probe.scene.count_intersections(o3d.core.Tensor(rays)).numpy()
-        votes += n % 2
-    return votes >= 2
 
 
 def sphere_directions(n: int) -> np.ndarray:
