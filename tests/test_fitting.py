@@ -169,3 +169,12 @@ def test_wrong_unit_is_warned(ref, synthetic):
     big = Mesh(scan.vertices * 10, scan.faces)                      # "mm" that are really tenths of mm
     result = fit_head(big, ref, landmarks={n: truth[n] * 10 for n in GIVEN}, iterations=0)
     assert any("unit is probably wrong" in w for w in result.warnings)
+
+
+def test_wrong_unit_without_landmarks_falls_back_to_a_free_scale(ref, synthetic):
+    _, _, scan = synthetic
+    big = Mesh(scan.vertices * 10, scan.faces)                      # stated mm, really tenths of mm
+    result = fit_head(big, ref, iterations=0)
+    assert any("unit is probably wrong" in w for w in result.warnings)
+    # the head keeps the reference's size and the transform carries the factor 10 back onto the scan
+    assert abs(np.cbrt(np.linalg.det(result.head.standard_to_scan[:3, :3])) - 10.0) < 1.0

@@ -22,7 +22,8 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", required=True, help="the fitted head file (.head)")
     p.add_argument("--export-skin", metavar="OUT.ply", help="also write the fitted skin")
     p.add_argument("--export-skull", metavar="OUT.ply", help="also write the fitted cranium and mandible")
-    p.add_argument("--export-landmarks", metavar="OUT.csv", help="also write skin and skull landmarks: name,layer,x,y,z")
+    p.add_argument("--export-landmarks", metavar="OUT.csv",
+                   help="also write skin and skull landmarks: name,layer,x,y,z")
     p.add_argument("--metrics", metavar="OUT.json", help="scan-to-skin distances, pairs per iteration, timings")
     p.add_argument("--frame", choices=("scan", "standard"), default="scan",
                    help="frame of the exports: the scan's own frame and units (default) or the standard frame in mm")
@@ -86,8 +87,9 @@ def run(args) -> int:
         print(f"fit: WARNING: {w}", file=sys.stderr)
     _write_all(result, args, report)
     d = result.distances[-1]
+    pairs = result.pairs_per_iteration[-1] if result.iterations else len(result.landmarks.names)
     print(f"fit: wrote {args.output}: median scan-to-skin {d['median_mm']:.2f} mm, 95th percentile "
-          f"{d['p95_mm']:.2f} mm over {d['fraction']:.0%} of the scan; {result.pairs_per_iteration[-1] if result.iterations else len(result.landmarks.names)} landmark pairs")
+          f"{d['p95_mm']:.2f} mm over {d['fraction']:.0%} of the scan; {pairs} landmark pairs")
     return 0
 
 

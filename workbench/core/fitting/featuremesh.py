@@ -18,7 +18,8 @@ def subdivide(tris: np.ndarray, first_new: int) -> tuple[np.ndarray, np.ndarray]
 
 
 def flip_old_edges(tris: np.ndarray) -> np.ndarray:
-    """Flip every interior edge between two old vertices (√3-subdivision): (a, b, m), (b, a, m') → (a, m', m), (m', b, m).
+    """Flip every interior edge between two old vertices (√3-subdivision):
+    (a, b, m), (b, a, m') → (a, m', m), (m', b, m).
 
     ``tris`` must come straight from :func:`subdivide`: the old edge of each child is its first two vertices.
     """

@@ -65,6 +65,10 @@ class _Steps:
             self.progress(min(self.done / self.total, 1.0), message)
 
 
+class NotAHead(InputError):
+    """The automatic pose found no face on the scan."""
+
+
 class ScaledWarp:
     """``warp`` followed by a uniform scale about the origin (the working frame → the scan's true size)."""
 
@@ -142,10 +146,11 @@ def _auto_pose(reference, scan: Surface, scale_known: bool) -> Alignment:
 
     a = align_scan(scan, ref, face_mask(reference), unit_mm=1.0 if scale_known else None, landmarks=evidence)
     if a.face_evidence < NOT_HEAD_EVIDENCE or a.median_mm > NOT_HEAD_MEDIAN_MM:
-        raise InputError(f"this does not look like a head scan: the best alignment with the reference head "
-                         f"leaves a median distance of {a.median_mm:.1f} mm and only {a.face_evidence:.0%} of the "
-                         "face landmarks (eyes, nose, mouth) find a matching surface. Check that the file is a head or face surface (not a skull or an "
-                         "object), or place landmarks (--landmarks) to fit it anyway.")
+        raise NotAHead(f"this does not look like a head scan: the best alignment with the reference head "
+                       f"leaves a median distance of {a.median_mm:.1f} mm and only {a.face_evidence:.0%} of the "
+                       "face landmarks (eyes, nose, mouth) find a matching surface. Check that the file is a head "
+                       "or face surface (not a skull or an object), or place landmarks (--landmarks) to fit it "
+                       "anyway.")
     return a
 
 
@@ -194,7 +199,16 @@ def fit_head(scan: Mesh, reference, landmarks: dict | None = None, iterations: i
         to_std, given = _placed_pose(reference, landmarks, surface_raw)
         alignment = None
     else:
-        alignment = _auto_pose(reference, surface_raw, scale_known)
+        try:
+            alignment = _auto_pose(reference, surface_raw, scale_known)
+        except NotAHead:
+            if not scale_known:
+                raise
+            alignment = _auto_pose(reference, surface_raw, False)   # the stated unit may be the mistake
+            scale_known = False
+            warnings.append(f"at the stated unit no head fits; with a free scale it does, at "
+                            f"{1 / alignment.scale:.3g}× the reference's size: the unit is probably wrong "
+                            "(check --units). The head keeps the reference's size; exports still overlay the scan.")
         to_std, given = alignment.scan_to_std, []
     rel_scale = 1.0 / sim.scale_of(to_std)                # the scan's head size relative to the reference
     to_final = np.diag([rel_scale] * 3 + [1.0]) @ to_std if scale_known else to_std

@@ -54,7 +54,8 @@ def landmark_warp_from(ref_pos: np.ndarray, target: np.ndarray, names: list, smo
     """Similarity for 3 landmarks, thin-plate spline from 4 (similarity when the 4+ are coplanar)."""
     if len(names) < 3:
         raise LandmarkError(f"warp-assisted placement needs at least 3 placed landmarks; got {len(names)} "
-                            f"({', '.join(names) or 'none'}). Place three well-spread ones first (e.g. ex_r, ex_l, prn).")
+                            f"({', '.join(names) or 'none'}). Place three well-spread ones first "
+                            "(e.g. ex_r, ex_l, prn).")
     if len(names) == 3:
         return SimilarityWarp(ref_pos, target, names=names)
     try:
