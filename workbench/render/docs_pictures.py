@@ -49,7 +49,8 @@ def make_pictures(head, out: Path) -> list[Path]:
         scene.set_wrinkles((1.0, 1.0, 1.0))
         wrinkled = snapshot(plotter)
         made.append(out / "render-wrinkles.png")
-        _side_by_side([relaxed, wrinkled], made[-1], ["relaxed", "frontalis, orbicularis oculi, zygomaticus contracted"])
+        _side_by_side([relaxed, wrinkled], made[-1],
+                      ["relaxed", "frontalis, orbicularis oculi, zygomaticus contracted"])
         scene.set_wrinkles((0.0, 0.0, 0.0))
         lm = head.skin_landmark_positions()
         cheek = closest_points(head.skin, 0.5 * (lm["zy_r"] + lm["al_r"])[None])[2][0]   # onto the skin
