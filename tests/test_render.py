@@ -80,6 +80,25 @@ def test_right_profile_faces_the_picture_right(head):
         plotter.close()
 
 
+def test_eyes_have_a_dark_pupil_in_a_light_sclera(head):
+    plotter = offscreen_plotter((400, 400))
+    try:
+        scene = build_scene(plotter, head)
+        scene.set_view("front")
+        image = snapshot(plotter).astype(int)
+        for k in (0, 1):
+            centre = head.eye_centres[k]
+            radius = np.median(np.linalg.norm(head.eyes.vertices - centre, axis=1))
+            col, row = np.round(project(plotter, (centre + [0.0, 0.0, radius])[None])[0]).astype(int)
+            assert image[row - 1:row + 2, col - 1:col + 2].mean() < 60               # pupil
+            ex = project(plotter, head.skin_landmark_positions()["ex_r" if k == 0 else "ex_l"][None])[0]
+            c, r = np.round(np.array([col, row]) + 0.72 * (ex - [col, row])).astype(int)   # between iris and canthus
+            pixel = image[r, c]
+            assert pixel.mean() > 120 and pixel.max() - pixel.min() < 25                # white, not skin
+    finally:
+        plotter.close()
+
+
 def test_landmarks_appear_in_their_colour_only_when_asked(head):
     with_lm = render_head(head, size=SIZE, landmarks=True)
     without = render_head(head, size=SIZE)

@@ -62,9 +62,10 @@ def test_turntable_video_has_every_frame_and_they_turn(tmp_path, suffix):
     # Front and back (frames 0 and 3) differ; every frame shows the head.
     assert np.abs(frames[0].astype(int) - frames[3].astype(int)).mean() > 3
     assert all((f[..., :3].sum(axis=2) < 3 * 240).mean() > 0.1 for f in frames)
-    # The head keeps its size while it turns: the silhouette's height is the same in every frame.
+    # The head keeps its scale while it turns (framing a box instead shrank the 45° frames by 1/sqrt 2): the
+    # silhouette heights differ only by the head's own shape (neck cut lower at the back).
     heights = [np.ptp(np.nonzero((f[..., :3].sum(axis=2) < 3 * 240).any(axis=1))[0]) for f in frames]
-    assert max(heights) - min(heights) <= 0.06 * 96
+    assert min(heights) > 0.8 * max(heights)
 
 
 def test_age_series_morphs_between_heads(tmp_path):

@@ -189,6 +189,7 @@ def test_shader_installs_on_a_plain_pyvista_actor_as_the_gui_makes_them(head, vt
         plotter.view_xy()
         before = snapshot(plotter)
         skin_shader.apply_skin_shader(actor, head=head)
+        relaxed = snapshot(plotter)
         skin_shader.set_wrinkles(actor, (1.0, 1.0, 1.0))
         after = snapshot(plotter)
         skin_shader.remove_skin_shader(actor)
@@ -197,6 +198,7 @@ def test_shader_installs_on_a_plain_pyvista_actor_as_the_gui_makes_them(head, vt
         plotter.close()
     assert "error" not in vtk_messages.GetOutput().lower()
     assert _diff(after, before).mean() > 3.0
+    assert (_diff(after, relaxed) > 10).sum() > 100              # the wrinkle maps reached the swapped mapper
     assert _diff(back, before).mean() < 0.5 * _diff(after, before).mean()
 
 

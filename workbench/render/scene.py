@@ -17,6 +17,7 @@ from workbench.core.errors import InputError
 from workbench.core.head import PARTS
 
 from . import skin_shader
+from .eye_shader import apply_eye_shader
 from .skin_maps import compute_skin_maps, wrinkle_contraction
 from .views import frame_camera
 
@@ -53,9 +54,14 @@ class _Normals:
         return n / np.where(length > 0, length, 1.0)
 
 
-def _set_normals(poly: pv.PolyData, normals: np.ndarray) -> None:
-    poly.point_data["Normals"] = normals
-    poly.point_data.active_normals_name = "Normals"
+def _set_normals(data, normals: np.ndarray) -> None:
+    """Point normals of a vtkPolyData, set through VTK (a pyvista wrapper of a mapper's input may be a copy)."""
+    from vtk.util.numpy_support import numpy_to_vtk
+
+    arr = numpy_to_vtk(np.ascontiguousarray(normals, dtype=np.float64), deep=True)
+    arr.SetName("Normals")
+    data.GetPointData().SetNormals(arr)
+    data.Modified()
 
 
 def muscle_lines(muscles) -> pv.PolyData:
@@ -110,6 +116,7 @@ class HeadScene:
         self.label_names: list = []
         self._skin_poly = None
         self._part_polys: dict = {}
+        self._drawn: dict = {}            # part -> the vtkPolyData objects its actors really draw
         self._normals: dict = {}
         self._maps = None
         self._shading = None
@@ -150,6 +157,10 @@ class HeadScene:
             else:
                 actor = self.plotter.add_mesh(poly, color=COLOURS[part], smooth_shading=True, specular=0.3,
                                               name=part, reset_camera=False)
+                if part == "eyes" and len(self.head.eye_centres) == 2:
+                    apply_eye_shader(actor, self.head)
+            # pyvista may draw a shallow copy of ``poly``: moving the part must update what is drawn.
+            self._drawn[part] = [actor.GetMapper().GetInput()]
             self.actors[part] = actor
 
     def _landmark_glyphs(self, points: np.ndarray) -> pv.PolyData:
@@ -335,9 +346,12 @@ class HeadScene:
                                                     "fmt": "%.1f", "color": "black"},
             reset_camera=False)
         self.actors["skin"].SetVisibility(False)
+        self._drawn.setdefault("skin", []).append(self.actors["scalars"].GetMapper().GetInput())
 
     def clear_scalars(self) -> None:
         if "scalars" in self.actors:
+            shown = self.actors["scalars"].GetMapper().GetInput()
+            self._drawn["skin"] = [d for d in self._drawn.get("skin", []) if d is not shown]
             self.plotter.remove_actor(self.actors.pop("scalars"))
             for title in list(self.plotter.scalar_bars.keys()):
                 self.plotter.remove_scalar_bar(title)
@@ -372,15 +386,14 @@ class HeadScene:
             n = 0 if poly is None else poly.n_points
             raise InputError(f"new {part} vertices must be ({n}, 3), got {v.shape}.")
         poly.points[:] = v
+        poly.GetPoints().Modified()
         normals = self._normals[part](v)
         _set_normals(poly, normals)
-        poly.Modified()
-        if part == "skin" and "scalars" in self.actors:
-            # pyvista maps a shallow copy for the colour map: same points, but its own normals array.
-            shown = pv.wrap(self.actors["scalars"].GetMapper().GetInput())
-            if shown is not poly and shown.n_points == len(v):
-                _set_normals(shown, normals)
-                shown.Modified()
+        for data in self._drawn.get(part, []):
+            if data.GetPoints() is not poly.GetPoints():                  # not shared: copy the new positions
+                data.GetPoints().DeepCopy(poly.GetPoints())
+            data.GetPoints().Modified()
+            _set_normals(data, normals)
         setattr(self.head, part, self.head.part(part).with_vertices(v))   # our own copy of the head
         for layer, lms in (("landmarks", self.head.skin_landmarks), ("skull_landmarks", self.head.skull_landmarks)):
             if layer in self._landmark_polys and part in lms.meshes:

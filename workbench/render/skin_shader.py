@@ -46,13 +46,23 @@ UNIFORMS = {"micro_scale": "microScale", "micro_depth": "microDepth", "bump_inte
 
 
 @lru_cache(maxsize=None)
-def shader_sections(stage: str) -> tuple:
-    """((VTK tag, code), ...) from resources/shaders/skin.<stage>.glsl, split at ``//@replace TAG`` lines."""
-    path = resource_path("shaders", f"skin.{stage}.glsl")
+def shader_sections(stage: str, shader: str = "skin") -> tuple:
+    """((VTK tag, code), ...) from resources/shaders/<shader>.<stage>.glsl, split at ``//@replace TAG`` lines."""
+    path = resource_path("shaders", f"{shader}.{stage}.glsl")
     if not path.is_file():
-        raise HeadShopError(f"the skin shader {path} is missing; reinstall Head Shop from its source tree.")
+        raise HeadShopError(f"the shader {path} is missing; reinstall Head Shop from its source tree.")
     parts = re.split(r"^//@replace (\S+)\s*$", path.read_text(), flags=re.M)
     return tuple((parts[i], parts[i + 1].strip("\n")) for i in range(1, len(parts), 2))
+
+
+def set_point_array(data, name: str, values: np.ndarray) -> None:
+    """Add a point array to a vtkPolyData through VTK itself (a pyvista wrapper may be a copy)."""
+    from vtk.util.numpy_support import numpy_to_vtk
+
+    arr = numpy_to_vtk(np.ascontiguousarray(values, dtype=np.float32), deep=True)
+    arr.SetName(name)
+    data.GetPointData().AddArray(arr)
+    data.Modified()
 
 
 def attach_maps(polydata, maps: SkinMaps, rest_vertices: np.ndarray) -> None:
@@ -60,7 +70,7 @@ def attach_maps(polydata, maps: SkinMaps, rest_vertices: np.ndarray) -> None:
     arrays = {"rest_position": rest_vertices, "maps": maps.maps, "wrinkle_weight": maps.wrinkle_weight,
               "wrinkle_phase": maps.wrinkle_phase}
     for glsl, name in ATTRIBUTES.items():
-        polydata.point_data[glsl] = np.ascontiguousarray(arrays[name], dtype=np.float32)
+        set_point_array(polydata, glsl, arrays[name])
 
 
 def uniform_maps(n_vertices: int) -> SkinMaps:
@@ -93,19 +103,20 @@ def apply_skin_shader(actor, polydata=None, maps: SkinMaps | None = None, rest_v
     ``maps`` default to ``compute_skin_maps(head)`` when a head (with landmarks) is given, else to even
     maps without wrinkles; ``rest_vertices`` (where the procedural pattern is fixed) to the current points.
     """
-    import pyvista as pv
+    from vtk.util.numpy_support import vtk_to_numpy
 
     mapper = ensure_polydata_mapper(actor)
-    polydata = pv.wrap(mapper.GetInput() if polydata is None else polydata)
+    polydata = mapper.GetInput() if polydata is None else polydata
+    n_points = polydata.GetNumberOfPoints()
     if rest_vertices is None:
-        rest_vertices = np.asarray(polydata.points)
+        rest_vertices = vtk_to_numpy(polydata.GetPoints().GetData()).copy()
     if maps is None:
-        if head is not None and head.skin.n_vertices == polydata.n_points:
+        if head is not None and head.skin.n_vertices == n_points:
             from .skin_maps import compute_skin_maps
 
             maps = compute_skin_maps(head)
         else:
-            maps = uniform_maps(polydata.n_points)
+            maps = uniform_maps(n_points)
     attach_maps(polydata, maps, rest_vertices)
     mapper.RemoveAllVertexAttributeMappings()
     for glsl in ATTRIBUTES:
