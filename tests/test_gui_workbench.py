@@ -197,6 +197,8 @@ def test_simulation_runs_in_a_thread_without_blocking_the_window(window, qtbot):
     rest = window.case.head.skin.vertices.copy()
     panel.apply_expression("smile")
     assert panel.loop is not None
+    # The first frames measure the renderer (a slow software renderer switches to plain shading while animating).
+    qtbot.waitUntil(lambda: panel.frames >= 8, timeout=60_000)
     start = panel.frames
     gap = _heartbeat(qtbot, lambda: panel.frames > start + 20, 30_000)
     assert gap < 0.1, f"the event loop blocked for {gap * 1000:.0f} ms while simulating"

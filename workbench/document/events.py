@@ -24,6 +24,10 @@ class EventEmitter:
     def __init__(self):
         self._listeners: list = []
 
+    def __getstate__(self):
+        """A pickled case (sent to a worker process) travels without its views' callbacks."""
+        return {"_listeners": []}
+
     def connect(self, fn) -> None:
         if fn not in self._listeners:
             self._listeners.append(fn)

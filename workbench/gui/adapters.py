@@ -7,7 +7,6 @@ import numpy as np
 
 from workbench.core.errors import HeadShopError
 from workbench.document.case import PlacedLandmark
-from workbench.document.commands import Outcome, landmarks_sha256
 
 
 # -- landmarking ----------------------------------------------------------------------------------------
@@ -18,82 +17,75 @@ def _reference(case):
 
 
 def predict_landmarks(case, scan, placed: dict) -> dict:
-    """name -> PlacedLandmark (predicted or mid-air) for every skin landmark, from ≥ 3 placed ones (§6.1)."""
+    """name -> PlacedLandmark (predicted or mid-air) for every other skin landmark, from ≥ 3 placed ones (§6.1)."""
     from workbench.core.fitting import predict_landmarks as predict
 
     if len(placed) < 3:
         raise HeadShopError(f"{len(placed)} landmark(s) placed; place at least 3 to predict the others.")
     result = predict(_reference(case), placed, scan)
-    return {n: PlacedLandmark(n, p, s if s in ("predicted", "mid-air") else "predicted")
-            for n, (p, s) in _name_position_status(result).items() if n not in placed}
+    return _as_placed(result.names, result.positions, result.status, skip=placed)
 
 
 def auto_landmarks(case, scan) -> dict:
-    """name -> PlacedLandmark proposed by automatic initialisation (no landmarks needed)."""
-    from workbench.core.fitting import auto_landmarks as auto
+    """name -> PlacedLandmark proposed by automatic initialisation (no landmarks needed), on the scan."""
+    from workbench.core import fitting
 
+    auto = getattr(fitting, "auto_landmarks", None)
+    if auto is None:
+        raise HeadShopError("automatic initialisation is not available in this version of the fitting module.")
     result = auto(scan, _reference(case))
-    return {n: PlacedLandmark(n, p, s if s in ("predicted", "mid-air") else "predicted")
-            for n, (p, s) in _name_position_status(result).items()}
+    return _as_placed(result.names, result.positions, result.status)
 
 
-def _name_position_status(result) -> dict:
-    """Accept the fitting module's prediction result: .positions/.status dicts, or name -> (pos, status)."""
-    if hasattr(result, "positions"):
-        status = getattr(result, "status", {}) or {}
-        return {n: (np.asarray(p, float), status.get(n, "predicted")) for n, p in result.positions.items()}
-    return {n: (np.asarray(v[0], float), v[1]) for n, v in dict(result).items()}
+def _as_placed(names, positions, status, skip=()) -> dict:
+    out = {}
+    for n, p, s in zip(names, np.asarray(positions, float), status):
+        if n not in skip:
+            out[n] = PlacedLandmark(n, p, s if s in ("predicted", "mid-air") else "predicted")
+    return out
 
 
 # -- fitting ---------------------------------------------------------------------------------------------
-def run_fit(case, scan, iterations: int = 3, progress=None, cancel=None):
-    """(Outcome, FitResult): the same parameters as document.operations.run_fit, keeping the iterations."""
-    from workbench.core.fitting import fit_head
-    from workbench.document.audit import head_sha256
+def run_fit(case, scan=None, iterations: int = 3, progress=None, cancel=None):
+    """(Outcome, FitResult): the document's fit, keeping the iteration records for the refinement panel."""
+    from workbench.document.operations import run_fit_result
 
-    if case.scan is None or scan is None:
-        raise HeadShopError("this case has no scan; open a scan first.")
-    reference = _reference(case)
-    landmarks = {n: lm.position for n, lm in case.landmarks.items() if lm.status == "placed" or lm.locked}
-    params = {"scan": case.scan.path, "scan_sha256": case.scan.sha256, "reference": case.reference,
-              "iterations": int(iterations), "landmarks": {k: v.tolist() for k, v in landmarks.items()}}
-    fit = fit_head(scan, reference, landmarks=landmarks or None, iterations=int(iterations), progress=progress,
-                   cancel=cancel)
-    metrics = fit.metrics() if callable(getattr(fit, "metrics", None)) else dict(getattr(fit, "metrics", {}) or {})
-    inputs = {"scan": case.scan.sha256, "reference": head_sha256(reference), "landmarks": landmarks_sha256(landmarks)}
-    return Outcome("fit", fit.head, params, inputs, metrics), fit
+    return run_fit_result(case, iterations=iterations, progress=progress, cancel=cancel)
 
 
 def fit_iteration_view(fit, k: int, scan_frame: bool) -> dict:
-    """What the refinement panel draws for iteration ``k``: skin, distances, F and F*, landmarks added."""
-    iterations = list(getattr(fit, "iterations", []) or [])
-    it = iterations[min(k, len(iterations) - 1)] if iterations else None
+    """What the refinement panel draws for iteration ``k``: F and F*, the pairs added, the distance map."""
     head = fit.head
     m = np.asarray(head.standard_to_scan, float) if scan_frame else np.eye(4)
+    unit = float(getattr(fit, "working_to_final", 1.0))
 
-    def frame(p):
-        p = np.asarray(p, float).reshape(-1, 3)
+    def frame(p):   # the fit's working frame (reference size) → what the view shows
+        p = np.asarray(p, float).reshape(-1, 3) * unit
         return p @ m[:3, :3].T + m[:3, 3]
 
-    skin = getattr(it, "skin", None)
-    skin = frame(skin if skin is not None else head.skin.vertices)
-    dist = getattr(it, "distance", None)
-    if dist is None:
-        dist = head.skin_fields.get("scan_distance", np.full(len(skin), np.nan))
-    dist = np.asarray(dist, float) * (abs(np.linalg.det(m[:3, :3])) ** (-1 / 3) if scan_frame else 1.0)
+    records = list(fit.iterations or [])
+    dist = np.asarray(head.skin_fields.get("scan_distance", np.full(head.skin.n_vertices, np.nan)), float)
     finite = dist[np.isfinite(dist)]
-    F = getattr(it, "F", None)
-    Fs = getattr(it, "F_star", None)
-    added = getattr(it, "added", None)
-    added = frame(added) if added is not None and len(added) else np.zeros((0, 3))
-    n_acc = getattr(it, "accepted", len(added))
-    text = (f"Iteration {k + 1} of {len(iterations)}: {n_acc} landmark pairs accepted"
-            + (f", median distance {np.median(finite):.2f} mm" if len(finite) else "")) if it else "Final fit"
-    size = float(np.ptp(skin, axis=0).max()) if len(skin) else 200.0
-    return {"skin": skin, "distance": dist, "distance_max": float(np.percentile(finite, 98)) if len(finite) else 1.0,
-            "F": (frame(F[0]), np.asarray(F[1])) if F is not None else None,
-            "F*": (frame(Fs[0]), np.asarray(Fs[1])) if Fs is not None else None,
-            "added": added, "marker": 0.004 * size, "text": text}
+    skin = head.skin.vertices @ m[:3, :3].T + m[:3, 3]
+    out = {"skin": skin, "distance": dist, "F": None, "F*": None, "added": np.zeros((0, 3)),
+           "distance_max": float(np.percentile(finite, 98)) if len(finite) else 1.0,
+           "marker": 0.004 * float(np.ptp(skin, axis=0).max())}
+    summary = fit.distances[min(k + 1, len(fit.distances) - 1)] if fit.distances else {}
+    if not records:
+        out["text"] = f"No refinement iterations; median distance {summary.get('median_mm', float('nan')):.2f} mm"
+        return out
+    rec = records[min(k, len(records) - 1)]
+    tris = np.asarray(rec.triangles)
+    out["F"] = (frame(rec.f_vertices), tris)
+    out["F*"] = (frame(rec.fstar_vertices), tris)
+    n_old = len(rec.fstar_vertices) - int(rec.accepted_new + rec.rejected_scan + rec.rejected_skin)
+    new = np.asarray(rec.fstar_vertices)[max(n_old, 0):]
+    out["added"] = frame(new[np.isfinite(new).all(axis=1)])
+    out["text"] = (f"Iteration {rec.iteration} of {len(records)}: {rec.accepted_new} landmark pairs added "
+                   f"({rec.rejected_scan} rejected on the scan, {rec.rejected_skin} on the skin), "
+                   f"{rec.pairs_total} in all; median scan-to-skin distance {summary.get('median_mm', float('nan')):.2f} mm, "
+                   f"95th percentile {summary.get('p95_mm', float('nan')):.2f} mm.")
+    return out
 
 
 # -- anthropometry and aging -----------------------------------------------------------------------------

@@ -234,18 +234,22 @@ class MainWindow(QMainWindow):
         self._attach_case(case)
         if case.path is not None:
             recent_mod.add_recent(case.path)
-        self.status(f"Opened {path.name}")
+        report = self.case.scan.unit_report if self.case.scan is not None else {}
+        self.status(f"Opened {path.name}" + (f" — unit {report.get('unit')} assumed ({report.get('confidence')}); "
+                                             f"{report.get('warning') or ''}" if report else ""))
         return True
 
-    def _case_from_scan(self, path: Path) -> Case:
-        from workbench.document.operations import read_scan
+    def _case_from_scan(self, path: Path, units: str = "auto") -> Case:
+        from workbench.core.meshio import read_mesh
 
-        result = read_scan(path)
-        mesh, report = result if isinstance(result, tuple) else (result, None)
-        report_dict = report.to_dict() if hasattr(report, "to_dict") else (vars(report) if report else {})
-        case = Case.from_scan(path, {k: v for k, v in report_dict.items() if _jsonable(v)})
+        mesh, report = read_mesh(path, units=units)
+        case = Case.from_scan(path, {"requested": units, "unit": report.unit, "scale_to_mm": report.scale_to_mm,
+                                     "confidence": report.confidence, "reason": report.reason,
+                                     "warning": report.warning or ""})
         case.dirty = True
         self._pending_scan = mesh
+        if report.warning:
+            self.status(f"Units: {report.warning}")
         return case
 
     def _load_scan_mesh(self) -> None:
@@ -255,8 +259,7 @@ class MainWindow(QMainWindow):
             from workbench.document.operations import read_scan
 
             try:
-                result = read_scan(self.case.scan.path)
-                mesh = result[0] if isinstance(result, tuple) else result
+                mesh = read_scan(self.case.scan.path, units=str(self.case.scan.unit_report.get("requested", "auto")))
             except Exception as exc:
                 self.show_error("The case's scan cannot be read", exc)
                 return
@@ -494,10 +497,6 @@ class MainWindow(QMainWindow):
                 self.save_screenshot(Path(path))
             except Exception as exc:
                 self.show_error("The screenshot was not saved", exc)
-
-
-def _jsonable(v) -> bool:
-    return isinstance(v, (str, int, float, bool, type(None), list, dict))
 
 
 def _marker_radius(mesh) -> float:

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pyvista as pv
 from pyvistaqt import QtInteractor
-from PySide6.QtCore import QObject, Signal
+from PySide6.QtCore import QObject, QTimer, Signal
 
 from workbench.core.mesh import Mesh
 
@@ -40,9 +40,9 @@ class HeadViewer(QObject):
 
     def __init__(self, parent=None):
         super().__init__(parent)
-        self.plotter = QtInteractor(parent, multi_samples=0)  # 0: depth peeling keeps translucent skin visible
+        # multi_samples=0: depth peeling keeps translucent skin visible; no auto-update: render only on change
+        self.plotter = QtInteractor(parent, multi_samples=0, auto_update=False)
         self.plotter.set_background("#30343a", top="#5a6270")
-        self.plotter.enable_depth_peeling(8)
         self.widget = self.plotter.interactor if hasattr(self.plotter, "interactor") else self.plotter
         self.actors: dict[str, object] = {}
         self.meshes: dict[str, pv.PolyData] = {}
@@ -51,9 +51,20 @@ class HeadViewer(QObject):
         self._pick_enabled = False
         self._bounds = None
         self.scene = None                 # workbench.render.scene.HeadScene of the head shown
+        self._render_pending = False
         self.plotter.add_axes(interactive=False)
 
     # -- content ----------------------------------------------------------------------------------
+    def request_render(self) -> None:
+        """One render after the current batch of changes (the interactor does not re-render on its own)."""
+        if not self._render_pending:
+            self._render_pending = True
+            QTimer.singleShot(0, self._render_now)
+
+    def _render_now(self) -> None:
+        self._render_pending = False
+        self.plotter.render()
+
     def set_mesh(self, key: str, mesh: Mesh | None, scalars=None, clim=None, legend: str | None = None,
                  cmap: str = "viridis", opacity: float = 1.0, style: dict | None = None) -> None:
         self.remove(key)
@@ -75,6 +86,7 @@ class HeadViewer(QObject):
         if self._bounds is None:
             self._bounds = pd.bounds
             self.view("front")
+        self.request_render()
 
     def update_vertices(self, key: str, vertices: np.ndarray) -> None:
         """Move an existing mesh's points in place (animation), without rebuilding the actor."""
@@ -104,6 +116,7 @@ class HeadViewer(QObject):
                                                 name=key + ":labels", always_visible=True, reset_camera=False)
             self.actors[key + ":labels"] = lab
             lab.SetVisibility(self.visible.get(key.split(":")[0], True) and self.visible.get("labels", False))
+        self.request_render()
 
     def set_lines(self, key: str, vertices: np.ndarray, faces: np.ndarray, color: str) -> None:
         """A feature mesh drawn as a wireframe."""
@@ -115,6 +128,7 @@ class HeadViewer(QObject):
                                       reset_camera=False, pickable=False)
         self.actors[key], self.meshes[key] = actor, pd
         actor.SetVisibility(self.visible.get(key.split(":")[0], True))
+        self.request_render()
 
     def show_head(self, head, shading: str = "plain") -> None:
         """Draw a head with the render package's HeadScene (parts, muscles, landmarks, skin shader)."""
@@ -141,6 +155,7 @@ class HeadViewer(QObject):
         if key in self.actors:
             self.plotter.remove_actor(self.actors.pop(key), reset_camera=False)
             self.meshes.pop(key, None)
+            self.request_render()
 
     def clear(self) -> None:
         for key in list(self.actors):

@@ -10,7 +10,7 @@ from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFileDialog
 
 from workbench.document.commands import SetParameter
 
-from ..workers import WorkerHandle
+from ..workers import ProcessWorkerHandle
 
 
 class AgingPanel(QWidget):
@@ -135,8 +135,6 @@ class AgingPanel(QWidget):
         self.compute([float(a) for a in ages])
 
     def compute(self, ages: list[float]) -> None:
-        from .. import adapters
-
         if self.handle is not None and self.handle.is_running():
             return
         if self.window.case.head is None:
@@ -147,7 +145,7 @@ class AgingPanel(QWidget):
         self.compute_button.setEnabled(False)
         self.series_button.setEnabled(False)
         self.cancel_button.setEnabled(True)
-        self.handle = WorkerHandle(adapters.run_ages, self, case=self.window.case, ages=ages)
+        self.handle = ProcessWorkerHandle("workbench.gui.adapters:run_ages", self, case=self.window.case, ages=ages)
         w = self.handle.worker
         w.progress.connect(lambda f, m: (self.progress.setValue(int(100 * f)), self.message.setText(m)))
         w.finished.connect(self._finished)

@@ -5,7 +5,7 @@ from PySide6.QtWidgets import (QCheckBox, QFormLayout, QHBoxLayout, QLabel, QPro
                                QSpinBox, QVBoxLayout, QWidget)
 from PySide6.QtCore import Qt
 
-from ..workers import WorkerHandle
+from ..workers import ProcessWorkerHandle
 
 
 class RefinementPanel(QWidget):
@@ -65,8 +65,6 @@ class RefinementPanel(QWidget):
 
     # -- running ----------------------------------------------------------------------------------
     def start_fit(self) -> None:
-        from .. import adapters
-
         if self.handle is not None and self.handle.is_running():
             return
         if self.window.case.scan is None:
@@ -76,8 +74,8 @@ class RefinementPanel(QWidget):
         self.cancel_button.setEnabled(True)
         self.progress.setValue(0)
         self.message.setText("Fitting…")
-        self.handle = WorkerHandle(adapters.run_fit, self, case=self.window.case,
-                                   scan=self.window.scan_mesh, iterations=self.iterations.value())
+        self.handle = ProcessWorkerHandle("workbench.gui.adapters:run_fit", self, case=self.window.case,
+                                          iterations=self.iterations.value())
         w = self.handle.worker
         w.progress.connect(self._on_progress)
         w.finished.connect(self._on_finished)

@@ -4,56 +4,74 @@ The mass-spring simulation runs in its own QThread; it sends skin frames to the 
 """
 from __future__ import annotations
 
-import threading
+import multiprocessing
+import queue
 import time
 
 import numpy as np
-from PySide6.QtCore import QObject, Qt, QThread, QTimer, Signal, Slot
+from PySide6.QtCore import Qt, QThread, QTimer, Signal
 from PySide6.QtWidgets import (QGridLayout, QGroupBox, QHBoxLayout, QLabel, QPushButton, QScrollArea, QSlider,
                                QVBoxLayout, QWidget)
 
 FRAME_S = 1.0 / 30.0
+SLOW_FRAME_S = 0.05   # a frame slower than this (software rendering) switches animation to plain shading
 
 
-class SimulationLoop(QObject):
-    """Steps the simulator in real time in a worker thread; controls arrive from the GUI thread under a lock."""
+class SimulationLoop(QThread):
+    """Drives the mass-spring simulation, which runs in real time in a child process (numerical kernels hold
+    Python's GIL; in this process they would stall the window). This thread relays frames to the GUI thread."""
 
+    ready = Signal(int)               # number of muscles, once the mass-spring system is built
     frame = Signal(object, float)     # skin vertices (V, 3), simulated time (s)
     failed = Signal(str)
 
-    def __init__(self, simulator):
-        super().__init__()
-        self.simulator = simulator
-        self._lock = threading.Lock()
-        self._pending = None
-        self._running = True
-        self.sim_time = 0.0
+    def __init__(self, head, parent=None):
+        super().__init__(parent)
+        self.head = head
+        ctx = multiprocessing.get_context("spawn")
+        self._ctx = ctx
+        self._controls = ctx.Queue()
+        self._frames = ctx.Queue()
+        self._drawn = ctx.Event()
+        self._drawn.set()
+        self._stop = ctx.Event()
 
     def set_controls(self, contraction: dict, jaw: float) -> None:
-        with self._lock:
-            self._pending = (dict(contraction), float(jaw))
+        self._controls.put((dict(contraction), float(jaw)))
+
+    def frame_drawn(self) -> None:
+        self._drawn.set()
 
     def stop(self) -> None:
-        self._running = False
+        self._stop.set()
 
-    @Slot()
     def run(self) -> None:
-        from .. import adapters
+        from ..jobs import run_simulation
 
+        child = self._ctx.Process(target=run_simulation, daemon=True,
+                                  args=(self.head, FRAME_S, self._controls, self._frames, self._drawn, self._stop))
+        child.start()
         try:
-            while self._running:
-                start = time.perf_counter()
-                with self._lock:
-                    pending, self._pending = self._pending, None
-                if pending is not None:
-                    adapters.set_simulation_controls(self.simulator, *pending)
-                self.sim_time += adapters.advance_simulation(self.simulator, FRAME_S)
-                self.frame.emit(adapters.simulation_skin(self.simulator).copy(), self.sim_time)
-                rest = FRAME_S - (time.perf_counter() - start)
-                if rest > 0:
-                    time.sleep(rest)
-        except Exception as exc:  # a failing simulation is reported, never fatal
-            self.failed.emit(str(exc) or type(exc).__name__)
+            while not self._stop.is_set():
+                try:
+                    msg = self._frames.get(timeout=0.2)
+                except queue.Empty:
+                    if not child.is_alive():
+                        self.failed.emit(f"the simulation process stopped (exit code {child.exitcode}).")
+                        return
+                    continue
+                if msg[0] == "frame":
+                    self.frame.emit(msg[1], msg[2])
+                elif msg[0] == "ready":
+                    self.ready.emit(msg[1])
+                else:
+                    self.failed.emit(msg[1])
+                    return
+        finally:
+            self._stop.set()
+            child.join(timeout=5)
+            if child.is_alive():
+                child.terminate()
 
 
 class SimulationPanel(QWidget):
@@ -65,6 +83,8 @@ class SimulationPanel(QWidget):
         self.sliders: dict[str, QSlider] = {}
         self.frames = 0
         self.last_frame_time = 0.0
+        self._frame_seconds: list[float] = []
+        self._downgraded = False
         layout = QVBoxLayout(self)
         top = QHBoxLayout()
         self.run_button = QPushButton("Start simulation")
@@ -145,27 +165,24 @@ class SimulationPanel(QWidget):
             self.stop()
 
     def start(self) -> bool:
-        from .. import adapters
-
         if self.thread is not None:
             return True
         head = self.window.case.head
         if head is None:
             self.run_button.setChecked(False)
             return False
-        try:
-            simulator = adapters.make_simulator(head)
-        except Exception as exc:
+        if not head.muscles:
             self.run_button.setChecked(False)
-            self.window.show_error("The simulation cannot start", exc)
+            self.window.show_error("The simulation cannot start", Exception(
+                "this head has no muscles; use a head derived from the reference head."))
             return False
-        self.loop = SimulationLoop(simulator)
-        self.thread = QThread(self)
-        self.loop.moveToThread(self.thread)
-        self.thread.started.connect(self.loop.run)
+        self.loop = SimulationLoop(head, self)
+        self.thread = self.loop
         self.loop.frame.connect(self._on_frame)
         self.loop.failed.connect(self._on_failed)
+        self.loop.ready.connect(lambda n: self.message.setText(f"Simulating {n} muscles in real time"))
         self.thread.start()
+        self.message.setText("Building the mass-spring system…")
         self.run_button.setText("Stop simulation")
         self.frames = 0
         self._controls_changed()
@@ -175,27 +192,50 @@ class SimulationPanel(QWidget):
         self.play_button.setChecked(False)
         if self.thread is not None:
             self.loop.stop()
-            self.thread.quit()
-            self.thread.wait(5000)
+            self.thread.wait(10000)
             self.thread = None
             self.loop = None
         if self.run_button.isChecked():
             self.run_button.setChecked(False)
         self.run_button.setText("Start simulation")
+        self._restore_quality()
 
     def shutdown(self) -> None:
         self.stop()
 
     def _on_frame(self, skin: np.ndarray, sim_time: float) -> None:
+        if self.loop is None:
+            return
         self.frames += 1
         self.last_frame_time = sim_time
         scene = self.window.viewer.scene
         if scene is not None:
+            start = time.perf_counter()
             scene.set_skin_vertices(_to_view(self.window, skin))
             scene.set_contractions(self.contractions())
             self.window.viewer.plotter.render()
+            self._adapt_quality(scene, time.perf_counter() - start)
+        self.loop.frame_drawn()
         if self.frames % 15 == 0:
             self.message.setText(f"Simulated {sim_time:.1f} s ({self.frames} frames)")
+
+    def _adapt_quality(self, scene, seconds: float) -> None:
+        """On a slow (software) renderer, animate with plain shading so a frame never stalls the window."""
+        self._frame_seconds.append(seconds)
+        if (not self._downgraded and len(self._frame_seconds) >= 5 and scene.shading == "skin"
+                and float(np.median(self._frame_seconds[-5:])) > SLOW_FRAME_S):
+            scene.set_shading("plain")
+            self._downgraded = True
+            self.message.setText(f"Frames take {1000 * np.median(self._frame_seconds[-5:]):.0f} ms with the skin "
+                                 "shader on this renderer: plain shading while animating.")
+
+    def _restore_quality(self) -> None:
+        scene = self.window.viewer.scene
+        if self._downgraded and scene is not None and self.window.shader_action.isChecked():
+            scene.set_shading("skin")
+            self.window.viewer.request_render()
+        self._downgraded = False
+        self._frame_seconds = []
 
     def _on_failed(self, text: str) -> None:
         self.stop()

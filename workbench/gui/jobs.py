@@ -1,0 +1,75 @@
+"""The child-process side of long GUI operations (Qt-free, so the child imports no Qt).
+
+Numerical libraries (LAPACK through scipy, open3d) hold Python's GIL in long calls; run in a thread they would
+freeze the window for hundreds of milliseconds. A child process cannot.
+"""
+from __future__ import annotations
+
+import importlib
+import traceback
+
+
+def run_job(target: str, kwargs: dict, queue, cancel_event) -> None:
+    """Call ``module:function`` with progress/cancel wired to the parent; post the outcome on ``queue``."""
+    import os
+
+    from workbench.core.errors import Cancelled, HeadShopError
+
+    if hasattr(os, "nice"):
+        os.nice(10)   # the window's process wins the CPU whenever it needs it: the GUI never stutters
+
+    module, name = target.split(":")
+    fn = getattr(importlib.import_module(module), name)
+
+    def progress(fraction: float, message: str = "") -> None:
+        queue.put(("progress", float(fraction), str(message)))
+
+    try:
+        result = fn(progress=progress, cancel=cancel_event.is_set, **kwargs)
+    except Cancelled:
+        queue.put(("cancelled",))
+    except HeadShopError as exc:
+        queue.put(("failed", str(exc)))
+    except Exception as exc:  # reported in the window with its traceback, never fatal
+        queue.put(("failed", f"{type(exc).__name__}: {exc}\n\n{traceback.format_exc(limit=6)}"))
+    else:
+        queue.put(("done", result))
+
+
+def run_simulation(head, frame_s: float, controls, frames, drawn, stop) -> None:
+    """Real-time simulation loop of the simulation panel, in a child process.
+
+    ``controls`` brings (contractions, jaw) from the window; a frame goes out on ``frames`` only when the
+    window has drawn the previous one (``drawn``), so a slow renderer drops frames instead of queueing them.
+    """
+    import os
+    import queue
+    import time
+
+    from workbench.gui import adapters
+
+    if hasattr(os, "nice"):
+        os.nice(5)
+    try:
+        sim = adapters.make_simulator(head)
+        frames.put(("ready", len(head.muscles)))
+        sim_time = 0.0
+        while not stop.is_set():
+            start = time.perf_counter()
+            latest = None
+            while True:
+                try:
+                    latest = controls.get_nowait()
+                except queue.Empty:
+                    break
+            if latest is not None:
+                adapters.set_simulation_controls(sim, *latest)
+            sim_time += adapters.advance_simulation(sim, frame_s)
+            if drawn.is_set():
+                drawn.clear()
+                frames.put(("frame", adapters.simulation_skin(sim).copy(), sim_time))
+            rest = frame_s - (time.perf_counter() - start)
+            if rest > 0:
+                time.sleep(rest)
+    except Exception as exc:  # reported in the window, never fatal
+        frames.put(("failed", f"{type(exc).__name__}: {exc}"))
