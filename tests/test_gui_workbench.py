@@ -16,6 +16,7 @@ from PySide6.QtCore import QPoint, Qt, QTimer  # noqa: E402
 def _config_dir(tmp_path, monkeypatch):
     """Recent files and autosaves of the tests go to a temporary folder, not the user's."""
     monkeypatch.setenv("HEADSHOP_CONFIG_DIR", str(tmp_path / "config"))
+    monkeypatch.setenv("HEADSHOP_NONINTERACTIVE", "1")   # no modal question may wait for a user
 
 
 @pytest.fixture()

@@ -1,6 +1,7 @@
 """The main window: the case as a document, the 3D view in the middle, dockable panels around it."""
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -190,8 +191,13 @@ class MainWindow(QMainWindow):
         self.setWindowTitle(f"{self.case.title} — {SOFTWARE_NAME} {__version__}")
 
     # -- opening and saving -----------------------------------------------------------------------
+    @property
+    def interactive(self) -> bool:
+        """False under automation (HEADSHOP_NONINTERACTIVE=1, --exit): no modal questions, nothing waits."""
+        return not (getattr(self, "_force_close", False) or os.environ.get("HEADSHOP_NONINTERACTIVE") == "1")
+
     def confirm_discard(self) -> bool:
-        if not self.case.dirty:
+        if not self.case.dirty or not self.interactive:
             return True
         answer = QMessageBox.question(self, "Unsaved changes", f"Save the changes to {self.case.title.rstrip(' *')}?",
                                       QMessageBox.Save | QMessageBox.Discard | QMessageBox.Cancel, QMessageBox.Save)
@@ -220,7 +226,7 @@ class MainWindow(QMainWindow):
                 raise HeadShopError(f"{path}: no such file.")
             if is_case_file(path):
                 recovery = autosave_mod.find_recovery(path)
-                if recovery is not None and QMessageBox.question(
+                if recovery is not None and self.interactive and QMessageBox.question(
                         self, "Recover unsaved work?", f"An autosave newer than {path.name} exists. Recover it?"
                 ) == QMessageBox.Yes:
                     case = autosave_mod.recover(path)
@@ -321,6 +327,10 @@ class MainWindow(QMainWindow):
                 if hasattr(panel, "shutdown"):
                     panel.shutdown()
             self._autosave_timer.stop()
+            try:
+                self.undo_stack.cleanChanged.disconnect()
+            except (RuntimeError, TypeError):
+                pass
             if not getattr(self, "_force_close", False):
                 autosave_mod.discard_autosave(self.case.path)
             self.viewer.close()
@@ -464,7 +474,8 @@ class MainWindow(QMainWindow):
     def show_error(self, title: str, exc) -> None:
         text = str(exc) or type(exc).__name__
         self.status(f"{title}: {text.splitlines()[0]}")
-        if getattr(self, "_force_close", False):
+        self.last_error = (title, text)
+        if not self.interactive:
             return
         box = QMessageBox(QMessageBox.Warning, title, text, QMessageBox.Ok, self)
         box.setWindowModality(Qt.WindowModal)

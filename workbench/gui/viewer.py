@@ -201,7 +201,10 @@ class HeadViewer(QObject):
         d = np.array(directions.get(name, (0, 0, 1)), dtype=float)
         d /= np.linalg.norm(d)
         up = (0, 0, -1) if name == "top" else (0, 1, 0)
-        self.plotter.camera_position = [tuple(centre + d * size * 2.6), tuple(centre), up]
+        # Far enough that the bounds fit both the height and the (often narrow) width of the view.
+        w, h = max(self.widget.width(), 1), max(self.widget.height(), 1)
+        distance = 1.15 * size / (2 * np.tan(np.radians(15))) / min(1.0, w / h) + 0.5 * size
+        self.plotter.camera_position = [tuple(centre + d * distance), tuple(centre), up]
         self.plotter.reset_camera_clipping_range()
         self.plotter.render()
 

@@ -204,10 +204,13 @@ class AgingPanel(QWidget):
         base = _in_view_frame(self.window, before)
         if mode in ("side", "overlay"):
             shift = np.zeros(3)
-            if mode == "side":
-                shift[0] = -1.15 * float(np.ptp(base.skin.vertices[:, 0]))
+            if mode == "side":   # before on the screen's right (the subject's left), both framed together
+                shift[0] = 1.15 * float(np.ptp(base.skin.vertices[:, 0]))
             v.set_mesh("before", base.skin.with_vertices(base.skin.vertices + shift),
                        opacity=0.3 if mode == "overlay" else 1.0, style={"color": "#b0c4de"})
+            both = np.vstack([shown.skin.vertices, base.skin.vertices + shift])
+            v._bounds = tuple(np.ravel(np.column_stack([both.min(0), both.max(0)])))
+            v.view("front")
         else:
             v.remove("before")
         self.message.setText(f"Preview: {self.window.case.age or before.age:g} → {self.target.value()} years"
@@ -217,6 +220,7 @@ class AgingPanel(QWidget):
     def restore_view(self) -> None:
         """Show the case's own head again (after previews)."""
         self.window.viewer.remove("before")
+        self.window.viewer.reset_bounds()
         self.window.refresh_view()
 
     def apply(self) -> None:
@@ -225,6 +229,7 @@ class AgingPanel(QWidget):
             self.window.show_error("Nothing to apply", Exception("compute the target age first."))
             return
         self.window.viewer.remove("before")
+        self.window.viewer.reset_bounds()
         self.window.apply_outcome(outcome, make_current=True)
         self.message.setText(f"Aged head ({self.target.value()} years) is now the case's current head.")
 

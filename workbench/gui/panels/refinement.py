@@ -138,11 +138,15 @@ class RefinementPanel(QWidget):
         outcome, fit = self.result
         view = adapters.fit_iteration_view(fit, k, self.window.scan_mesh is not None)
         v = self.window.viewer
-        if v.scene is None:
-            return
+        if v.scene is None or v.scene.head.skin.n_vertices != len(view["skin"]):
+            # Preview the fitted head over the scan until it is accepted or reverted.
+            from ..main_window import _to_scan_frame
+
+            shown = _to_scan_frame(fit.head) if self.window.scan_mesh is not None else fit.head
+            v.show_head(shown, shading="plain")
         v.scene.set_skin_vertices(view["skin"])
         if self.show_distance.isChecked():
-            v.scene.set_scalars(view["distance"], title="scan-to-skin distance (mm)",
+            v.scene.set_scalars(view["distance"], title="distance (mm)",
                                 clim=(0.0, view["distance_max"]))
         else:
             v.scene.clear_scalars()
