@@ -1,6 +1,8 @@
 """Refinement panel: run the fit in a worker thread, step through its iterations, accept or revert."""
 from __future__ import annotations
 
+import time
+
 from PySide6.QtWidgets import (QCheckBox, QFormLayout, QHBoxLayout, QLabel, QProgressBar, QPushButton, QSlider,
                                QSpinBox, QVBoxLayout, QWidget)
 from PySide6.QtCore import Qt
@@ -113,6 +115,7 @@ class RefinementPanel(QWidget):
         self.message.setText("Fit cancelled; the case is unchanged.")
 
     def _on_finished(self, result) -> None:
+        self.finished_at = time.perf_counter()   # when the worker's result arrived (before the preview is drawn)
         self._done()
         self.progress.setValue(100)
         self.result = result
