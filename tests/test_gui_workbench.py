@@ -267,3 +267,17 @@ def test_landmark_undo_redo_and_lock(window, qtbot, synthetic_scan):
     window._force_close = True   # no modal box in the test
     assert not window.place_landmark("prn", window.scan_mesh.vertices[300])
     np.testing.assert_allclose(window.case.landmarks["prn"].position, moved_to)
+
+
+def test_automatic_initialisation_proposes_landmarks_near_the_truth(window, qtbot, synthetic_scan):
+    path, truth = synthetic_scan
+    assert window.open_path(path)
+    scale = window.scan_mesh.extent().max() / (np.ptp(np.array(list(truth.values())), axis=0).max())
+    window.auto_initialise()
+    qtbot.waitUntil(lambda: len(window.case.landmarks) >= 40, timeout=120_000)
+    on_scan = [lm for lm in window.case.landmarks.values() if lm.status == "predicted"]
+    err = [np.linalg.norm(lm.position - truth[lm.name] * scale) for lm in on_scan]
+    assert len(on_scan) >= 30
+    assert np.median(err) < 8.0, f"automatic landmarks are {np.median(err):.1f} mm from the truth (median)"
+    window.undo_stack.undo()
+    assert len(window.case.landmarks) == 0

@@ -26,15 +26,24 @@ def predict_landmarks(case, scan, placed: dict) -> dict:
     return _as_placed(result.names, result.positions, result.status, skip=placed)
 
 
-def auto_landmarks(case, scan) -> dict:
-    """name -> PlacedLandmark proposed by automatic initialisation (no landmarks needed), on the scan."""
-    from workbench.core import fitting
+def auto_landmarks(case, progress=None, cancel=None) -> dict:
+    """Automatic initialisation (no landmarks): name -> (position in the scan's frame, status, confidence).
 
-    auto = getattr(fitting, "auto_landmarks", None)
-    if auto is None:
-        raise HeadShopError("automatic initialisation is not available in this version of the fitting module.")
-    result = auto(scan, _reference(case))
-    return _as_placed(result.names, result.positions, result.status)
+    Runs the fit's automatic pose search and landmark transfer (``fit_head`` with no refinement iterations).
+    """
+    from workbench.core.fitting import fit_head
+    from workbench.core.meshio import read_mesh
+
+    if case.scan is None:
+        raise HeadShopError("this case has no scan; open a scan first.")
+    scan, report = read_mesh(case.scan.path, units=str(case.scan.unit_report.get("requested", "auto")))
+    fit = fit_head(scan, _reference(case), landmarks=None, iterations=0, progress=progress, cancel=cancel,
+                   scale_known=not report.arbitrary)
+    pred = fit.landmarks                       # in the fit's working frame (the reference's size)
+    back = np.linalg.inv(np.asarray(fit.scan_to_standard, float))
+    pts = np.asarray(pred.positions, float) * float(fit.working_to_final)
+    pts = pts @ back[:3, :3].T + back[:3, 3]
+    return {n: (p, st, float(c)) for n, p, st, c in zip(pred.names, pts, pred.status, pred.confidence)}
 
 
 def _as_placed(names, positions, status, skip=()) -> dict:

@@ -442,19 +442,32 @@ class MainWindow(QMainWindow):
             self.status(f"Predicted {len(new)} landmarks from {len(placed)} placed")
 
     def auto_initialise(self) -> None:
-        from . import adapters
+        """Propose every landmark with no clicks: the fit's automatic pose search, in a worker process."""
+        from .workers import ProcessWorkerHandle
 
         if self.scan_mesh is None:
             self.show_error("No scan", HeadShopError("open a scan first (File ▸ New case from scan)."))
             return
-        try:
-            proposed = adapters.auto_landmarks(self.case, self.scan_mesh)
-        except Exception as exc:
-            self.show_error("Automatic initialisation failed", exc)
+        if getattr(self, "_auto_handle", None) is not None and self._auto_handle.is_running():
             return
+        self.status("Automatic initialisation: finding the face…")
+        self._auto_handle = ProcessWorkerHandle("workbench.gui.adapters:auto_landmarks", self, case=self.case)
+        w = self._auto_handle.worker
+        w.progress.connect(lambda f, m: self.show_progress(f, f"Automatic initialisation: {m}"))
+        w.finished.connect(self._auto_finished)
+        w.failed.connect(lambda text: (self.show_progress(None),
+                                       self.show_error("Automatic initialisation failed", HeadShopError(text))))
+        self._auto_handle.start()
+
+    def _auto_finished(self, proposed: dict) -> None:
+        self.show_progress(None)
         keep = {n for n, lm in self.case.landmarks.items() if lm.status == "placed" or lm.locked}
-        self.push(SetLandmarks([lm for n, lm in proposed.items() if n not in keep], source="automatic initialisation"))
-        self.status(f"Automatic initialisation proposed {len(proposed)} landmarks; check and correct them")
+        items = [PlacedLandmark(n, p, s if s in ("predicted", "mid-air") else "predicted")
+                 for n, (p, s, _c) in proposed.items() if n not in keep]
+        self.push(SetLandmarks(items, source="automatic initialisation"))
+        low = sorted((c, n) for n, (_p, _s, c) in proposed.items() if n not in keep)[:3]
+        self.status(f"Automatic initialisation proposed {len(items)} landmarks; least confident: "
+                    + ", ".join(f"{n} ({c:.2f})" for c, n in low) + ". Check and correct them.")
 
     # -- long operations --------------------------------------------------------------------------
     def apply_outcome(self, outcome, make_current=None) -> None:

@@ -171,6 +171,7 @@ class NormsPanel(QWidget):
         self.measurements.horizontalHeader().setSectionResizeMode(QHeaderView.Stretch)
         self.measurements.cellClicked.connect(lambda r, _c: self.plot_measurement(self.measurements.item(r, 0).text()))
         split.addWidget(self.measurements)
+        split.setSizes([330, 230, 230])
         layout.addWidget(split, 1)
         self._fill_selector()
 
@@ -203,6 +204,8 @@ class NormsPanel(QWidget):
         self.validation.setText(f"{len(self.model.rows)} rows, {len(table.measurements)} measurements "
                                 f"({path.name}); valid.")
         self.refresh_measurements()
+        if self.model.rows:
+            self.plot_measurement(self.model.rows[0].get("id", ""))
         return True
 
     def add_row(self) -> None:
