@@ -59,7 +59,10 @@ def run_fit(case, scan=None, iterations: int = 3, progress=None, cancel=None):
     """(Outcome, FitResult): the document's fit, keeping the iteration records for the refinement panel."""
     from workbench.document.operations import run_fit_result
 
-    return run_fit_result(case, iterations=iterations, progress=progress, cancel=cancel)
+    outcome, fit = run_fit_result(case, iterations=iterations, progress=progress, cancel=cancel)
+    # The scan copies are not drawn; leaving them out keeps the result small to send and unpickle.
+    fit.scan_standard = fit.working_scan = None
+    return outcome, fit
 
 
 def fit_iteration_view(fit, k: int, scan_frame: bool) -> dict:

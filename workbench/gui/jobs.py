@@ -9,6 +9,21 @@ import importlib
 import traceback
 
 
+def _leave_a_core_for_the_window() -> None:
+    """Numerical threads use all cores but one, so the GUI thread always finds a free core."""
+    import os
+
+    cores = str(max(1, (os.cpu_count() or 2) - 1))
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+        os.environ[var] = cores     # read by open3d and numba when they load, after this point
+    try:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(int(cores))   # numpy's BLAS is already loaded (the arguments brought it)
+    except ImportError:
+        pass
+
+
 def run_job(target: str, kwargs: dict, queue, cancel_event) -> None:
     """Call ``module:function`` with progress/cancel wired to the parent; post the outcome on ``queue``."""
     import os
@@ -17,6 +32,7 @@ def run_job(target: str, kwargs: dict, queue, cancel_event) -> None:
 
     if hasattr(os, "nice"):
         os.nice(10)   # the window's process wins the CPU whenever it needs it: the GUI never stutters
+    _leave_a_core_for_the_window()
 
     module, name = target.split(":")
     fn = getattr(importlib.import_module(module), name)

@@ -40,7 +40,7 @@ class MainWindow(QMainWindow):
         self.status_label = QLabel()
         self.progress = QProgressBar()
         self.progress.setMaximumWidth(260)
-        self.progress.setVisible(False)
+        self.progress.setValue(0)   # always shown: a bar appearing would resize, and re-render, the 3D view
         self.statusBar().addWidget(self.status_label, 1)
         self.statusBar().addPermanentWidget(self.progress)
         self._build_panels()
@@ -474,8 +474,9 @@ class MainWindow(QMainWindow):
         self.push(ApplyOutcome(outcome, make_current=make_current))
 
     def show_progress(self, fraction: float | None, message: str = "") -> None:
-        self.progress.setVisible(fraction is not None)
-        if fraction is not None:
+        if fraction is None:
+            self.progress.setValue(0)
+        else:
             self.progress.setValue(int(round(100 * max(0.0, min(1.0, fraction)))))
         if message:
             self.status(message)

@@ -72,6 +72,15 @@ class WorkerHandle:
         return self.thread.wait(ms)
 
 
+def quiet_garbage_collector() -> None:
+    """Move the long-lived objects out of the collector's reach: a full collection over the whole heap
+    (Qt, VTK, numpy objects) takes 100+ ms and would stall the window while a job runs."""
+    import gc
+
+    gc.collect()
+    gc.freeze()
+
+
 class JobSignals(QObject):
     """Lives in the GUI thread; a job thread emits through it, so every slot runs queued in the GUI thread."""
 
@@ -137,6 +146,7 @@ class ProcessWorkerHandle:
         self.thread = ProcessJob(target, self.worker, parent, **kwargs)
 
     def start(self) -> "ProcessWorkerHandle":
+        quiet_garbage_collector()
         self.thread.start()
         return self
 

@@ -176,6 +176,9 @@ class SimulationPanel(QWidget):
             self.window.show_error("The simulation cannot start", Exception(
                 "this head has no muscles; use a head derived from the reference head."))
             return False
+        from ..workers import quiet_garbage_collector
+
+        quiet_garbage_collector()
         self.loop = SimulationLoop(head, self)
         self.thread = self.loop
         self.loop.frame.connect(self._on_frame)
