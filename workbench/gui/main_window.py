@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -327,10 +328,12 @@ class MainWindow(QMainWindow):
                 if hasattr(panel, "shutdown"):
                     panel.shutdown()
             self._autosave_timer.stop()
-            try:
-                self.undo_stack.cleanChanged.disconnect()
-            except (RuntimeError, TypeError):
-                pass
+            with warnings.catch_warnings():   # nothing connected is fine: the window is going away
+                warnings.simplefilter("ignore", RuntimeWarning)
+                try:
+                    self.undo_stack.cleanChanged.disconnect()
+                except (RuntimeError, TypeError):
+                    pass
             if not getattr(self, "_force_close", False):
                 autosave_mod.discard_autosave(self.case.path)
             self.viewer.close()
