@@ -274,18 +274,16 @@ class MainWindow(QMainWindow):
         self.viewer.enable_picking()
 
     def new_case_dialog(self) -> None:
-        if not self.confirm_discard():
-            return
-        path, _ = QFileDialog.getOpenFileName(self, "New case from scan", "", MESH_FILTER)
-        if path:
-            self.open_path(path)
+        self._open_dialog("New case from scan", MESH_FILTER)
 
     def open_dialog(self) -> None:
-        if not self.confirm_discard():
-            return
-        path, _ = QFileDialog.getOpenFileName(self, "Open case or head", "", CASE_FILTER)
-        if path:
-            self.open_path(path)
+        self._open_dialog("Open case or head", CASE_FILTER)
+
+    def _open_dialog(self, title: str, filters: str) -> None:
+        if self.confirm_discard():
+            path, _ = QFileDialog.getOpenFileName(self, title, "", filters)
+            if path:
+                self.open_path(path)
 
     def _fill_recent(self) -> None:
         self.recent_menu.clear()

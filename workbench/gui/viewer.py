@@ -25,7 +25,6 @@ PART_STYLE = {
 HEAD_LAYERS = ("skin", "skull", "mandible", "eyes", "teeth", "tongue", "muscles", "landmarks", "skull_landmarks",
                "labels", "feature_mesh")
 DEFAULT_ON = ("skin", "eyes", "teeth", "tongue", "landmarks")
-VIEWS = ("front", "profile_left", "profile_right", "three_quarter", "top")
 
 
 def polydata(mesh: Mesh) -> pv.PolyData:
@@ -88,13 +87,6 @@ class HeadViewer(QObject):
             self.view("front")
         self.request_render()
 
-    def update_vertices(self, key: str, vertices: np.ndarray) -> None:
-        """Move an existing mesh's points in place (animation), without rebuilding the actor."""
-        pd = self.meshes.get(key)
-        if pd is not None:
-            pd.points = np.asarray(vertices, dtype=float)
-            self.plotter.render()
-
     def set_points(self, key: str, points: np.ndarray, colours: list, radius: float = 1.6,
                    labels: list | None = None) -> None:
         self.remove(key)
@@ -116,18 +108,6 @@ class HeadViewer(QObject):
                                                 name=key + ":labels", always_visible=True, reset_camera=False)
             self.actors[key + ":labels"] = lab
             lab.SetVisibility(self.visible.get(key.split(":")[0], True) and self.visible.get("labels", False))
-        self.request_render()
-
-    def set_lines(self, key: str, vertices: np.ndarray, faces: np.ndarray, color: str) -> None:
-        """A feature mesh drawn as a wireframe."""
-        self.remove(key)
-        if len(faces) == 0:
-            return
-        pd = polydata(Mesh(vertices, faces))
-        actor = self.plotter.add_mesh(pd, style="wireframe", color=color, line_width=2, name=key,
-                                      reset_camera=False, pickable=False)
-        self.actors[key], self.meshes[key] = actor, pd
-        actor.SetVisibility(self.visible.get(key.split(":")[0], True))
         self.request_render()
 
     def show_head(self, head, shading: str = "plain") -> None:
@@ -222,9 +202,6 @@ class HeadViewer(QObject):
     def _on_pick(self, point) -> None:
         if point is not None:
             self.picked.emit(np.asarray(point, dtype=float))
-
-    def grab_image(self):
-        return self.widget.grab()
 
     def close(self) -> None:
         self.plotter.close()
