@@ -28,8 +28,9 @@ DEFAULT_ON = ("skin", "eyes", "teeth", "tongue", "landmarks")
 
 
 def polydata(mesh: Mesh) -> pv.PolyData:
-    faces = np.hstack([np.full((len(mesh.faces), 1), 3), mesh.faces]).astype(np.int64).ravel()
-    return pv.PolyData(mesh.vertices.copy(), faces)
+    from workbench.render.scene import polydata as render_polydata
+
+    return render_polydata(mesh.vertices.copy(), mesh.faces)
 
 
 class HeadViewer(QObject):
