@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import json
 import sys
-from pathlib import Path
 
 import numpy as np
 
@@ -35,22 +34,12 @@ def _check_outputs(args) -> None:
     """Refuse bad output paths before minutes of work: folders exist and are writable, suffixes are known."""
     from workbench.core.errors import InputError
 
-    wanted = [(args.output, (".head",)), (args.export_skin, (".ply", ".obj", ".stl", ".glb")),
-              (args.export_skull, (".ply", ".obj", ".stl", ".glb")), (args.export_landmarks, None),
-              (args.metrics, (".json",))]
-    seen = set()
-    for path, suffixes in wanted:
-        if not path:
-            continue
-        p = Path(path)
-        if p.resolve() in seen:
-            raise InputError(f"output {p} is given twice; each output needs its own file.")
-        seen.add(p.resolve())
-        if suffixes and p.suffix.lower() not in suffixes:
-            raise InputError(f"output {p}: use one of {', '.join(suffixes)}.")
-        parent = p.parent if str(p.parent) else Path(".")
-        if not parent.is_dir():
-            raise InputError(f"cannot write {p}: folder {parent} does not exist; create it first.")
+    from workbench.core.atomic import check_outputs
+
+    meshes = (".ply", ".obj", ".stl", ".glb")
+    check_outputs([("-o", args.output, (".head",)), ("--export-skin", args.export_skin, meshes),
+                   ("--export-skull", args.export_skull, meshes), ("--export-landmarks", args.export_landmarks, None),
+                   ("--metrics", args.metrics, (".json",))])
     if args.iterations < 0 or args.iterations > 6:
         raise InputError(f"--iterations must be between 0 and 6; got {args.iterations}.")
 

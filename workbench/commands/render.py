@@ -6,6 +6,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from workbench.core.atomic import check_outputs
 from workbench.core.errors import InputError
 
 VIEW_CHOICES = ("front", "profile", "left", "right", "three-quarter", "three-quarter-left", "top", "back")
@@ -46,8 +47,7 @@ def run(args) -> int:
         raise InputError(f"-o {out}: the picture is written as PNG; give a file name ending in .png.")
     if args.opacity is not None and not 0.0 <= args.opacity <= 1.0:
         raise InputError(f"--opacity {args.opacity} is outside 0..1.")
-    if not (out.parent if str(out.parent) else Path(".")).is_dir():
-        raise InputError(f"-o {out}: folder {out.parent} does not exist; create it or choose another path.")
+    check_outputs([("-o", out, (".png",))])
     size = parse_size(args.size)
     head = load_head_or_reference(args.head)
     from workbench.render.pictures import render_head

@@ -2,7 +2,6 @@
 [--export-landmarks OUT.csv] [--export-animation OUT.glb] [--video OUT.mp4|gif] [--jaw DEG] [--muscle NAME=VALUE]`."""
 from __future__ import annotations
 
-import os
 import time
 from pathlib import Path
 
@@ -56,17 +55,9 @@ def register(sub) -> None:
 
 def _check_outputs(args) -> None:
     """Refuse bad output names before any work, so a failed run writes nothing."""
-    for key, suffixes in EXPORTS.items():
-        value = getattr(args, key)
-        if value is None:
-            continue
-        path = Path(value)
-        flag = "--" + key.replace("_", "-")
-        if path.suffix.lower() not in suffixes:
-            raise InputError(f"{flag} {value}: use a file name ending in {' or '.join(suffixes)}.")
-        parent = path.parent if str(path.parent) else Path(".")
-        if not parent.is_dir() or not os.access(parent, os.W_OK):
-            raise InputError(f"{flag} {value}: folder {parent} does not exist or is not writable.")
+    from workbench.core.atomic import check_outputs
+
+    check_outputs([("--" + key.replace("_", "-"), getattr(args, key), suffixes) for key, suffixes in EXPORTS.items()])
 
 
 def run(args) -> int:

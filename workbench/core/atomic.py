@@ -39,3 +39,28 @@ def atomic_open(path, mode: str = "wb", **kwargs):
     with atomic_path(path) as tmp:
         with open(tmp, mode, **kwargs) as fh:
             yield fh
+
+
+def check_outputs(wanted) -> None:
+    """Refuse bad output paths before any work, so a failed run writes nothing.
+
+    ``wanted``: (flag, path or None, allowed suffixes or None) per output; checks suffix, that no path is
+    given twice, and that each folder exists and is writable.
+    """
+    seen: dict = {}
+    for flag, value, suffixes in wanted:
+        if not value:
+            continue
+        path = Path(value)
+        if suffixes and path.suffix.lower() not in suffixes:
+            raise InputError(f"{flag} {value}: use a file name ending in {' or '.join(suffixes)}.")
+        key = path.resolve()
+        if key in seen:
+            raise InputError(f"{flag} {value}: the same file is given to {seen[key]}; each output needs its own "
+                             "file.")
+        seen[key] = flag
+        parent = path.parent if str(path.parent) else Path(".")
+        if not parent.is_dir():
+            raise InputError(f"{flag} {value}: folder {parent} does not exist; create it or choose another path.")
+        if not os.access(parent, os.W_OK):
+            raise InputError(f"{flag} {value}: folder {parent} is not writable; choose another output path.")
