@@ -225,6 +225,14 @@ def test_bad_export_requests_are_clear_errors(aged_case, tmp_path):
     assert not (tmp_path / "x.obj").exists()
 
 
+def test_one_bad_output_stops_the_export_before_any_file(aged_case, tmp_path, capsys):
+    case, path = aged_case
+    rc = main(["export", str(path), "--meshes", str(tmp_path / "head.ply"),
+               "--landmarks", str(tmp_path / "missing" / "lm.csv")])
+    assert rc == 1 and "--landmarks" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_animation_glb_has_a_morph_target_per_frame(aged_case, tmp_path):
     case, path = aged_case
     out = tmp_path / "smile.glb"

@@ -97,11 +97,17 @@ def _animation(case, head, args):
 
 
 def run(args) -> int:
+    from workbench.core.atomic import check_outputs
     from workbench.core.errors import InputError
     from workbench.report import export_media, export_meshes, export_tables
 
     from workbench.document.casefile import load_case
 
+    check_outputs([("--meshes", args.meshes, (".obj", ".ply", ".stl", ".glb")),
+                   ("--age-series", args.age_series, (".glb",)), ("--landmarks", args.landmarks, None),
+                   ("--scan-landmarks", args.scan_landmarks, None), ("--measurements", args.measurements, (".csv",)),
+                   ("--png", args.png, (".png",)), ("--turntable", args.turntable, (".mp4", ".gif")),
+                   ("--age-video", args.age_video, (".mp4", ".gif")), ("--animation", args.animation, (".glb",))])
     case = load_case(args.case)
     head = choose_head(case, args.head)
     if args.frame == "scan":
