@@ -9,7 +9,7 @@ import numpy as np
 from ..errors import Cancelled, InputError, LandmarkError
 from ..mesh import Mesh
 from ..warp import SimilarityWarp, ThinPlateSpline
-from . import metrics, similarity as sim
+from . import dense as dense_stage, metrics, similarity as sim
 from .align import Alignment, align_scan
 from .predict import SNAP_MM, LandmarkPrediction, predict_landmarks, reference_landmarks, snap
 from .refine import FeatureMeshes, IterationRecord, refine_once
@@ -40,6 +40,7 @@ class FitResult:
     working_to_final: float = 1.0        # records (F, F*) are in the reference's size; × this gives final mm
     initial_skin: np.ndarray | None = None   # skin after the initial landmark warp (working frame)
     working_scan: Mesh | None = None     # the scan in the working frame (reference size)
+    dense: object | None = None          # dense.DenseResult of the dense correspondence stage (None: skipped)
 
     @property
     def pairs_per_iteration(self) -> list:
@@ -178,17 +179,35 @@ def _distances(scan_std: Surface, pts, normals, skin: Mesh, unit: float) -> tupl
     return metrics.summary(d, ok), np.where(ok, d, np.nan)
 
 
+def _head_following(reference, skin_vertices: np.ndarray, unit: float):
+    """The whole head carried by a TPS that follows the dense skin, then the skin set to it exactly.
+
+    Skull and mandible go through ``HeadModel.warped`` (paired skin–skull landmarks keep their depths); the
+    small residual between that TPS and the dense skin moves the skin alone, and the muscles are rebuilt on it.
+    """
+    from ..muscles import rebuild_muscles
+
+    lm = reference.skin_landmarks.points
+    follow = dense_stage.follow_warp(reference.skin, skin_vertices, lm.positions(reference.skin),
+                                     lm.positions(reference.skin.with_vertices(skin_vertices)))
+    head = reference.warped(ScaledWarp(follow, unit))
+    head.skin = reference.skin.with_vertices(skin_vertices * unit)
+    rebuild_muscles(head)
+    return head
+
+
 def fit_head(scan: Mesh, reference, landmarks: dict | None = None, iterations: int = 3, progress=None,
              cancel=None, *, scale_known: bool = True, smoothing: float = SMOOTHING,
-             sample_points: int = 20000) -> FitResult:
+             sample_points: int = 20000, dense: bool = True) -> FitResult:
     """Fit ``reference`` (a HeadModel) to ``scan`` (mm; any frame); ``landmarks``: name → (3,) on the scan.
 
     ``scale_known=False`` when the scan's unit is unknown (the size is then estimated from the fit).
+    ``dense=False`` skips the dense correspondence stage (the skin is then the refinement's TPS image).
     Returns a FitResult whose head keeps the reference skin's topology and carries ``standard_to_scan``.
     """
     if iterations < 0 or iterations > 6:
         raise InputError(f"iterations must be between 0 and 6; got {iterations}.")
-    steps = _Steps(progress, cancel, total=5 + iterations)
+    steps = _Steps(progress, cancel, total=5 + iterations + int(dense))
     warnings: list = []
     scan = _check_scan(scan)
     surface_raw = Surface(scan, orient=True)
@@ -259,8 +278,16 @@ def fit_head(scan: Mesh, reference, landmarks: dict | None = None, iterations: i
         records.append(rec)
         steps(f"iteration_{it}", f"iteration {it}: {rec.accepted_new} new pairs, median "
               f"{dist_summary['median_mm']:.2f} mm")
-    final_warp = ScaledWarp(warp, unit)
-    head = reference.warped(final_warp)
+    dense_result = None
+    if dense:
+        dense_result = dense_stage.dense_fit(skin, surface, reference=reference.skin)
+        skin = reference.skin.with_vertices(dense_result.vertices)
+        dist_summary, _ = _distances(surface, pts, pnorm, skin, unit)
+        distances.append(dist_summary)
+        steps("dense", f"dense correspondence: median {dist_summary['median_mm']:.2f} mm")
+        head = _head_following(reference, skin.vertices, unit)
+    else:
+        head = reference.warped(ScaledWarp(warp, unit))
     head.standard_to_scan = np.linalg.inv(to_final)
     scan_final = Mesh(sim.apply(to_final, scan.vertices), surface_raw.mesh.faces, scan.name)
     surface = Surface(scan_final)
@@ -275,7 +302,7 @@ def fit_head(scan: Mesh, reference, landmarks: dict | None = None, iterations: i
     head.metadata["fit"] = {"iterations": iterations, "pairs": int(meshes.accepted.sum()),
                             "median_mm": distances[-1]["median_mm"], "p95_mm": distances[-1]["p95_mm"],
                             "initialisation": "landmarks" if landmarks else "automatic",
-                            "scale_known": bool(scale_known)}
+                            "scale_known": bool(scale_known), "dense": bool(dense)}
     steps("final_warp", "head rebuilt (skull, muscles)")
     return FitResult(head, pred, records, distances, steps.timings, to_final, alignment, convergence, warnings,
-                     scan_final, unit, initial_skin, scan_std)
+                     scan_final, unit, initial_skin, scan_std, dense_result)

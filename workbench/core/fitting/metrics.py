@@ -46,7 +46,12 @@ def flipped_triangles(reference: Mesh, fitted: Mesh, cos_min: float = 0.0) -> in
 
 
 def self_intersections(mesh: Mesh) -> int:
-    """Number of triangles crossed by an edge of a non-adjacent triangle (one vectorised ray batch).
+    """Number of triangles crossed by an edge of a non-adjacent triangle (see :func:`self_intersecting_faces`)."""
+    return int(len(self_intersecting_faces(mesh)))
+
+
+def self_intersecting_faces(mesh: Mesh) -> np.ndarray:
+    """Indices of triangles crossed by an edge of a non-adjacent triangle (one vectorised ray batch).
 
     Every edge is cast as a ray of its own length; a hit on a triangle that shares no vertex with the edge is a
     self-intersection.
@@ -74,4 +79,4 @@ def self_intersections(mesh: Mesh) -> int:
     tri = mesh.faces[prim]
     shares = (tri == e[ray, 0:1]).any(1) | (tri == e[ray, 1:2]).any(1)
     bad = inside & ~shares
-    return int(len(np.unique(prim[bad])))
+    return np.unique(prim[bad])

@@ -1,0 +1,285 @@
+"""Dense, topology-keeping correspondence after the feature-mesh refinement: every skin vertex to the scan.
+
+The TPS of the refinement is smooth by construction and cannot follow a scan closely with ~4k vertices moved
+by ~1k landmark pairs. This stage moves each skin vertex on its own, towards a conservatively accepted scan
+counterpart (closest point or ±normal ray: near, normals agreeing, not at a hole border), and pulls the skin
+towards scan samples that no vertex reaches (both directions, as in non-rigid ICP). A sparse regulariser on
+the displacement from the TPS result (membrane + bending, graph Laplacian) keeps the skin a smooth surface and
+carries vertices without counterparts (the back of the head, holes, the neck cut) smoothly, so nothing
+spikes. Stiffness is annealed from stiff to soft. Folds and self-intersections are checked afterwards and the
+stage backs off locally (data terms dropped around them, re-solved) until there are none.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+from ..mesh import Mesh, barycentric_of
+from . import metrics
+from .surface import Surface
+
+STIFFNESS = (3.0, 1.0, 0.3, 0.1)      # membrane weight per outer step (stiff → soft), × the data weight 1
+BENDING = 0.3                          # bending (Laplacian²) weight relative to the membrane weight
+ITERATIONS = 2                         # correspondence updates per stiffness level
+BOUND_MM = (15.0, 12.0, 10.0, 8.0)       # largest accepted vertex-to-scan distance per level (working mm)
+COS_MIN = np.cos(np.radians(45.0))     # skin normal vs. scan normal at an accepted counterpart
+PLANE = 0.8                            # share of point-to-plane (sliding allowed) vs. point-to-point pull
+SCAN_WEIGHT = 0.5                      # weight of the scan → skin pulls relative to skin → scan
+SCAN_SAMPLES = 12000                   # scan samples for the scan → skin direction
+COS_FOLD = np.cos(np.radians(70.0))    # a triangle turned more than this from the TPS skin is a fold
+OCCLUDED_MM = 8.0                      # a vertex facing its own skin this close has no scan counterpart
+OCCLUDED_RINGS = 1
+BORDER_RINGS = 2                       # rings of skin vertices next to the neck cut with no data term
+BACKOFF_ROUNDS = 4
+ANCHOR = 1.0                           # first weight holding a backed-off vertex at the TPS skin (×10 a round)
+DEBUG = None
+FOLLOW_POINTS = 700                    # skin vertices that steer the TPS carrying the rest of the head
+FOLLOW_SMOOTHING = 0.5                 # its λ (mm): the residual is small and goes to the skin alone
+
+
+@dataclass
+class DenseResult:
+    vertices: np.ndarray               # (V, 3) fitted skin, same order as the input skin
+    accepted: np.ndarray               # (V,) bool: the vertex had an accepted scan counterpart at the end
+    backed_off: np.ndarray             # (V,) bool: vertices whose data terms were dropped to undo a fold
+    timings: dict = field(default_factory=dict)
+    levels: list = field(default_factory=list)   # per outer step: accepted vertices, scan pulls, median pull
+
+
+def edges_of(faces: np.ndarray) -> np.ndarray:
+    """(E, 2) unique undirected edges."""
+    return np.unique(np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)
+
+
+def regulariser(edges: np.ndarray, n: int, stiff: np.ndarray) -> sp.csr_matrix:
+    """Membrane + bending on the displacement: Bᵀ S B + BENDING · Kᵀ S K (B edge incidence, K = BᵀB the graph
+    Laplacian, S the per-edge / per-vertex stiffness multipliers raised where a fold was undone)."""
+    m = len(edges)
+    b = sp.csr_matrix((np.r_[np.ones(m), -np.ones(m)], (np.r_[np.arange(m), np.arange(m)], edges.T.ravel())),
+                      shape=(m, n))
+    s_edge = np.maximum(stiff[edges[:, 0]], stiff[edges[:, 1]])
+    k = (b.T @ b).tocsr()
+    return (b.T @ sp.diags(s_edge) @ b + BENDING * (k.T @ sp.diags(stiff) @ k)).tocsr()
+
+
+def _rings(faces: np.ndarray, seed: np.ndarray, rings: int, n: int) -> np.ndarray:
+    """Vertices within ``rings`` edges of the ``seed`` mask (sparse adjacency products)."""
+    e = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    adj = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
+    adj = adj + adj.T
+    out = seed.astype(float)
+    for _ in range(rings):
+        out = out + adj @ out
+    return out > 0
+
+
+def border_vertices(faces: np.ndarray, n: int) -> np.ndarray:
+    """(n,) True on the skin's open border (the neck cut)."""
+    e = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    uniq, cnt = np.unique(e, axis=0, return_counts=True)
+    mask = np.zeros(n, bool)
+    mask[uniq[cnt == 1].ravel()] = True
+    return mask
+
+
+def counterparts(points: np.ndarray, normals: np.ndarray, scan: Surface, bound: float, cos_min: float = COS_MIN):
+    """Per skin vertex: the nearest acceptable scan point among the closest point and the ±normal ray hits.
+
+    Acceptable: within ``bound``, scan normal within the angle of the vertex normal, not on a hole-border
+    face. Returns (target (N, 3), scan normal (N, 3), distance (N,), accepted (N,)).
+    """
+    pos, face, dist = scan.closest(points)
+    t, rface = scan.cast_both(points, normals)
+    cands = [(pos, face, dist)]
+    for k in range(2):
+        ok = rface[:, k] >= 0
+        tt = np.where(ok, t[:, k], np.inf)
+        cands.append((points + np.nan_to_num(tt, posinf=0.0)[:, None] * normals, np.where(ok, rface[:, k], 0),
+                      np.abs(tt)))
+    best = np.full(len(points), np.inf)
+    target, tnormal = points.copy(), normals.copy()
+    for p, f, d in cands:
+        good = (d <= bound) & ((scan.normals[f] * normals).sum(1) >= cos_min) & ~scan.border[f]
+        better = good & (d < best)
+        best = np.where(better, d, best)
+        target = np.where(better[:, None], p, target)
+        tnormal = np.where(better[:, None], scan.normals[f], tnormal)
+    accepted = np.isfinite(best)
+    return target, tnormal, np.where(accepted, best, np.nan), accepted
+
+
+def occluded(skin: Mesh, reach: float = OCCLUDED_MM) -> np.ndarray:
+    """(V,) True where the skin's own outward ray meets the skin again within ``reach``: the mouth slit, eyelid
+    and ear creases, nostril rims. A scan cannot see there, and pulling them makes the lips pass through each other."""
+    nrm = skin.vertex_normals()
+    t, _ = Surface(skin).cast(skin.vertices + 0.05 * nrm, nrm)
+    return t < reach
+
+
+def _pull(current: np.ndarray, target: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """Where ``current`` should go: mostly onto the target's tangent plane (sliding free), partly onto it."""
+    plane = current + ((target - current) * normal).sum(1, keepdims=True) * normal
+    return PLANE * plane + (1 - PLANE) * target
+
+
+def _robust(dist: np.ndarray, bound: float) -> np.ndarray:
+    """Down-weight far counterparts (Geman–McClure at a third of the bound): doubtful pulls count less."""
+    s = bound / 3.0
+    return 1.0 / (1.0 + (dist / s) ** 2)
+
+
+def _scan_pulls(skin: Mesh, samples: np.ndarray, snormals: np.ndarray, bound: float, skin_border: np.ndarray):
+    """Scan samples → their closest skin points (rows of barycentric weights), where acceptable.
+
+    Returns (B sparse (m, V), targets (m, 3), weights (m,)) for the accepted samples only.
+    """
+    surf = Surface(skin)
+    pos, face, dist = surf.closest(samples)
+    good = (dist <= bound) & ((surf.normals[face] * snormals).sum(1) >= COS_MIN)
+    tri = skin.faces[face]
+    good &= ~skin_border[tri].any(1)                      # the neck cut: scan below it has no counterpart
+    tri, pos, face = tri[good], pos[good], face[good]
+    bary = barycentric_of(skin.vertices[tri], pos)
+    m = len(tri)
+    b = sp.csr_matrix((bary.ravel(), (np.repeat(np.arange(m), 3), tri.ravel())), shape=(m, skin.n_vertices))
+    target = _pull(pos, samples[good], snormals[good])
+    return b, target, _robust(dist[good], bound)
+
+
+def _solve(reg: sp.csr_matrix, w: np.ndarray, rhs_v: np.ndarray, b: sp.csr_matrix, wb: np.ndarray,
+           rhs_b: np.ndarray, x0: np.ndarray) -> np.ndarray:
+    """argmin_X  ‖X − X0‖²_reg + Σ w ‖X − t‖² + Σ wb ‖B X − tb‖²  (three coordinates share one factorisation)."""
+    a = reg + sp.diags(w) + (b.T @ sp.diags(wb) @ b)
+    rhs = reg @ x0 + w[:, None] * rhs_v + b.T @ (wb[:, None] * rhs_b)
+    lu = splu(sp.csc_matrix(a), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})  # SPD: 3-7× faster
+    return lu.solve(rhs)
+
+
+def _folds(x0_normals: np.ndarray, ref_normals: np.ndarray, faces: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """(F,) faces turned more than the fold angle away from the TPS skin, or over (> 90°) against the reference."""
+    nrm = Mesh(x, faces).face_normals()
+    return ((x0_normals * nrm).sum(1) < COS_FOLD) | ((ref_normals * nrm).sum(1) < 0)
+
+
+def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, samples: tuple | None = None, keep: np.ndarray | None = None,
+              stiffness=None, bounds=None, iterations: int | None = None) -> DenseResult:
+    """Move each vertex of ``skin`` (the TPS-fitted reference skin, working frame) onto ``scan``.
+
+    ``reference``: the undeformed reference skin (no triangle may turn over against it).
+    ``samples``: (points, normals) on the scan for the scan → skin direction (drawn here if None).
+    ``keep``: (V,) True for vertices that must not take data terms (beyond the neck cut, which is automatic).
+    Vertex count, order and triangles are kept; the result has no fold or new self-intersection relative to
+    ``skin``: where a step would make one, the neighbourhood loses its data terms and is stiffened ×10, and the
+    step is solved again (the regulariser then carries it smoothly with its surroundings).
+    """
+    stiffness = STIFFNESS if stiffness is None else stiffness
+    bounds = BOUND_MM if bounds is None else bounds
+    iterations = ITERATIONS if iterations is None else iterations
+    t0 = time.perf_counter()
+    n, faces = skin.n_vertices, skin.faces
+    x0 = skin.vertices.copy()
+    x0_normals = skin.face_normals()
+    ref_normals = x0_normals if reference is None else reference.face_normals()
+    edges = edges_of(faces)
+    no_data = _rings(faces, border_vertices(faces, n), BORDER_RINGS, n)
+    no_data |= _rings(faces, occluded(skin), OCCLUDED_RINGS, n)
+    if keep is not None:
+        no_data |= keep
+    if samples is None:
+        pts, f = scan.sample(SCAN_SAMPLES, seed=3)
+        samples = (pts, scan.normals[f])
+    base_self = metrics.self_intersecting_faces(skin)
+    x = x0.copy()
+    off = np.zeros(n, bool)
+    stiff = np.ones(n)
+    anchor = np.zeros(n)
+    levels: list = []
+    accepted = np.zeros(n, bool)
+    timings = {"correspond_s": 0.0, "solve_s": 0.0, "check_s": 0.0}
+
+    def step(alpha, bound, x):
+        nonlocal accepted
+        ta = time.perf_counter()
+        cur = Mesh(x, faces)
+        target, tn, dist, accepted = counterparts(x, cur.vertex_normals(), scan, bound)
+        accepted &= ~no_data & ~off
+        w = np.where(accepted, _robust(np.nan_to_num(dist), bound), 0.0)
+        rhs_v = np.where(accepted[:, None], _pull(x, target, tn), x0)
+        w_all = w + anchor                             # backed-off vertices are held at the TPS skin
+        rhs_v = (w[:, None] * rhs_v + anchor[:, None] * x0) / np.maximum(w_all, 1e-12)[:, None]
+        b, tb, wb = _scan_pulls(cur, samples[0], samples[1], bound, no_data | off)
+        tb_ = time.perf_counter()
+        new = _solve(alpha * regulariser(edges, n, stiff), w_all, rhs_v, b, SCAN_WEIGHT * wb, tb, x0)
+        timings["correspond_s"] += tb_ - ta
+        timings["solve_s"] += time.perf_counter() - tb_
+        levels.append({"stiffness": alpha, "bound_mm": bound, "vertices": int(accepted.sum()),
+                       "scan_pulls": int(len(wb)), "median_pull_mm": float(np.nanmedian(dist[accepted]))
+                       if accepted.any() else float("nan")})
+        return new
+
+    def back_off(bad_faces) -> None:
+        near = _rings(faces, np.isin(np.arange(n), faces[bad_faces].ravel()), 1, n)
+        off[near] = True
+        stiff[near] *= 10.0
+        anchor[near] = np.maximum(anchor[near] * 10.0, ANCHOR)
+
+    for alpha, bound in zip(stiffness, bounds):
+        for _ in range(iterations):
+            new = step(alpha, bound, x)
+            for _ in range(BACKOFF_ROUNDS):           # undo folds before going softer
+                tc = time.perf_counter()
+                bad = _folds(x0_normals, ref_normals, faces, new)
+                timings["check_s"] += time.perf_counter() - tc
+                if not bad.any():
+                    break
+                back_off(bad)
+                new = step(alpha, bound, x)
+            x = new
+    for _ in range(BACKOFF_ROUNDS):                    # self-intersections: checked once, at the end
+        tc = time.perf_counter()
+        bad = np.zeros(len(faces), bool)
+        bad[np.setdiff1d(metrics.self_intersecting_faces(Mesh(x, faces)), base_self)] = True
+        bad |= _folds(x0_normals, ref_normals, faces, x)
+        timings["check_s"] += time.perf_counter() - tc
+        if not bad.any():
+            break
+        if DEBUG is not None:
+            DEBUG.append((x.copy(), bad.copy(), off.copy()))
+        back_off(bad)
+        x = step(stiffness[-1], bounds[-1], x)
+    else:
+        bad = _folds(x0_normals, ref_normals, faces, x)
+        bad[np.setdiff1d(metrics.self_intersecting_faces(Mesh(x, faces)), base_self)] = True
+        if bad.any():   # last resort: the whole stage is dropped rather than a folded skin returned
+            x, off[:] = x0.copy(), True
+    timings["total_s"] = time.perf_counter() - t0
+    return DenseResult(x, accepted & ~off, off, timings, levels)
+
+
+def follow_warp(ref_skin: Mesh, fitted: np.ndarray, landmarks_ref: np.ndarray, landmarks_fit: np.ndarray,
+                count: int = FOLLOW_POINTS, smoothing: float = FOLLOW_SMOOTHING):
+    """A TPS reference → fitted skin through ~``count`` well-spread skin vertices and the skin landmarks.
+
+    It carries skull, mandible, eyes and muscles along with the dense skin (the skin itself takes the exact
+    dense positions); through the landmarks, the skin–skull relation at the paired landmarks is kept (§6 step 6).
+    """
+    from ..warp import ThinPlateSpline
+
+    v = ref_skin.vertices
+    cell = float(np.cbrt(np.prod(np.ptp(v, axis=0)) / count))     # one vertex per occupied voxel
+    key = np.floor((v - v.min(0)) / cell).astype(np.int64)
+    _, pick = np.unique(key, axis=0, return_index=True)
+    _, first = np.unique(np.round(v[pick], 3), axis=0, return_index=True)   # seams: coincident vertices
+    pick = pick[first]
+    from scipy.spatial import cKDTree
+
+    pick = pick[cKDTree(landmarks_ref).query(v[pick])[0] > 0.5]          # a landmark there already steers
+    _, first = np.unique(np.round(landmarks_ref, 3), axis=0, return_index=True)
+    landmarks_ref, landmarks_fit = landmarks_ref[np.sort(first)], landmarks_fit[np.sort(first)]
+    src = np.vstack([v[pick], landmarks_ref])
+    dst = np.vstack([fitted[pick], landmarks_fit])
+    return ThinPlateSpline(src, dst, smoothing=smoothing)
