@@ -3,7 +3,10 @@
 Many hypotheses (60 icosahedral rotations × scan seeds × scales) run as one batched trimmed ICP: each step is
 one open3d closest-point call for all hypotheses and one batched Umeyama fit. Correspondences go both ways
 (scan → reference, and reference → scan where the scan has data) so a partial scan cannot shrink onto the
-reference. The best few are refined with more points and scored.
+reference. The best few are refined with more points, then corrected by the face's own geometry (`face_pose`): the scan's
+bilateral symmetry plane (mirror ICP, `symmetry.py`) fixes yaw and roll, the facial profile in that plane
+(`profile.py`) fixes pitch, scale and the shift, and small local fits of the eye, nose and mouth regions place
+the first landmarks (`regions.py`).
 """
 from __future__ import annotations
 
@@ -12,8 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from . import similarity as sim
+from . import profile as prof, regions, similarity as sim
 from .surface import Surface
+from .symmetry import Symmetry, face_samples, find_symmetry
 
 _COS_NORMAL = 0.5           # normals within 60°: a correspondence on the same side of the surface
 # (points, ICP steps, hypotheses kept, exact closest points)
@@ -35,6 +39,10 @@ class Alignment:
     hypotheses: int
     affine: np.ndarray | None = None  # affine refinement scan → standard frame (for landmark transfer)
     face_evidence: float = float("nan")   # fraction of face landmarks that find the scan after `affine`
+    symmetry: Symmetry | None = None      # the scan's symmetry plane (standard frame: x = 0 after the pose)
+    profile_mm: float = float("nan")      # trimmed mean distance of the reference profile to the scan's (mm)
+    regions: dict | None = None           # region name → RegionFit (local shift of eyes, nose, mouth)
+    landmark_normals: dict | None = None  # name → reference skin normal smoothed over 12 mm (for snapping)
 
     @property
     def scale(self) -> float:
@@ -149,13 +157,91 @@ def _cost(med, inl, cov):
 
 
 def align_scan(scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: float | None,
-               seed: int = 0, landmarks=None) -> Alignment:
+               seed: int = 0, landmarks=None, reference_landmarks: dict | None = None) -> Alignment:
     """Similarity from ``scan`` (its own units) onto the reference skin ``ref`` (mm, standard frame).
 
     ``face_mask`` (faces of ``ref``) marks the face region used for coverage; ``unit_mm`` fixes the size
     guess (None: unknown units, several scales are tried). ``landmarks(affine 4×4) -> score`` ranks the final
     hypotheses by face evidence (see fitting.fit); without it the lowest ICP cost wins.
+    ``reference_landmarks`` (name → (3,) on ``ref``) enables the face-geometry correction and the region fits.
     """
+    cands = _coarse(scan, ref, face_mask, unit_mm, seed)
+    if landmarks is None and reference_landmarks is None:
+        return cands[0]
+    if reference_landmarks is not None:
+        shape = prof.reference_profile(ref, reference_landmarks)
+        distinct: list = []
+        for a in cands:                       # rough poses close to a better one add nothing
+            if not any(_same_pose(a.scan_to_std, b.scan_to_std, 12.0, 12.0) for b in distinct):
+                distinct.append(a)
+        seen: list = []
+        for a in distinct:                    # symmetry plane + profile: the face's own geometry sets the pose
+            face_pose(scan, a, shape)
+            if not any(_same_pose(a.scan_to_std, b.scan_to_std) for b in seen):
+                seen.append(a)
+        cands = seen
+    # The survivors are told apart by the face itself: how many face landmarks find the scan surface
+    # (near, normals agreeing). A turned bust or a skull cap loses here.
+    for a in cands:
+        if reference_landmarks is None:
+            a.affine = affine_refine(scan, ref, a.scan_to_std, face_mask=face_mask if FACE_FOCUS else None)
+        else:
+            a.affine = a.scan_to_std
+        a.face_evidence = landmarks(a.affine) if landmarks is not None else -_cost(a.median_mm, a.inlier_fraction,
+                                                                                   a.coverage)
+    best = max(cands, key=lambda a: (round(a.face_evidence, 2), -a.profile_mm if np.isfinite(a.profile_mm) else 0))
+    if reference_landmarks is not None:
+        _score_at(scan, ref, face_mask, best, seed)
+        if landmarks is not None:          # the not-a-head threshold is calibrated on affine-refined evidence
+            aff = affine_refine(scan, ref, best.scan_to_std, face_mask=face_mask if FACE_FOCUS else None)
+            best.face_evidence = max(best.face_evidence, landmarks(aff))
+        best.regions = regions.fit_regions(scan, ref, best.affine, reference_landmarks, best.symmetry)
+        lm_names = list(reference_landmarks)
+        normals = regions.smoothed_normals(ref, np.array([reference_landmarks[n] for n in lm_names]))
+        best.landmark_normals = dict(zip(lm_names, normals))
+    return best
+
+
+def _score_at(scan: Surface, ref: Surface, face_mask: np.ndarray, a: Alignment, seed: int) -> None:
+    """Median distance, inliers and coverage of the final pose (the face correction moved it off the ICP's)."""
+    q, qf = scan.sample(_SCHEDULE[-1][0], seed)
+    p, pf = ref.sample(_SCHEDULE[-1][0], seed + 1, mask=face_mask)
+    s, r, t = sim.scale_of(a.scan_to_std), a.scan_to_std[:3, :3] / sim.scale_of(a.scan_to_std), a.scan_to_std[:3, 3]
+    out = _icp(scan, ref, q, scan.normals[qf], p, ref.normals[pf], np.array([s]), r[None], t[None],
+               np.array([_TRIM]), steps=0)
+    a.median_mm, a.inlier_fraction, a.coverage = float(out[4][0]), float(min(out[5][0], 1.0)), float(out[6][0])
+
+
+def _same_pose(a: np.ndarray, b: np.ndarray, degrees: float = 3.0, mm: float = 3.0) -> bool:
+    """Two poses within ``degrees`` and ``mm`` (at the face) of each other: one is enough."""
+    ra, rb = a[:3, :3] / sim.scale_of(a), b[:3, :3] / sim.scale_of(b)
+    ang = np.degrees(np.arccos(np.clip((np.trace(ra @ rb.T) - 1) / 2, -1, 1)))
+    face = np.array([0.0, 0.0, 80.0])
+    gap = np.linalg.norm(sim.apply(np.linalg.inv(a), face) - sim.apply(np.linalg.inv(b), face)) * sim.scale_of(a)
+    return bool(ang < degrees and gap < mm)
+
+
+def face_pose(scan: Surface, a: Alignment, shape) -> Alignment:
+    """Correct a rough pose in place by the scan's symmetry plane, then by its facial profile in that plane."""
+    m = a.scan_to_std
+    pts, nrm = face_samples(scan, m)
+    if len(pts) < 100:
+        return a
+    sym = find_symmetry(scan, m, pts, nrm)
+    m = sym.to_midplane() @ m
+    yz, _ = prof.midline(scan.mesh.vertices, scan.mesh.faces, m)
+    yz = yz[(yz[:, 1] > -20.0) & (yz[:, 0] > -160.0) & (yz[:, 0] < 130.0)]   # the face side, not the back
+    fit = prof.fit_profile(yz, shape.yz, shape.tip)
+    if fit is not None:
+        m = fit.matrix @ m
+        a.profile_mm = fit.residual_mm
+    a.symmetry = Symmetry(np.array([1.0, 0.0, 0.0]), 0.0, sym.residual_mm, sym.support)   # x = 0 from now on
+    a.scan_to_std = m
+    return a
+
+
+def _coarse(scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: float | None, seed: int) -> list:
+    """Batched similarity ICP over rotation × seed × scale × overlap hypotheses; the best few, best first."""
     q_all, qf_all = scan.sample(4000, seed)
     p_all, pf_all = ref.sample(4000, seed + 1, mask=face_mask)
     extent = float(np.linalg.norm(np.ptp(scan.mesh.vertices, axis=0)))
@@ -175,16 +261,8 @@ def align_scan(scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: floa
         s, r, t, trim, med, inl, cov = _icp(scan, ref, q, qn, p, pn, s, r, t, trim, steps, exact)
         best = np.argsort(_cost(med, inl, cov))[:keep]
         s, r, t, trim, med, inl, cov = s[best], r[best], t[best], trim[best], med[best], inl[best], cov[best]
-    cands = [Alignment(sim.matrix(s[i], r[i], t[i]), float(med[i]), float(min(inl[i], 1.0)), float(cov[i]),
-                       hypotheses=_SCHEDULE[0][0]) for i in range(len(s))]
-    if landmarks is None:
-        return cands[0]
-    # The few survivors are told apart by the face itself: how many face landmarks find the scan surface
-    # (near, normals agreeing) after an affine refinement. A turned bust or a skull cap loses here.
-    for a in cands:
-        a.affine = affine_refine(scan, ref, a.scan_to_std, face_mask=face_mask if FACE_FOCUS else None)
-        a.face_evidence = landmarks(a.affine)
-    return max(cands, key=lambda a: a.face_evidence)
+    return [Alignment(sim.matrix(s[i], r[i], t[i]), float(med[i]), float(min(inl[i], 1.0)), float(cov[i]),
+                      hypotheses=_SCHEDULE[0][0]) for i in range(len(s))]
 
 
 def affine_refine(scan: Surface, ref: Surface, scan_to_std: np.ndarray, steps: int = 12, seed: int = 3,

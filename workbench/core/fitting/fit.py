@@ -12,6 +12,7 @@ from ..warp import SimilarityWarp, ThinPlateSpline
 from . import dense as dense_stage, metrics, similarity as sim
 from .align import Alignment, align_scan
 from .predict import SNAP_MM, LandmarkPrediction, predict_landmarks, reference_landmarks, snap
+from .regions import propose_landmarks
 from .refine import FeatureMeshes, IterationRecord, refine_once
 from .surface import Surface
 
@@ -145,7 +146,8 @@ def _auto_pose(reference, scan: Surface, scale_known: bool) -> Alignment:
         moved, moved_n = _through(inv, ref_pos[face], ref_n[face])
         return float(snap(moved, moved_n, scan, SNAP_MM * sim.scale_of(inv))[1].mean())
 
-    a = align_scan(scan, ref, face_mask(reference), unit_mm=1.0 if scale_known else None, landmarks=evidence)
+    a = align_scan(scan, ref, face_mask(reference), unit_mm=1.0 if scale_known else None, landmarks=evidence,
+                   reference_landmarks=dict(zip(names, ref_pos)))
     if a.face_evidence < NOT_HEAD_EVIDENCE or a.median_mm > NOT_HEAD_MEDIAN_MM:
         raise NotAHead(f"this does not look like a head scan: the best alignment with the reference head "
                        f"leaves a median distance of {a.median_mm:.1f} mm and only {a.face_evidence:.0%} of the "
@@ -244,8 +246,7 @@ def fit_head(scan: Mesh, reference, landmarks: dict | None = None, iterations: i
         pred = predict_landmarks(reference, placed, surface)
     else:  # reference landmarks through an affine refinement of the pose (a longer/wider face), then snapped
         aff = alignment.affine @ np.linalg.inv(to_std)            # working frame → reference
-        moved, moved_n = _through(np.linalg.inv(aff), ref_pos, ref_n)
-        pos, ok, dist, conf = snap(moved, moved_n, surface)
+        pos, ok, dist, conf = propose_landmarks(alignment, aff, names, ref_pos, ref_n, surface)
         pred = LandmarkPrediction(names, pos, ["predicted" if o else "mid-air" for o in ok], dist, conf, None)
     steps("landmarks", f"{sum(s != 'mid-air' for s in pred.status)} of {len(names)} landmarks on the scan")
     pts, pfaces = surface.sample(min(sample_points, max(2000, len(scan.faces))), seed=1)

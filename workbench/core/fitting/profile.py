@@ -1,0 +1,147 @@
+"""The facial profile: the curve where the symmetry plane cuts the skin, and a 2D similarity (pitch, scale,
+shift in the plane) that lays the scan's profile onto the reference's. Forehead, nose, lips and chin make the
+profile a sharp feature, so it fixes the pitch that a whole-surface fit leaves loose."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from . import similarity as sim
+
+_STEP_MM = 1.0              # profile resampled to about this spacing
+_PITCHES = np.radians(np.arange(-24.0, 24.1, 8.0))
+_SCALES = np.array([0.87, 1.0, 1.15])
+_STEPS = 25
+_TRIM = 0.8                 # reference profile points kept per step (a cropped chin, a hole at the mouth)
+
+
+@dataclass
+class ReferenceProfile:
+    yz: np.ndarray           # the reference's face profile (y, z), seen from the front, brow to chin
+    tip: np.ndarray          # its nose tip (y, z)
+
+
+def reference_profile(ref, landmarks: dict) -> ReferenceProfile:
+    """The reference skin's midline from above the glabella to below the chin, outer surface only."""
+    yz, _ = midline(ref.mesh.vertices, ref.mesh.faces, np.eye(4))
+    top = landmarks["g"][1] + 25.0 if "g" in landmarks else 60.0
+    low = landmarks["gn"][1] - 5.0 if "gn" in landmarks else -90.0
+    tip = landmarks["prn"][1:] if "prn" in landmarks else yz[np.argmax(yz[:, 1])]
+    keep = (yz[:, 0] < top) & (yz[:, 0] > low) & (yz[:, 1] > 0.2 * tip[1])
+    yz = yz[keep]
+    return ReferenceProfile(yz[outer(ref, yz)], np.asarray(tip, float))
+
+
+@dataclass
+class ProfileFit:
+    matrix: np.ndarray       # 4×4 in the standard frame: rotation about x, uniform scale, shift in y and z
+    residual_mm: float       # trimmed mean distance of the reference profile to the scan's after the fit
+    covered: float           # fraction of the reference profile with scan profile within 2 mm
+    tip: np.ndarray          # the scan's nose tip on the profile (standard frame after the fit, y z)
+
+
+def midline(vertices: np.ndarray, faces: np.ndarray, to_std: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Where the plane x = 0 of the standard frame cuts the mesh: (N, 2) (y, z) points about _STEP_MM apart
+    along the curve, and (N, 3) the outward normals of the triangles they lie on (standard frame)."""
+    x = sim.apply(to_std, vertices)
+    tri = x[faces]
+    side = tri[..., 0] > 0
+    cut = side.any(1) & ~side.all(1)
+    tri, side = tri[cut], side[cut]
+    if not len(tri):
+        return np.zeros((0, 2)), np.zeros((0, 3))
+    ends = []
+    for a, b in ((0, 1), (1, 2), (2, 0)):                 # the two crossing edges of each cut triangle
+        cross = side[:, a] != side[:, b]
+        pa, pb = tri[:, a], tri[:, b]
+        t = pa[:, 0] / np.where(cross, pa[:, 0] - pb[:, 0], 1.0)
+        ends.append(np.where(cross[:, None], pa + t[:, None] * (pb - pa), np.nan))
+    ends = np.stack(ends, 1)                                # (T, 3 edges, 3); exactly two are finite
+    order = np.argsort(np.isnan(ends[..., 0]), axis=1, kind="stable")[:, :2]
+    p0 = ends[np.arange(len(ends)), order[:, 0], 1:]
+    p1 = ends[np.arange(len(ends)), order[:, 1], 1:]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    k = np.maximum(np.ceil(np.linalg.norm(p1 - p0, axis=1) / _STEP_MM).astype(int), 1)   # points per segment
+    seg = np.repeat(np.arange(len(k)), k)
+    frac = (np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k) + 0.5) / np.repeat(k, k)
+    pts = p0[seg] + frac[:, None] * (p1[seg] - p0[seg])
+    return pts, n[seg]
+
+
+def outer(surface, yz: np.ndarray) -> np.ndarray:
+    """Mask of profile points (standard frame of ``surface``) seen from the front: a ray towards +z leaves the
+    skin without hitting it again, so a mouth's or a nostril's inside drops out."""
+    o = np.column_stack([np.zeros(len(yz)), yz[:, 0], yz[:, 1] + 0.5])
+    t, _ = surface.cast(o, np.tile([0.0, 0.0, 1.0], (len(yz), 1)))
+    return ~np.isfinite(t)
+
+
+def _fit2d(src: np.ndarray, dst: np.ndarray):
+    """Least-squares 2D similarity src → dst (Umeyama): scale, 2×2 rotation, shift."""
+    ms, md = src.mean(0), dst.mean(0)
+    a, b = src - ms, dst - md
+    u, sig, vt = np.linalg.svd(b.T @ a / len(a))
+    d = np.array([1.0, np.sign(np.linalg.det(u @ vt)) or 1.0])
+    r = u @ np.diag(d) @ vt
+    s = float((sig * d).sum() / max((a ** 2).sum(1).mean(), 1e-12))
+    return s, r, md - s * r @ ms
+
+
+def fit_profile(scan_yz: np.ndarray, ref_yz: np.ndarray, tip_ref: np.ndarray) -> ProfileFit | None:
+    """Best 2D similarity scan profile → reference face profile over pitch × scale hypotheses, each started
+    with the nose tips together (the scan's tip: its most forward point after the hypothetical pitch)."""
+    if len(scan_yz) < 20 or len(ref_yz) < 20:
+        return None
+    tree_ref, tree_scan = cKDTree(ref_yz), cKDTree(scan_yz)
+    starts = []
+    for pitch in _PITCHES:
+        c, s_ = np.cos(pitch), np.sin(pitch)
+        r = np.array([[c, -s_], [s_, c]])
+        for scale in _SCALES:
+            moved = scale * scan_yz @ r.T
+            near = np.abs(moved[:, 0] - tip_ref[0]) < 200.0
+            if near.any():
+                tip = moved[near][np.argmax(moved[near][:, 1])]
+                starts.append((scale, r, tip_ref - tip))
+    # coarse to fine: a few steps for every start, then the best three to convergence
+    rough = [_icp2d(*st, scan_yz, ref_yz, tree_ref, tree_scan, steps=5) for st in starts]
+    rough.sort(key=lambda f: f[3])
+    best = min((_icp2d(*f[:3], scan_yz, ref_yz, tree_ref, tree_scan, steps=_STEPS) for f in rough[:3]),
+               key=lambda f: f[3])
+    s, r, t, resid, covered = best
+    m = np.eye(4)
+    m[0, 0] = s
+    m[1:3, 1:3] = s * r
+    m[1:3, 3] = t
+    moved = s * scan_yz @ r.T + t
+    near = np.linalg.norm(moved - tip_ref, axis=1) < 25.0
+    tip = moved[near][np.argmax(moved[near][:, 1])] if near.any() else tip_ref
+    return ProfileFit(m, resid, covered, tip)
+
+
+def _icp2d(s, r, t, scan_yz, ref_yz, tree_ref, tree_scan, steps: int = _STEPS):
+    """Two-way trimmed 2D similarity ICP; returns (s, r, t, trimmed mean ref→scan distance, coverage)."""
+    for _ in range(steps):
+        inv = (ref_yz - t) @ r / s                              # reference points in the scan's 2D frame
+        d_b, i_b = tree_scan.query(inv)
+        d_b = d_b * s
+        keep_b = d_b <= np.quantile(d_b, _TRIM)
+        moved = s * scan_yz @ r.T + t
+        d_f, i_f = tree_ref.query(moved)
+        keep_f = d_f <= max(np.quantile(d_b[keep_b], 1.0), 3.0)   # scan points near the face profile only
+        src = np.vstack([scan_yz[i_b[keep_b]], scan_yz[keep_f]])
+        dst = np.vstack([ref_yz[keep_b], ref_yz[i_f[keep_f]]])
+        s2, r2, t2 = _fit2d(src, dst)
+        if not (0.7 * s < s2 < 1.4 * s):
+            break
+        moved_by = abs(s2 / s - 1.0) + abs(r2[1, 0] - r[1, 0]) + np.linalg.norm(t2 - t) * 1e-3
+        s, r, t = s2, r2, t2
+        if moved_by < 1e-4:
+            break
+    inv = (ref_yz - t) @ r / s
+    d_b = tree_scan.query(inv)[0] * s
+    trimmed = np.sort(d_b)[: max(int(_TRIM * len(d_b)), 1)]
+    return s, r, t, float(trimmed.mean()), float((d_b < 2.0).mean())

@@ -1,0 +1,131 @@
+"""Local fits of the face's regions (eyes, nose, mouth) after the global pose, and the first landmark set.
+
+A global similarity cannot follow a face whose eyes sit higher or whose mouth is narrower than the reference's:
+each region's reference skin patch is shifted (point-to-plane ICP, translation only, trimmed) onto the scan,
+and its landmarks move with it. The left and right shifts are made mirror images of each other about the
+symmetry plane (x = 0), and their disagreement before that lowers the confidence of both sides."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import similarity as sim
+from .predict import SNAP_MM
+from .surface import Surface
+
+# region → landmarks that move with it (the first ones define its centre)
+REGIONS = {"eye_r": ("ex_r", "en_r", "ps_r", "pi_r", "or_r", "os_r"),
+           "eye_l": ("ex_l", "en_l", "ps_l", "pi_l", "or_l", "os_l"),
+           "nose": ("prn", "sn", "al_r", "al_l", "ac_r", "ac_l", "sbal_r", "sbal_l", "c'", "se", "n"),
+           "mouth": ("ch_r", "ch_l", "sto", "ls", "li", "cph_r", "cph_l", "sl")}
+CENTRE = {"eye_r": ("ex_r", "en_r"), "eye_l": ("ex_l", "en_l"), "nose": ("prn", "sn", "al_r", "al_l"),
+          "mouth": ("ch_r", "ch_l", "sto", "ls", "li")}
+_RADIUS_MM = 22.0          # patch radius beyond the centre landmarks' spread
+_MAX_SHIFT_MM = 15.0       # a region moved farther than this is a wrong fit, not a different face
+_RIDGE = 0.05              # keeps a shift small along directions the patch does not constrain
+_STEPS = 10
+_COS_PROPOSAL = 0.0         # a proposal snaps onto scan skin facing the same side (within 90°)
+_SYM_MM = 5.0              # left/right disagreement at which a side's confidence falls to 1/e
+
+
+@dataclass
+class RegionFit:
+    shift: np.ndarray        # (3,) mm, reference frame
+    support: float           # fraction of the patch with a close, agreeing scan point (0..1)
+    stiffness: float         # smallest eigenvalue of the point-to-plane normal matrix: is the shift defined?
+    asymmetry_mm: float = 0.0   # for a left/right pair: how far the two shifts were from mirror images
+
+
+def _fit_patch(scan: Surface, affine: np.ndarray, p: np.ndarray, pn: np.ndarray) -> RegionFit:
+    inv = np.linalg.inv(affine)
+    lin_n = affine[:3, :3]                       # scan normals → reference frame: inverse transpose of inv
+    d = np.zeros(3)
+    ok, a = np.zeros(len(p), bool), np.eye(3) * 1e-9
+    for _ in range(_STEPS):
+        pos, face, _ = scan.closest(sim.apply(inv, p + d))
+        c = sim.apply(affine, pos)
+        cn = scan.normals[face] @ np.linalg.inv(lin_n)
+        cn /= np.linalg.norm(cn, axis=1, keepdims=True)
+        dist = np.linalg.norm(c - p - d, axis=1)
+        ok = ((cn * pn).sum(1) > 0.5) & (dist < max(3.0 * np.median(dist), 2.0)) & ~scan.border[face]
+        if ok.sum() < 20:
+            break
+        a = cn[ok].T @ cn[ok] / ok.sum()
+        b = cn[ok].T @ ((c[ok] - p[ok] - d) * cn[ok]).sum(1) / ok.sum()
+        step = np.linalg.solve(a + _RIDGE * np.eye(3), b)
+        d = d + step
+        if np.linalg.norm(d) > _MAX_SHIFT_MM:
+            return RegionFit(np.zeros(3), 0.0, 0.0)
+        if np.linalg.norm(step) < 0.02:
+            break
+    return RegionFit(d, float(ok.mean()), float(np.linalg.eigvalsh(a)[0]))
+
+
+def fit_regions(scan: Surface, ref: Surface, affine: np.ndarray, landmarks: dict, symmetry=None,
+                count: int = 20000, seed: int = 11) -> dict:
+    """Region name → RegionFit, for the regions whose centre landmarks the reference has."""
+    pts, faces = ref.sample(count, seed)
+    normals = ref.normals[faces]
+    out = {}
+    for name, centre_names in CENTRE.items():
+        if not all(n in landmarks for n in centre_names):
+            continue
+        cp = np.array([landmarks[n] for n in centre_names])
+        c = cp.mean(0)
+        sel = np.linalg.norm(pts - c, axis=1) < _RADIUS_MM + 0.5 * np.linalg.norm(cp - c, axis=1).max()
+        out[name] = _fit_patch(scan, affine, pts[sel], normals[sel])
+    if "eye_r" in out and "eye_l" in out:          # the eyes are mirror images about x = 0
+        r, l = out["eye_r"], out["eye_l"]
+        mirror = np.array([-1.0, 1.0, 1.0])
+        mean = 0.5 * (r.shift + l.shift * mirror)
+        gap = float(np.linalg.norm(r.shift - l.shift * mirror))
+        out["eye_r"] = RegionFit(mean, r.support, r.stiffness, gap)
+        out["eye_l"] = RegionFit(mean * mirror, l.support, l.stiffness, gap)
+    for name in ("nose", "mouth"):                 # midline regions stay on the midline
+        if name in out:
+            out[name].asymmetry_mm = float(abs(out[name].shift[0]))
+            out[name].shift[0] = 0.0
+    return out
+
+
+def smoothed_normals(ref: Surface, points: np.ndarray, radius: float = 12.0) -> np.ndarray:
+    """Area-weighted mean skin normal within ``radius`` of each point: a landmark in a crease (an eye corner)
+    sits on a triangle turned away from the surface around it."""
+    from scipy.spatial import cKDTree
+
+    v = ref.mesh.vertices[ref.mesh.faces]
+    area_n = 0.5 * np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+    near = cKDTree(v.mean(1)).query_ball_point(points, radius)
+    out = np.array([area_n[i].sum(0) if len(i) else np.zeros(3) for i in near])
+    return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-12)
+
+
+def propose_landmarks(alignment, affine: np.ndarray, names: list, ref_pos: np.ndarray, ref_n: np.ndarray,
+                      scan: Surface, snap_mm: float = SNAP_MM):
+    """The first landmark set on ``scan`` (the frame ``affine`` maps onto the reference): reference landmarks
+    moved by their region's shift, through the inverse pose, snapped. Returns (positions, on_scan, distance,
+    confidence); confidence = surface support (snap) × region support × left/right agreement."""
+    shift = np.zeros_like(ref_pos)
+    factor = np.ones(len(names))
+    fits = (alignment.regions if alignment is not None else None) or {}
+    for region, members in REGIONS.items():
+        fit = fits.get(region)
+        if fit is None:
+            continue
+        idx = [i for i, n in enumerate(names) if n in members]
+        shift[idx] = fit.shift
+        factor[idx] = min(1.0, 2.0 * fit.support) * np.exp(-fit.asymmetry_mm / _SYM_MM)
+    smooth = getattr(alignment, "landmark_normals", None) or {}
+    ref_n = np.array([smooth.get(nm, ref_n[i]) for i, nm in enumerate(names)])
+    inv = np.linalg.inv(affine)
+    moved = sim.apply(inv, ref_pos + shift)
+    n = ref_n @ affine[:3, :3]                          # normals by the inverse transpose of inv
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    pos, face, dist = scan.closest(moved)
+    agree = (scan.normals[face] * n).sum(1)
+    # same side of the skin is enough here: at a crease (an eye corner) the smoothed reference normal and the
+    # scan's normal can differ by 60-70° on a correct proposal
+    ok = (dist <= snap_mm) & (agree > _COS_PROPOSAL) & ~scan.border[face]
+    conf = np.where(ok, np.exp(-dist / (0.5 * snap_mm)) * (0.5 + 0.5 * agree), 0.0) * factor
+    return np.where(ok[:, None], pos, moved), ok, dist, conf
