@@ -33,10 +33,9 @@ SCAN_SAMPLES = 12000                   # scan samples for the scan → skin dire
 COS_FOLD = np.cos(np.radians(70.0))    # a triangle turned more than this from the TPS skin is a fold
 OCCLUDED_MM = 8.0                      # a vertex facing its own skin this close has no scan counterpart
 OCCLUDED_RINGS = 1
-BORDER_RINGS = 2                       # rings of skin vertices next to the neck cut with no data term
+BORDER_RINGS = 0                       # rings of skin vertices next to the neck cut with no data term
 BACKOFF_ROUNDS = 4
 ANCHOR = 1.0                           # first weight holding a backed-off vertex at the TPS skin (×10 a round)
-DEBUG = None
 FOLLOW_POINTS = 700                    # skin vertices that steer the TPS carrying the rest of the head
 FOLLOW_SMOOTHING = 0.5                 # its λ (mm): the residual is small and goes to the skin alone
 
@@ -135,7 +134,7 @@ def _robust(dist: np.ndarray, bound: float) -> np.ndarray:
 def _scan_pulls(skin: Mesh, samples: np.ndarray, snormals: np.ndarray, bound: float, skin_border: np.ndarray):
     """Scan samples → their closest skin points (rows of barycentric weights), where acceptable.
 
-    Returns (B sparse (m, V), targets (m, 3), weights (m,)) for the accepted samples only.
+    Returns (B sparse (m, V), targets (m, 3), weights (m,), skin triangle (m, 3)) for the accepted samples.
     """
     surf = Surface(skin)
     pos, face, dist = surf.closest(samples)
@@ -147,7 +146,7 @@ def _scan_pulls(skin: Mesh, samples: np.ndarray, snormals: np.ndarray, bound: fl
     m = len(tri)
     b = sp.csr_matrix((bary.ravel(), (np.repeat(np.arange(m), 3), tri.ravel())), shape=(m, skin.n_vertices))
     target = _pull(pos, samples[good], snormals[good])
-    return b, target, _robust(dist[good], bound)
+    return b, target, _robust(dist[good], bound), tri
 
 
 def _solve(reg: sp.csr_matrix, w: np.ndarray, rhs_v: np.ndarray, b: sp.csr_matrix, wb: np.ndarray,
@@ -155,8 +154,8 @@ def _solve(reg: sp.csr_matrix, w: np.ndarray, rhs_v: np.ndarray, b: sp.csr_matri
     """argmin_X  ‖X − X0‖²_reg + Σ w ‖X − t‖² + Σ wb ‖B X − tb‖²  (three coordinates share one factorisation)."""
     a = reg + sp.diags(w) + (b.T @ sp.diags(wb) @ b)
     rhs = reg @ x0 + w[:, None] * rhs_v + b.T @ (wb[:, None] * rhs_b)
-    lu = splu(sp.csc_matrix(a), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})  # SPD: 3-7× faster
-    return lu.solve(rhs)
+    # symmetric positive definite: a symmetric ordering factorises 3-7× faster than the default
+    return splu(sp.csc_matrix(a), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True}).solve(rhs)
 
 
 def _folds(x0_normals: np.ndarray, ref_normals: np.ndarray, faces: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -198,64 +197,76 @@ def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, sampl
     stiff = np.ones(n)
     anchor = np.zeros(n)
     levels: list = []
-    accepted = np.zeros(n, bool)
+    accepted = np.zeros(n, bool)   # filled by solve()
     timings = {"correspond_s": 0.0, "solve_s": 0.0, "check_s": 0.0}
 
-    def step(alpha, bound, x):
-        nonlocal accepted
+    cache: dict = {}
+
+    def reg_of(stiff):                                 # rebuilt only after a back-off changed the stiffness
+        key = stiff.tobytes()
+        if cache.get("key") != key:
+            cache["key"], cache["reg"] = key, regulariser(edges, n, stiff)
+        return cache["reg"]
+
+    def correspond(bound, x) -> dict:
+        """Counterparts both ways at the current skin (reused by back-off re-solves of the same step)."""
         ta = time.perf_counter()
         cur = Mesh(x, faces)
-        target, tn, dist, accepted = counterparts(x, cur.vertex_normals(), scan, bound)
-        accepted &= ~no_data & ~off
-        w = np.where(accepted, _robust(np.nan_to_num(dist), bound), 0.0)
-        rhs_v = np.where(accepted[:, None], _pull(x, target, tn), x0)
-        w_all = w + anchor                             # backed-off vertices are held at the TPS skin
-        rhs_v = (w[:, None] * rhs_v + anchor[:, None] * x0) / np.maximum(w_all, 1e-12)[:, None]
-        b, tb, wb = _scan_pulls(cur, samples[0], samples[1], bound, no_data | off)
+        target, tn, dist, ok = counterparts(x, cur.vertex_normals(), scan, bound)
+        ok &= ~no_data
+        b, tb, wb, tri = _scan_pulls(cur, samples[0], samples[1], bound, no_data)
+        timings["correspond_s"] += time.perf_counter() - ta
+        return {"ok": ok, "w": np.where(ok, _robust(np.nan_to_num(dist), bound), 0.0),
+                "pull": np.where(ok[:, None], _pull(x, target, tn), x0), "dist": dist,
+                "b": b, "tb": tb, "wb": wb, "tri": tri, "bound": bound}
+
+    def solve(alpha, c) -> np.ndarray:
         tb_ = time.perf_counter()
-        new = _solve(alpha * regulariser(edges, n, stiff), w_all, rhs_v, b, SCAN_WEIGHT * wb, tb, x0)
-        timings["correspond_s"] += tb_ - ta
+        ok = c["ok"] & ~off
+        w = np.where(ok, c["w"], 0.0)
+        w_all = w + anchor                             # backed-off vertices are held at the TPS skin
+        rhs_v = (w[:, None] * c["pull"] + anchor[:, None] * x0) / np.maximum(w_all, 1e-12)[:, None]
+        rows = ~off[c["tri"]].any(1)
+        new = _solve(alpha * reg_of(stiff), w_all, rhs_v, c["b"][rows], SCAN_WEIGHT * c["wb"][rows],
+                     c["tb"][rows], x0)
         timings["solve_s"] += time.perf_counter() - tb_
-        levels.append({"stiffness": alpha, "bound_mm": bound, "vertices": int(accepted.sum()),
-                       "scan_pulls": int(len(wb)), "median_pull_mm": float(np.nanmedian(dist[accepted]))
-                       if accepted.any() else float("nan")})
+        accepted[:] = ok
+        levels.append({"stiffness": alpha, "bound_mm": c["bound"], "vertices": int(ok.sum()),
+                       "scan_pulls": int(rows.sum()), "backed_off": int(off.sum()),
+                       "median_pull_mm": float(np.nanmedian(c["dist"][ok])) if ok.any() else float("nan")})
         return new
 
-    def back_off(bad_faces) -> None:
-        near = _rings(faces, np.isin(np.arange(n), faces[bad_faces].ravel()), 1, n)
+    def bad_faces(x, self_check: bool) -> np.ndarray:
+        tc = time.perf_counter()
+        bad = _folds(x0_normals, ref_normals, faces, x)
+        if self_check:
+            bad[np.setdiff1d(metrics.self_intersecting_faces(Mesh(x, faces)), base_self)] = True
+        timings["check_s"] += time.perf_counter() - tc
+        return bad
+
+    def back_off(bad) -> None:
+        near = _rings(faces, np.isin(np.arange(n), faces[bad].ravel()), 1, n)
         off[near] = True
         stiff[near] *= 10.0
         anchor[near] = np.maximum(anchor[near] * 10.0, ANCHOR)
 
-    for alpha, bound in zip(stiffness, bounds):
-        for _ in range(iterations):
-            new = step(alpha, bound, x)
-            for _ in range(BACKOFF_ROUNDS):           # undo folds before going softer
-                tc = time.perf_counter()
-                bad = _folds(x0_normals, ref_normals, faces, new)
-                timings["check_s"] += time.perf_counter() - tc
+    c = None
+    for level, (alpha, bound) in enumerate(zip(stiffness, bounds)):
+        last = level == len(stiffness) - 1
+        for it in range(iterations):
+            c = correspond(bound, x)
+            new = solve(alpha, c)
+            # undo folds before going softer; self-intersections are looked for after the last step only
+            for _ in range(BACKOFF_ROUNDS):
+                bad = bad_faces(new, last and it == iterations - 1)
                 if not bad.any():
                     break
                 back_off(bad)
-                new = step(alpha, bound, x)
+                new = solve(alpha, c)
             x = new
-    for _ in range(BACKOFF_ROUNDS):                    # self-intersections: checked once, at the end
-        tc = time.perf_counter()
-        bad = np.zeros(len(faces), bool)
-        bad[np.setdiff1d(metrics.self_intersecting_faces(Mesh(x, faces)), base_self)] = True
-        bad |= _folds(x0_normals, ref_normals, faces, x)
-        timings["check_s"] += time.perf_counter() - tc
-        if not bad.any():
-            break
-        if DEBUG is not None:
-            DEBUG.append((x.copy(), bad.copy(), off.copy()))
-        back_off(bad)
-        x = step(stiffness[-1], bounds[-1], x)
-    else:
-        bad = _folds(x0_normals, ref_normals, faces, x)
-        bad[np.setdiff1d(metrics.self_intersecting_faces(Mesh(x, faces)), base_self)] = True
-        if bad.any():   # last resort: the whole stage is dropped rather than a folded skin returned
-            x, off[:] = x0.copy(), True
+    if bad_faces(x, True).any():   # last resort: the whole stage is dropped rather than a folded skin returned
+        x, off[:] = x0.copy(), True
+        accepted[:] = False
     timings["total_s"] = time.perf_counter() - t0
     return DenseResult(x, accepted & ~off, off, timings, levels)
 

@@ -12,6 +12,10 @@ from .surface import Surface
 
 SNAP_MM = 8.0                          # a prediction snaps to the scan only within this distance …
 COS_SNAP = np.cos(np.radians(60.0))    # … and where the scan's normal agrees with the warped skin normal
+PATCH_MM = 10.0                        # reference skin around a landmark that is matched to the scan as a whole
+PATCH_SHIFT_MM = 6.0                   # a patch that would have to move farther than this is not trusted
+PATCH_COVER = 0.4                      # … nor one whose points find the scan less often than this
+PATCH_ITERATIONS = 25
 
 
 @dataclass
@@ -48,6 +52,37 @@ def snap(points: np.ndarray, normals: np.ndarray, scan: Surface, snap_mm: float 
     ok = (dist <= snap_mm) & (agree >= COS_SNAP) & ~scan.border[face]
     confidence = np.where(ok, np.exp(-dist / (0.5 * snap_mm)) * np.clip(agree, 0, 1), 0.0)
     return np.where(ok[:, None], pos, points), ok, dist, confidence
+
+
+def patch_match(reference_skin: Mesh, moved_vertices: np.ndarray, ref_points: np.ndarray, scan: Surface,
+                radius: float = PATCH_MM):
+    """Shift per landmark that lays its warped neighbourhood of the reference skin onto the scan (translation ICP).
+
+    A smooth warp puts a landmark near the right place but slides it along the surface; snapping to the closest
+    scan point fixes only the normal part. The skin around an eye or mouth corner, an ala or the subnasale is
+    curved, so its closest-point ICP also fixes the tangential part (a flat patch gets no tangential pull and
+    stays). All patches run in one batch: one open3d closest-point query per iteration.
+    Returns (shift (K, 3), trusted (K,) bool).
+    """
+    from scipy.spatial import cKDTree
+
+    groups = cKDTree(reference_skin.vertices).query_ball_point(ref_points, radius)
+    gid = np.repeat(np.arange(len(groups)), [len(g) for g in groups])
+    vid = np.concatenate([np.asarray(g, int) for g in groups]) if len(gid) else np.zeros(0, int)
+    pts = moved_vertices[vid]
+    nrm = reference_skin.with_vertices(moved_vertices).vertex_normals()[vid]
+    k = len(groups)
+    size = np.maximum(np.bincount(gid, minlength=k), 1)
+    shift = np.zeros((k, 3))
+    cover = np.zeros(k)
+    for _ in range(PATCH_ITERATIONS):
+        pos, face, dist = scan.closest(pts + shift[gid])
+        ok = (dist <= 0.5 * SNAP_MM) & ((scan.normals[face] * nrm).sum(1) >= COS_SNAP) & ~scan.border[face]
+        d = np.where(ok[:, None], pos - pts - shift[gid], 0.0)
+        cover = np.bincount(gid, ok, k) / size
+        shift += np.stack([np.bincount(gid, d[:, j], k) for j in range(3)], 1) / np.maximum(cover * size, 1)[:, None]
+    trusted = (cover >= PATCH_COVER) & (np.linalg.norm(shift, axis=1) <= PATCH_SHIFT_MM)
+    return np.where(trusted[:, None], shift, 0.0), trusted
 
 
 def landmark_warp_from(ref_pos: np.ndarray, target: np.ndarray, names: list, smoothing: float = 0.0):
@@ -87,6 +122,9 @@ def predict_landmarks(reference_head, placed: dict, scan: Mesh | Surface, snap_m
     # Normals follow the warp: finite difference along the reference normal.
     moved_n = warp.transform(ref_pos + ref_n) - pred
     moved_n /= np.maximum(np.linalg.norm(moved_n, axis=1, keepdims=True), 1e-12)
+    if len(fixed) > 3:   # with a TPS the shape around each landmark is trustworthy enough to be matched
+        shift, _ = patch_match(reference_head.skin, warp.transform(reference_head.skin.vertices), ref_pos, surface)
+        pred = pred + shift
     pos, ok, dist, conf = snap(pred, moved_n, surface, snap_mm)
     status = np.where(ok, "predicted", "mid-air").astype(object)
     pos[idx] = target
