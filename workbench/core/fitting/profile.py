@@ -135,7 +135,7 @@ def _icp2d(s, r, t, scan_yz, ref_yz, tree_ref, tree_scan, steps: int = _STEPS):
         src = np.vstack([scan_yz[i_b[keep_b]], scan_yz[keep_f]])
         dst = np.vstack([ref_yz[keep_b], ref_yz[i_f[keep_f]]])
         s2, r2, t2 = _fit2d(src, dst)
-        if not (0.7 * s < s2 < 1.4 * s):
+        if not (0.75 < s2 < 1.33):                  # the rough pose's size may be refined, not reinvented
             break
         moved_by = abs(s2 / s - 1.0) + abs(r2[1, 0] - r[1, 0]) + np.linalg.norm(t2 - t) * 1e-3
         s, r, t = s2, r2, t2

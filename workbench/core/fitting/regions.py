@@ -26,6 +26,7 @@ _MAX_SHIFT_MM = 15.0       # a region moved farther than this is a wrong fit, no
 _RIDGE = 0.05              # keeps a shift small along directions the patch does not constrain
 _STEPS = 10
 _COS_PROPOSAL = 0.0         # a proposal snaps onto scan skin facing the same side (within 90°)
+_BORDER_TRUST = 0.6         # confidence factor for a proposal on the scan's edge or a hole's
 _SYM_MM = 5.0              # left/right disagreement at which a side's confidence falls to 1/e
 
 
@@ -101,11 +102,28 @@ def smoothed_normals(ref: Surface, points: np.ndarray, radius: float = 12.0) -> 
     return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-12)
 
 
+def _project(scan: Surface, pts: np.ndarray, normals: np.ndarray):
+    """The scan point along each normal (nearer of the two ray hits on skin facing the same way), else the
+    closest point: at an eye corner the closest point can be inside the eyelid opening, facing backwards."""
+    pos, face, dist = scan.closest(pts)
+    t, hit = scan.cast_both(pts, normals)
+    facing = (hit >= 0) & ((scan.normals[np.maximum(hit, 0)] * normals[:, None]).sum(-1) > _COS_PROPOSAL)
+    t = np.where(facing, np.abs(t), np.inf)
+    k = np.argmin(t, axis=1)
+    tk = t[np.arange(len(t)), k]
+    use = np.isfinite(tk) & ((scan.normals[face] * normals).sum(1) <= _COS_PROPOSAL)
+    signed = np.where(k == 0, 1.0, -1.0) * tk
+    pos = np.where(use[:, None], pts + np.where(use, signed, 0.0)[:, None] * normals, pos)
+    face = np.where(use, hit[np.arange(len(t)), k], face)
+    return pos, face, np.where(use, tk, dist)
+
+
 def propose_landmarks(alignment, affine: np.ndarray, names: list, ref_pos: np.ndarray, ref_n: np.ndarray,
                       scan: Surface, snap_mm: float = SNAP_MM):
     """The first landmark set on ``scan`` (the frame ``affine`` maps onto the reference): reference landmarks
     moved by their region's shift, through the inverse pose, snapped. Returns (positions, on_scan, distance,
-    confidence); confidence = surface support (snap) × region support × left/right agreement."""
+    confidence); confidence = surface support (distance, normal agreement, not at a hole's edge) × region
+    support (how much of the region's patch found the scan) × left/right agreement of the region fits."""
     shift = np.zeros_like(ref_pos)
     factor = np.ones(len(names))
     fits = (alignment.regions if alignment is not None else None) or {}
@@ -122,10 +140,12 @@ def propose_landmarks(alignment, affine: np.ndarray, names: list, ref_pos: np.nd
     moved = sim.apply(inv, ref_pos + shift)
     n = ref_n @ affine[:3, :3]                          # normals by the inverse transpose of inv
     n /= np.linalg.norm(n, axis=1, keepdims=True)
-    pos, face, dist = scan.closest(moved)
+    pos, face, dist = _project(scan, moved, n)
     agree = (scan.normals[face] * n).sum(1)
     # same side of the skin is enough here: at a crease (an eye corner) the smoothed reference normal and the
     # scan's normal can differ by 60-70° on a correct proposal
-    ok = (dist <= snap_mm) & (agree > _COS_PROPOSAL) & ~scan.border[face]
-    conf = np.where(ok, np.exp(-dist / (0.5 * snap_mm)) * (0.5 + 0.5 * agree), 0.0) * factor
+    # an eye corner sits at the edge of the eyelid opening: the scan's hole border is allowed, with less trust
+    ok = (dist <= snap_mm) & (agree > _COS_PROPOSAL)
+    edge = np.where(scan.border[face], _BORDER_TRUST, 1.0)
+    conf = np.where(ok, np.exp(-dist / (0.5 * snap_mm)) * (0.5 + 0.5 * agree) * edge, 0.0) * factor
     return np.where(ok[:, None], pos, moved), ok, dist, conf
