@@ -4,8 +4,9 @@
 
 Per scan: scan-to-fitted-skin distance (median, p95, mm) over scan samples that have a counterpart on the
 head (closest skin point ≤ 10 mm, normals within 60°, not on the skin's open neck border: see
-workbench/core/fitting/metrics.py), for our fit and for nricp_amberg started from the same initial warp on
-the same reference skin; wall and CPU time of each; flipped triangles (normal reversed vs. the reference)
+workbench/core/fitting/metrics.py), for our fit, the same fit without its dense stage ("no-dense": the
+refinement's TPS skin, i.e. before/after), and nricp_amberg started from the same initial warp on the same
+reference skin; wall and CPU time of each; flipped triangles (normal reversed vs. the reference)
 and self-intersecting triangles (beyond the reference's own) of the fitted skin; the largest displacement,
 relative to the initial warp, of skin vertices where the scan has no data. Synthetic scans made from the
 reference (random smooth warp, noise, holes, cropping, dense remesh) report held-out landmark errors.
@@ -23,6 +24,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from fitting_synth import GIVEN, HELD_OUT, face_scan, random_pose, smooth_warp, truth_landmarks  # noqa: E402
+from workbench.core.errors import InputError  # noqa: E402
 from workbench.core.fitting import fit_head, metrics  # noqa: E402
 from workbench.core.fitting.surface import Surface  # noqa: E402
 from workbench.core.meshio import read_mesh  # noqa: E402
@@ -67,7 +69,7 @@ def row(name, method, s, wall, cpu, extra=""):
           f"{cpu:7.2f} {s['flipped']:5d} {s['self_x']:6d} {s['nodata_max_mm']:8.2f}  {extra}")
 
 
-def run_case(ref, name, scan, landmarks=None, scale_known=True, truth=None, with_nricp=True):
+def run_case(ref, name, scan, landmarks=None, scale_known=True, truth=None, with_nricp=True, without_dense=True):
     result, wall, cpu = timed(lambda: fit_head(scan, ref, landmarks=landmarks, scale_known=scale_known))
     surf = Surface(result.working_scan)
     pts, faces = surf.sample(20000, seed=5)
@@ -75,11 +77,16 @@ def run_case(ref, name, scan, landmarks=None, scale_known=True, truth=None, with
     # the head is in the scan's true size; the comparison runs in the working frame (reference size)
     ours_skin = result.head.skin.vertices / result.working_to_final
     ours = evaluate(ref, result, ours_skin, samples)
-    extra = f"tris {scan.n_faces}, pairs {result.pairs_per_iteration[-1]}"
+    extra = (f"tris {scan.n_faces}, pairs {result.pairs_per_iteration[-1]}, dense stage "
+             f"{result.timings.get('dense', 0.0):.2f} s, backed off {int(result.dense.backed_off.sum())} vertices")
     if truth is not None:
         extra += f", landmarks {truth(result)}"
     row(name, "headshop", ours, wall, cpu, extra)
     out = {"ours": ours, "wall": wall, "cpu": cpu}
+    if without_dense:   # before/after: the same fit stopped after the feature-mesh refinement (TPS skin)
+        tps, w1, c1 = timed(lambda: fit_head(scan, ref, landmarks=landmarks, scale_known=scale_known, dense=False))
+        tps_eval = evaluate(ref, tps, tps.head.skin.vertices / tps.working_to_final, samples)
+        row(name, "no-dense", tps_eval, w1, c1, f"landmarks {truth(tps)}" if truth is not None else "")
     if with_nricp:
         nr, w2, c2 = timed(lambda: nricp(result.initial_skin, ref.skin.faces, result.working_scan))
         base = evaluate(ref, result, nr, samples)
@@ -134,7 +141,10 @@ def main() -> None:
                 if lm == "7":
                     landmarks = {n: p * rep.scale_to_mm for n, p in named.items()}
             name = Path(rel).stem + (" +7 landmarks" if landmarks else "")
-            run_case(ref, name, scan, landmarks, scale_known=not rep.arbitrary, truth=truth)
+            try:
+                run_case(ref, name, scan, landmarks, scale_known=not rep.arbitrary, truth=truth)
+            except InputError as exc:   # a refused scan is a result too: say so and go on with the others
+                print(f"{name:24s} refused: {exc}")
     warp = smooth_warp(ref, seed=0)
     truth_pos, skin = truth_landmarks(ref, warp)
     scan = face_scan(skin, seed=0)

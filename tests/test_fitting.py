@@ -11,7 +11,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))   # helper beside the t
 from fitting_synth import GIVEN, HELD_OUT, face_scan, random_pose, smooth_warp, truth_landmarks  # noqa: E402
 from workbench.core.errors import Cancelled, InputError, LandmarkError
 from workbench.core.fitting import fit_head, metrics, predict_landmarks
-from workbench.core.fitting import featuremesh as fm
+from workbench.core.fitting import dense, featuremesh as fm
+from workbench.core.fitting.predict import patch_match, reference_landmarks
+from workbench.core.fitting.surface import Surface
 from workbench.core.mesh import Mesh
 
 
@@ -69,7 +71,8 @@ def test_fit_with_landmarks_transfers_held_out_landmarks(ref, synthetic, fitted)
     truth, _, scan = synthetic
     result, seen = fitted
     err = _errors(result.head, truth, HELD_OUT)
-    assert np.median(err) < 2.5 and err.max() < 5.0, dict(zip(HELD_OUT, err.round(2)))
+    # measured 0.56 / 2.26 mm (before the patch matching of predicted landmarks: 1.99 / 4.19)
+    assert np.median(err) < 1.0 and err.max() < 3.0, dict(zip(HELD_OUT, err.round(2)))
     d = result.distances
     assert d[-1]["median_mm"] < 0.5 and d[-1]["median_mm"] < d[0]["median_mm"]
     assert result.pairs_per_iteration[0] > 60 and result.pairs_per_iteration == sorted(result.pairs_per_iteration)
@@ -178,3 +181,72 @@ def test_wrong_unit_without_landmarks_falls_back_to_a_free_scale(ref, synthetic)
     assert any("unit is probably wrong" in w for w in result.warnings)
     # the head keeps the reference's size and the transform carries the factor 10 back onto the scan
     assert abs(np.cbrt(np.linalg.det(result.head.standard_to_scan[:3, :3])) - 10.0) < 1.0
+
+
+def _in_scan_frame(head):
+    s = head.standard_to_scan
+    return head.skin.vertices @ s[:3, :3].T + s[:3, 3]
+
+
+def test_dense_stage_puts_the_skin_on_the_true_surface(ref, synthetic, fitted):
+    _, truth_skin, scan = synthetic
+    result, _ = fitted
+    skin = _in_scan_frame(result.head)
+    seen = np.isfinite(result.head.skin_fields["scan_distance"])        # vertices where the scan has data
+    d = Surface(truth_skin).closest(skin)[2]
+    # the refinement's TPS alone leaves ~0.4 / 1.7 mm (docs/performance.md); measured 0.04 / 0.2 mm
+    assert np.median(d[seen]) < 0.15 and np.percentile(d[seen], 95) < 0.6, np.percentile(d[seen], [50, 95])
+    assert result.distances[-1]["median_mm"] < 0.5 * result.distances[-2]["median_mm"]
+    assert result.dense.accepted.sum() > 0.6 * seen.sum()
+    fitted_skin = ref.skin.with_vertices(skin)
+    assert metrics.flipped_triangles(ref.skin, fitted_skin) == 0
+    assert metrics.self_intersections(fitted_skin) <= metrics.self_intersections(ref.skin)
+    # same vertices, same order: every reference vertex is still the same place on the head (the truth skin is
+    # the reference skin warped, so vertex k must land near truth vertex k, not just anywhere on the surface)
+    assert np.median(np.linalg.norm(skin - truth_skin.vertices, axis=1)[seen]) < 2.0
+
+
+def test_dense_stage_stays_smooth_where_the_scan_has_no_data(ref, synthetic, fitted):
+    _, truth_skin, scan = synthetic
+    result, _ = fitted
+    r = result.dense
+    no_data = np.isnan(result.head.skin_fields["scan_distance"])
+    move = r.vertices - r.start                                          # what the dense stage added
+    lap = dense.graph_laplacian(ref.skin.faces, ref.skin.n_vertices)
+    rough = np.linalg.norm(lap @ move, axis=1) / np.asarray(lap.diagonal())   # move minus neighbours' mean
+    assert no_data.sum() > 500 and rough[no_data].max() < 0.5, np.sort(rough[no_data])[-5:]
+    # the holes (6 mm round) are bridged on the true surface, not pulled into them or spiked over them
+    skin = _in_scan_frame(result.head)
+    inside = Surface(scan).closest(truth_skin.vertices)[2] > 2.0         # truth vertices the scan lacks …
+    inside &= truth_skin.vertices[:, 2] > -10.0                          # … in the face (holes, not the crop)
+    d = Surface(truth_skin).closest(skin)[2]
+    # measured: median 0.4, max 1.24 mm (a 6 mm hole on the nose is bridged by the smooth regulariser)
+    assert inside.sum() > 10 and np.median(d[inside]) < 0.7 and d[inside].max() < 2.0, np.sort(d[inside])[-5:]
+
+
+def test_patch_match_recovers_a_tangential_slide(ref):
+    # the scan is the reference skin slid 1.5 mm sideways: a closest-point snap sees almost nothing at the
+    # corners of eyes and mouth, the matched neighbourhood finds the slide
+    slide = np.array([1.5, 0.0, 0.0])
+    scan = Surface(ref.skin.with_vertices(ref.skin.vertices + slide))
+    names, pos, _ = reference_landmarks(ref)
+    shift, trusted = patch_match(ref.skin, ref.skin.vertices, pos, scan)
+    corners = [names.index(n) for n in ("en_r", "en_l", "ch_r", "ch_l", "al_r", "al_l", "prn")]
+    assert trusted[corners].all()
+    err = np.linalg.norm(shift[corners] - slide, axis=1)
+    assert np.median(err) < 0.1 and err.max() < 0.6, shift[corners].round(2)     # measured 0.03 / 0.48 (ch_l)
+    snapped = scan.closest(pos[corners])[0] - pos[corners]
+    assert np.abs(snapped[:, 0]).mean() < 0.5 * np.abs(shift[corners, 0]).mean()   # what a plain snap gets
+
+
+def test_dense_fit_backs_off_folds(ref, synthetic):
+    # far too soft a regulariser makes folds; the stage must undo them locally, not return a folded skin
+    _, truth_skin, scan = synthetic
+    start = ref.skin.with_vertices(ref.skin.vertices * 1.02)
+    r = dense.dense_fit(start, Surface(scan), reference=ref.skin, stiffness=(0.003,), bounds=(6.0,),
+                        iterations=2)
+    out = ref.skin.with_vertices(r.vertices)
+    assert metrics.flipped_triangles(ref.skin, out) == 0
+    assert metrics.self_intersections(out) <= metrics.self_intersections(start)
+    assert r.vertices.shape == ref.skin.vertices.shape
+    assert r.backed_off.any() and not r.backed_off.all()                # it did back off, and only locally

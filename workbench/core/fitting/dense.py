@@ -43,6 +43,7 @@ FOLLOW_SMOOTHING = 0.5                 # its λ (mm): the residual is small and 
 @dataclass
 class DenseResult:
     vertices: np.ndarray               # (V, 3) fitted skin, same order as the input skin
+    start: np.ndarray                  # (V, 3) the skin it started from (the refinement's TPS skin)
     accepted: np.ndarray               # (V,) bool: the vertex had an accepted scan counterpart at the end
     backed_off: np.ndarray             # (V,) bool: vertices whose data terms were dropped to undo a fold
     timings: dict = field(default_factory=dict)
@@ -52,6 +53,14 @@ class DenseResult:
 def edges_of(faces: np.ndarray) -> np.ndarray:
     """(E, 2) unique undirected edges."""
     return np.unique(np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)
+
+
+def graph_laplacian(faces: np.ndarray, n: int) -> sp.csr_matrix:
+    """Unnormalised graph Laplacian D − A of the mesh edges (symmetric, positive semi-definite)."""
+    e = edges_of(faces)
+    a = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    a = (a + a.T).tocsr()
+    return (sp.diags(np.asarray(a.sum(1)).ravel()) - a).tocsr()
 
 
 def regulariser(edges: np.ndarray, n: int, stiff: np.ndarray) -> sp.csr_matrix:
@@ -268,7 +277,7 @@ def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, sampl
         x, off[:] = x0.copy(), True
         accepted[:] = False
     timings["total_s"] = time.perf_counter() - t0
-    return DenseResult(x, accepted & ~off, off, timings, levels)
+    return DenseResult(x, x0, accepted & ~off, off, timings, levels)
 
 
 def follow_warp(ref_skin: Mesh, fitted: np.ndarray, landmarks_ref: np.ndarray, landmarks_fit: np.ndarray,
