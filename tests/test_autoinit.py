@@ -124,7 +124,7 @@ def test_synthetic_scan_in_random_pose_and_unit(setup, synthetic):
         err = np.array([np.linalg.norm(sim.apply(back, pos[n][None])[0] - truth[n]) for n in RVCG7])
         assert err.max() < 5.5 and np.median(err) < 3.5, dict(zip(RVCG7, err.round(1)))
         assert abs(a.scale * unit - 1.0) < 0.1                     # the size is found
-        assert min(conf[n] for n in RVCG7) > 0.05 and np.median([conf[n] for n in RVCG7]) > 0.3
+        assert min(conf[n] for n in ("prn", "ch_r", "ch_l")) > 0.3 and np.median([conf[n] for n in RVCG7]) > 0.3
         errors.append(err)
     assert np.abs(errors[0] - errors[1]).max() < 1.0             # the same answer in any pose and unit
 

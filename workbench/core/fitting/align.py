@@ -43,6 +43,7 @@ class Alignment:
     profile_mm: float = float("nan")      # trimmed mean distance of the reference profile to the scan's (mm)
     regions: dict | None = None           # region name → RegionFit (local shift of eyes, nose, mouth)
     landmark_normals: dict | None = None  # name → reference skin normal smoothed over 12 mm (for snapping)
+    trim: float = _TRIM                   # share of scan→reference pairs kept (0.3: the head is part of a bust)
 
     @property
     def scale(self) -> float:
@@ -208,7 +209,7 @@ def _score_at(scan: Surface, ref: Surface, face_mask: np.ndarray, a: Alignment, 
     p, pf = ref.sample(_SCHEDULE[-1][0], seed + 1, mask=face_mask)
     s, r, t = sim.scale_of(a.scan_to_std), a.scan_to_std[:3, :3] / sim.scale_of(a.scan_to_std), a.scan_to_std[:3, 3]
     out = _icp(scan, ref, q, scan.normals[qf], p, ref.normals[pf], np.array([s]), r[None], t[None],
-               np.array([_TRIM]), steps=0)
+               np.array([a.trim]), steps=0)
     a.median_mm, a.inlier_fraction, a.coverage = float(out[4][0]), float(min(out[5][0], 1.0)), float(out[6][0])
 
 
@@ -262,7 +263,7 @@ def _coarse(scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: float |
         best = np.argsort(_cost(med, inl, cov))[:keep]
         s, r, t, trim, med, inl, cov = s[best], r[best], t[best], trim[best], med[best], inl[best], cov[best]
     return [Alignment(sim.matrix(s[i], r[i], t[i]), float(med[i]), float(min(inl[i], 1.0)), float(cov[i]),
-                      hypotheses=_SCHEDULE[0][0]) for i in range(len(s))]
+                      hypotheses=_SCHEDULE[0][0], trim=float(trim[i])) for i in range(len(s))]
 
 
 def affine_refine(scan: Surface, ref: Surface, scan_to_std: np.ndarray, steps: int = 12, seed: int = 3,
@@ -281,7 +282,7 @@ def affine_refine(scan: Surface, ref: Surface, scan_to_std: np.ndarray, steps: i
         nq = qn @ lin_n.T
         nq /= np.linalg.norm(nq, axis=1, keepdims=True)
         agree = (ref.normals[face] * nq).sum(1) > _COS_NORMAL
-        cut = np.quantile(np.where(agree, dist, np.inf), _TRIM)
+        cut = np.quantile(dist[agree], _TRIM) if agree.any() else -1.0   # no agreeing pair: none kept
         f_ok = agree & (dist <= cut)
         if face_mask is not None:                                 # only pairs on the face: features decide
             f_ok &= face_mask[face]

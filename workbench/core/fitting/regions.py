@@ -2,8 +2,9 @@
 
 A global similarity cannot follow a face whose eyes sit higher or whose mouth is narrower than the reference's:
 each region's reference skin patch is shifted (point-to-plane ICP, translation only, trimmed) onto the scan,
-and its landmarks move with it. The left and right shifts are made mirror images of each other about the
-symmetry plane (x = 0), and their disagreement before that lowers the confidence of both sides."""
+and its landmarks move with it. The nose and mouth stay on the symmetry plane (x = 0); how far the two eye
+shifts are from mirror images of each other lowers the confidence of both eyes (they are not forced to be
+mirror images: MIRROR_WEIGHT = 0 measured best on asymmetric synthetic faces and equal on the rvcg scans)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -27,6 +28,7 @@ _RIDGE = 0.05              # keeps a shift small along directions the patch does
 _STEPS = 10
 _COS_PROPOSAL = 0.0         # a proposal snaps onto scan skin facing the same side (within 90°)
 _BORDER_TRUST = 0.6         # confidence factor for a proposal on the scan's edge or a hole's
+MIRROR_WEIGHT = 0.0         # eye shifts: own fit vs the other eye's mirrored (0.5: exact mirror images)
 _SYM_MM = 5.0              # left/right disagreement at which a side's confidence falls to 1/e
 
 
@@ -76,13 +78,13 @@ def fit_regions(scan: Surface, ref: Surface, affine: np.ndarray, landmarks: dict
         c = cp.mean(0)
         sel = np.linalg.norm(pts - c, axis=1) < _RADIUS_MM + 0.5 * np.linalg.norm(cp - c, axis=1).max()
         out[name] = _fit_patch(scan, affine, pts[sel], normals[sel])
-    if "eye_r" in out and "eye_l" in out:          # the eyes are mirror images about x = 0
+    if "eye_r" in out and "eye_l" in out:          # the eyes should be mirror images about x = 0
         r, l = out["eye_r"], out["eye_l"]
         mirror = np.array([-1.0, 1.0, 1.0])
-        mean = 0.5 * (r.shift + l.shift * mirror)
+        w = MIRROR_WEIGHT
         gap = float(np.linalg.norm(r.shift - l.shift * mirror))
-        out["eye_r"] = RegionFit(mean, r.support, r.stiffness, gap)
-        out["eye_l"] = RegionFit(mean * mirror, l.support, l.stiffness, gap)
+        out["eye_r"] = RegionFit((1 - w) * r.shift + w * l.shift * mirror, r.support, r.stiffness, gap)
+        out["eye_l"] = RegionFit((1 - w) * l.shift + w * r.shift * mirror, l.support, l.stiffness, gap)
     for name in ("nose", "mouth"):                 # midline regions stay on the midline
         if name in out:
             out[name].asymmetry_mm = float(abs(out[name].shift[0]))
