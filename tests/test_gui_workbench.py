@@ -1,15 +1,13 @@
 """The workbench in a real window under Xvfb (pytest-xvfb): landmarking, fit, aging, undo, save, reopen."""
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
 pytest.importorskip("pytestqt")
 pytestmark = pytest.mark.gui
 
-from PySide6.QtCore import QPoint, Qt, QTimer  # noqa: E402
+from PySide6.QtCore import QPoint, Qt  # noqa: E402
 
 
 @pytest.fixture(autouse=True)
@@ -48,23 +46,29 @@ def _skin_pixels(arr: np.ndarray) -> float:
     return float(((r > 120) & (r - b > 40) & (r > g)).mean())
 
 
-def _heartbeat(qtbot, until, timeout_ms: int, end=lambda: None) -> float:
-    """Largest gap (s) between 10 ms timer ticks on the GUI thread while ``until()`` is false (and, when
-    ``end()`` gives a time, before it)."""
-    ticks = []
-    timer = QTimer(interval=10)
-    timer.timeout.connect(lambda: ticks.append(time.perf_counter()))
-    timer.start()
+def _heartbeat(qtbot, until, timeout_ms: int):
+    """Run the event loop until ``until()``, with a 10 ms heartbeat timer on the GUI thread (its late ticks are
+    the loop's gaps); returns the Heartbeat for ``largest(start, end)``."""
+    from workbench.gui.heartbeat import Heartbeat
+
+    beat = Heartbeat().start()
     try:
         qtbot.waitUntil(until, timeout=timeout_ms)
     finally:
-        timer.stop()
-    ticks = np.array(ticks)
-    stop = end()
-    if stop is not None:
-        ticks = ticks[ticks <= stop]
-    gaps = np.diff(ticks)
-    return float(gaps.max()) if len(gaps) else float("inf")
+        beat.stop()
+    return beat
+
+
+def _assert_responsive(gap, what: str) -> None:
+    """The window never blocks for 100 ms: no gap holds 100 ms of GUI thread CPU, and no gap lasts 100 ms of
+    wall time unless other work oversubscribes the machine (then the wall figure is the machine's, printed)."""
+    from workbench.gui.heartbeat import machine_overloaded
+
+    print("\n" + gap.describe(what))
+    assert gap.ticks > 20, f"{what}: the heartbeat hardly ran ({gap.ticks} ticks)"
+    assert gap.max_cpu_s < 0.1, f"{what}: the GUI thread worked {gap.max_cpu_s * 1000:.0f} ms in one go"
+    if not machine_overloaded():
+        assert gap.wall_s < 0.1, f"{what}: the event loop blocked for {gap.wall_s * 1000:.0f} ms"
 
 
 def _display_point(window, world) -> QPoint:
@@ -159,16 +163,23 @@ def test_landmark_clicks_prediction_fit_age_undo_save_reopen(window, qtbot, tmp_
     panel.progress.valueChanged.connect(seen.append)
     panel.iterations.setValue(2)
     panel.start_fit()
-    # Measured while the fit runs: up to the moment its result reaches the window (drawing the fitted head's
-    # preview afterwards is GUI work, timed separately in docs/performance.md).
-    gap = _heartbeat(qtbot, lambda: panel.result is not None or not panel.cancel_button.isEnabled(), 180_000,
-                     end=lambda: getattr(panel, "finished_at", None))
-    assert panel.result is not None, f"the fit did not finish: {panel.message.text()}"
+    # Measured while the fit runs, and apart from it while its result is drawn (the fitted head's preview).
+    from workbench.gui.heartbeat import Heartbeat
+
+    beat = Heartbeat().start()
+    try:
+        qtbot.waitUntil(lambda: panel.result is not None or not panel.cancel_button.isEnabled(), timeout=180_000)
+        assert panel.result is not None, f"the fit did not finish: {panel.message.text()}"
+        qtbot.waitUntil(lambda: panel.preview_done, timeout=20_000)
+        qtbot.wait(200)        # the last overlay's render and its blit
+    finally:
+        beat.stop()
     assert any(0 < v < 100 for v in seen), "the progress bar never showed intermediate progress"
-    # Goal: 100 ms. On this 2-core software-rendering machine the largest gap measures 60–190 ms (it comes when
-    # the child process starts its numerical work; see docs/performance.md), so the test holds the line at
-    # 250 ms: a fit run on the GUI thread itself stalls the window for over a second and fails here.
-    assert gap < 0.25, f"the event loop blocked for {gap * 1000:.0f} ms during the fit"
+    # A fit run on the GUI thread stalls the window for seconds and fails here, as does a preview built at once.
+    _assert_responsive(beat.largest(end=panel.finished_at), "fit running")
+    _assert_responsive(beat.largest(start=panel.finished_at), "fit result shown")
+    assert {"scalars", "feature_mesh"} <= set(window.viewer.scene.actors)
+    assert window.viewer.scene.is_visible("scalars") and not window.viewer.scene.is_visible("skin")
     panel.accept()
     fitted = window.case.head
     assert fitted is not None and window.case.fitted is fitted
@@ -212,10 +223,9 @@ def test_simulation_runs_in_a_thread_without_blocking_the_window(window, qtbot):
     # The first frames measure the renderer (a slow software renderer switches to plain shading while animating).
     qtbot.waitUntil(lambda: panel.frames >= 8, timeout=60_000)
     start = panel.frames
-    gap = _heartbeat(qtbot, lambda: panel.frames > start + 20, 30_000)
-    # Goal 100 ms; measured 40–115 ms here (one skin frame costs 37–125 ms on llvmpipe). A simulation stepped on
-    # the GUI thread, or frames queued faster than drawn, stalls the window for seconds and fails here.
-    assert gap < 0.25, f"the event loop blocked for {gap * 1000:.0f} ms while simulating"
+    beat = _heartbeat(qtbot, lambda: panel.frames > start + 20, 30_000)
+    # A simulation stepped on the GUI thread, or frames queued faster than drawn, stalls the window and fails here.
+    _assert_responsive(beat.largest(), "simulating")
     moved = np.linalg.norm(window.viewer.scene.head.skin.vertices - rest, axis=1)
     assert moved.max() > 1.0, "the smile did not move the skin in the view"
     panel.stop()

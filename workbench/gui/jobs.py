@@ -26,13 +26,9 @@ def _leave_a_core_for_the_window() -> None:
 
 def run_job(target: str, kwargs: dict, queue, cancel_event) -> None:
     """Call ``module:function`` with progress/cancel wired to the parent; post the outcome on ``queue``."""
-    import os
-
     from workbench.core.errors import Cancelled, HeadShopError
 
-    if hasattr(os, "nice"):
-        os.nice(10)   # the window's process wins the CPU whenever it needs it: the GUI never stutters
-    _leave_a_core_for_the_window()
+    _leave_a_core_for_the_window()    # (the parent has lowered this process's priority: see workers.start_child)
 
     module, name = target.split(":")
     fn = getattr(importlib.import_module(module), name)
@@ -58,14 +54,11 @@ def run_simulation(head, frame_s: float, controls, frames, drawn, stop) -> None:
     ``controls`` brings (contractions, jaw) from the window; a frame goes out on ``frames`` only when the
     window has drawn the previous one (``drawn``), so a slow renderer drops frames instead of queueing them.
     """
-    import os
     import queue
     import time
 
     from workbench.gui import adapters
 
-    if hasattr(os, "nice"):
-        os.nice(5)
     try:
         sim = adapters.make_simulator(head)
         frames.put(("ready", len(head.muscles)))

@@ -8,8 +8,7 @@ from pathlib import Path
 import numpy as np
 from PySide6.QtCore import Qt, QTimer
 from PySide6.QtGui import QAction, QKeySequence, QUndoStack
-from PySide6.QtWidgets import (QApplication, QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox,
-                               QProgressBar)
+from PySide6.QtWidgets import QApplication, QDockWidget, QFileDialog, QLabel, QMainWindow, QMessageBox
 
 from workbench import SOFTWARE_NAME, __version__
 from workbench.core.errors import HeadShopError
@@ -22,6 +21,7 @@ from workbench.document.commands import (ApplyOutcome, DeleteLandmark, LockLandm
 
 from .undo import CaseUndoCommand
 from .viewer import STATE_COLOURS, HeadViewer
+from .widgets import ProgressBar
 
 MESH_FILTER = "Scans and meshes (*.obj *.ply *.stl *.off *.glb *.gltf *.vtk *.vtp);;All files (*)"
 CASE_FILTER = "Head Shop cases and heads (*.hcase *.head);;All files (*)"
@@ -32,6 +32,10 @@ HEAD_PARTS = ("skin", "skull", "mandible", "eyes", "upper_teeth", "lower_teeth",
 class MainWindow(QMainWindow):
     def __init__(self):
         super().__init__()
+        from .workers import one_numeric_thread, prepare_job_processes
+
+        self._thread_limit = one_numeric_thread()
+        prepare_job_processes()
         self.case = Case()
         self.scan_mesh = None             # the scan as a Mesh (scan frame)
         self.undo_stack = QUndoStack(self)
@@ -39,7 +43,7 @@ class MainWindow(QMainWindow):
         self.setCentralWidget(self.viewer.widget)
         self.viewer.picked.connect(self._on_pick)
         self.status_label = QLabel()
-        self.progress = QProgressBar()
+        self.progress = ProgressBar()
         self.progress.setMaximumWidth(260)
         self.progress.setValue(0)   # always shown: a bar appearing would resize, and re-render, the 3D view
         self.statusBar().addWidget(self.status_label, 1)
@@ -335,6 +339,9 @@ class MainWindow(QMainWindow):
             if not getattr(self, "_force_close", False):
                 autosave_mod.discard_autosave(self.case.path)
             self.viewer.close()
+            if self._thread_limit is not None:
+                self._thread_limit.restore_original_limits()
+                self._thread_limit = None
             event.accept()
         else:
             event.ignore()
@@ -383,7 +390,7 @@ class MainWindow(QMainWindow):
                 self.viewer.scene.set_shading("skin" if on else "plain")
             except Exception as exc:  # a driver without the shader keeps plain shading
                 self.show_error("The skin shader is not available", exc)
-            self.viewer.plotter.render()
+            self.viewer.request_render()
 
     # -- landmarking ------------------------------------------------------------------------------
     def _on_pick(self, point) -> None:
@@ -508,7 +515,7 @@ class MainWindow(QMainWindow):
     def save_screenshot(self, path: Path) -> Path:
         from workbench.core.atomic import atomic_path
 
-        self.viewer.plotter.render()
+        self.viewer.render_now()
         QApplication.processEvents()
         image = self.grab()
         with atomic_path(path, suffix=".png") as tmp:

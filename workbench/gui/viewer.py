@@ -1,10 +1,14 @@
 """The central 3D view: a pyvistaqt QtInteractor showing the scan, the head's parts, landmarks and overlays."""
 from __future__ import annotations
 
+import threading
+import time
+
 import numpy as np
 import pyvista as pv
 from pyvistaqt import QtInteractor
-from PySide6.QtCore import QObject, QTimer, Signal
+from PySide6.QtCore import QObject, Qt, QTimer, Signal
+from vtk.util.numpy_support import numpy_to_vtk
 
 from workbench.core.mesh import Mesh
 
@@ -25,6 +29,10 @@ PART_STYLE = {
 HEAD_LAYERS = ("skin", "skull", "mandible", "eyes", "teeth", "tongue", "muscles", "landmarks", "skull_landmarks",
                "labels", "feature_mesh")
 DEFAULT_ON = ("skin", "eyes", "teeth", "tongue", "landmarks")
+# After a render the event loop gets this long to itself (input, timers, the blit of the frame) before the next.
+RENDER_SPACING_S = 0.015
+# Work handed to a later event-loop turn waits this long: timers already due (input, animations) run first.
+TURN_MS = 10
 
 
 def polydata(mesh: Mesh) -> pv.PolyData:
@@ -33,10 +41,31 @@ def polydata(mesh: Mesh) -> pv.PolyData:
     return render_polydata(mesh.vertices.copy(), mesh.faces)
 
 
+_SPHERE = None
+
+
+def _spheres(points: np.ndarray, radius: float) -> pv.PolyData:
+    """One small sphere per point, tiled with numpy (VTK's glyph filter takes 20-50 ms on the GUI thread)."""
+    global _SPHERE
+    if _SPHERE is None:
+        sphere = pv.Sphere(radius=1.0, theta_resolution=12, phi_resolution=12)
+        _SPHERE = (np.asarray(sphere.points, dtype=float), np.asarray(sphere.regular_faces))
+    verts, tris = _SPHERE
+    offsets = (np.arange(len(points)) * len(verts))[:, None, None]
+    out = polydata(Mesh((points[:, None, :] + radius * verts[None]).reshape(-1, 3),
+                        (tris[None] + offsets).reshape(-1, 3)))
+    normals = numpy_to_vtk(np.tile(verts, (len(points), 1)), deep=True)   # a unit sphere's points are its normals
+    normals.SetName("Normals")
+    out.GetPointData().SetNormals(normals)
+    return out
+
+
 class HeadViewer(QObject):
     """Owns the interactor and the actors; the panels call it, it never changes the document."""
 
     picked = Signal(object)  # (3,) surface point under a left click, in mm
+    rendered = Signal(float)  # seconds the render took, after every render the viewer made
+    _built = Signal(object)   # a HeadScene built off the GUI thread, delivered to it
 
     def __init__(self, parent=None):
         super().__init__(parent)
@@ -51,19 +80,52 @@ class HeadViewer(QObject):
         self._pick_enabled = False
         self._bounds = None
         self.scene = None                 # workbench.render.scene.HeadScene of the head shown
-        self._render_pending = False
         self.plotter.add_axes(interactive=False)
+        # pyvista renders after every actor added or removed (a scene build made ~20 renders, ~1 s on a software
+        # renderer): the viewer renders itself, once per batch of changes.
+        self.plotter.suppress_rendering = True
+        self._render_timer = QTimer(self, singleShot=True, timeout=self.render_now)
+        self._render_timer.setTimerType(Qt.PreciseTimer)
+        self._before_render: list = []
+        self._after_render: list = []
+        self._last_render_end = 0.0
+        self.last_render_s = 0.0
+        self._build_serial = 0
+        self._built.connect(self._on_built)
 
-    # -- content ----------------------------------------------------------------------------------
-    def request_render(self) -> None:
-        """One render after the current batch of changes (the interactor does not re-render on its own)."""
-        if not self._render_pending:
-            self._render_pending = True
-            QTimer.singleShot(0, self._render_now)
+    # -- rendering --------------------------------------------------------------------------------
+    def request_render(self, before=None) -> None:
+        """One render after the current batch of changes, at least RENDER_SPACING_S after the previous one so two
+        renders never follow each other without the event loop turning; ``before()`` runs just before it."""
+        if before is not None and before not in self._before_render:
+            self._before_render.append(before)
+        if not self._render_timer.isActive():
+            wait = self._last_render_end + RENDER_SPACING_S - time.perf_counter()
+            self._render_timer.start(max(TURN_MS, int(1000 * wait)))
 
-    def _render_now(self) -> None:
-        self._render_pending = False
-        self.plotter.render()
+    def render_now(self) -> None:
+        """Render at once (screenshots, tests); pending ``before`` callbacks run first."""
+        self._render_timer.stop()
+        todo, self._before_render = self._before_render, []
+        for fn in todo:
+            fn()
+        start = time.perf_counter()
+        self.plotter.suppress_rendering = False
+        try:
+            self.plotter.render()
+        finally:
+            self.plotter.suppress_rendering = True
+        self._last_render_end = time.perf_counter()
+        self.last_render_s = self._last_render_end - start
+        self.rendered.emit(self.last_render_s)
+        then, self._after_render = self._after_render, []
+        for fn in then:
+            QTimer.singleShot(TURN_MS, fn)
+
+    def after_next_render(self, fn) -> None:
+        """Run ``fn`` in a later event-loop turn once the next render is done (work spread over frames)."""
+        self._after_render.append(fn)
+        self.request_render()
 
     def set_mesh(self, key: str, mesh: Mesh | None, scalars=None, clim=None, legend: str | None = None,
                  cmap: str = "viridis", opacity: float = 1.0, style: dict | None = None) -> None:
@@ -95,11 +157,9 @@ class HeadViewer(QObject):
         pts = np.asarray(points, dtype=float).reshape(-1, 3)
         if len(pts) == 0:
             return
-        cloud = pv.PolyData(pts)
+        glyphs = _spheres(pts, radius)
         rgb = np.array([pv.Color(c).int_rgb for c in colours], dtype=np.uint8)
-        cloud.point_data["rgb"] = rgb
-        glyphs = cloud.glyph(geom=pv.Sphere(radius=radius, theta_resolution=12, phi_resolution=12),
-                             scale=False, orient=False)
+        glyphs.point_data["rgb"] = np.repeat(rgb, glyphs.n_points // len(pts), axis=0)
         actor = self.plotter.add_mesh(glyphs, scalars="rgb", rgb=True, name=key, reset_camera=False,
                                       pickable=False)
         self.actors[key], self.meshes[key] = actor, glyphs
@@ -111,26 +171,84 @@ class HeadViewer(QObject):
             lab.SetVisibility(self.visible.get(key.split(":")[0], True) and self.visible.get("labels", False))
         self.request_render()
 
-    def show_head(self, head, shading: str = "plain") -> None:
-        """Draw a head with the render package's HeadScene (parts, muscles, landmarks, skin shader)."""
+    def show_head(self, head, shading: str = "plain", done=None) -> None:
+        """Draw a head with the render package's HeadScene (parts, muscles, landmarks, skin shader).
+
+        With ``done``, the scene's actors are built in a background thread (on a stand-in plotter) and only added
+        to the view on the GUI thread, which keeps the window responsive; ``done()`` runs once it is shown.
+        """
+        visible = [k for k in HEAD_LAYERS if self.visible.get(k, k in DEFAULT_ON)]
+        if done is None:
+            from workbench.render.scene import HeadScene
+
+            self.remove_head()
+            self._adopt(HeadScene(self.plotter, head, shading=shading, visible=visible), head)
+            return
+        self._build_serial += 1
+        serial = self._build_serial
+        threading.Thread(target=self._build_offstage, args=(serial, head, shading, visible, done),
+                         daemon=True, name="head-scene-build").start()
+
+    def _build_offstage(self, serial, head, shading, visible, done) -> None:
+        """Background thread: the HeadScene on an off-screen stand-in plotter (never rendered, no GL context)."""
         from workbench.render.scene import HeadScene
 
+        try:
+            stage = pv.Plotter(off_screen=True)
+            scene = HeadScene(stage, head, shading=shading, visible=visible)
+        except Exception as exc:  # shown in the window like a failed synchronous build
+            self._built.emit((serial, None, head, exc, done))
+            return
+        self._built.emit((serial, scene, head, None, done))
+
+    def _on_built(self, item) -> None:
+        serial, scene, head, error, done = item
+        if serial != self._build_serial:              # a newer head was asked for meanwhile
+            return
+        if error is not None:
+            done(error)
+            return
+        stage = scene.plotter
         self.remove_head()
-        visible = [k for k in HEAD_LAYERS if self.visible.get(k, k in DEFAULT_ON)]
-        self.scene = HeadScene(self.plotter, head, shading=shading, visible=visible)
+        shown = []
+        for name, actor in scene.actors.items():
+            stage.renderer.RemoveActor(actor)
+            if actor.GetVisibility():
+                shown.append(actor)
+                actor.SetVisibility(False)
+            self.plotter.add_actor(actor, name=name, reset_camera=False)
+        scene.plotter = self.plotter
+        stage.close()
+        self._adopt(scene, head)
+        # The first render of new actors also uploads their geometry: one actor per frame keeps each frame short.
+        self._reveal(shown, self._build_serial, done)
+
+    def _reveal(self, actors: list, serial: int, done) -> None:
+        if serial != self._build_serial:
+            return
+        if not actors:
+            done(None)
+            return
+        actors[0].SetVisibility(True)
+        self.after_next_render(lambda: self._reveal(actors[1:], serial, done))
+
+    def _adopt(self, scene, head) -> None:
+        self.scene = scene
         self.scene.set_skin_opacity(self.skin_opacity)
         if self._bounds is None:
             self._bounds = polydata(head.skin).bounds
             self.view("front")
-        self.plotter.render()
+        self.request_render()
 
     def remove_head(self) -> None:
+        self._build_serial += 1                          # a background build still running is dropped
         if self.scene is not None:
             for actor in self.scene.actors.values():
                 self.plotter.remove_actor(actor, reset_camera=False)
             for title in list(self.plotter.scalar_bars.keys()):
                 self.plotter.remove_scalar_bar(title)
             self.scene = None
+            self.request_render()
 
     def remove(self, key: str) -> None:
         if key in self.actors:
@@ -157,20 +275,20 @@ class HeadViewer(QObject):
                 else:
                     on_now = on
                 actor.SetVisibility(on_now)
-        self.plotter.render()
+        self.request_render()
 
     def set_skin_opacity(self, opacity: float) -> None:
         self.skin_opacity = opacity
         if self.scene is not None:
             self.scene.set_skin_opacity(opacity)
-        self.plotter.render()
+        self.request_render()
 
     def set_orthographic(self, on: bool) -> None:
         if on:
             self.plotter.enable_parallel_projection()
         else:
             self.plotter.disable_parallel_projection()
-        self.plotter.render()
+        self.request_render()
 
     def view(self, name: str) -> None:
         """Standard anthropometric views of a head in the standard frame (x left, y up, z forward)."""
@@ -187,7 +305,7 @@ class HeadViewer(QObject):
         distance = 1.15 * size / (2 * np.tan(np.radians(15))) / min(1.0, w / h) + 0.5 * size
         self.plotter.camera_position = [tuple(centre + d * distance), tuple(centre), up]
         self.plotter.reset_camera_clipping_range()
-        self.plotter.render()
+        self.request_render()
 
     def reset_bounds(self) -> None:
         self._bounds = None
@@ -205,4 +323,5 @@ class HeadViewer(QObject):
             self.picked.emit(np.asarray(point, dtype=float))
 
     def close(self) -> None:
+        self._render_timer.stop()
         self.plotter.close()

@@ -6,10 +6,11 @@ from pathlib import Path
 import numpy as np
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFileDialog, QFormLayout, QHBoxLayout,
-                               QLabel, QProgressBar, QPushButton, QSlider, QSpinBox, QVBoxLayout, QWidget)
+                               QLabel, QPushButton, QSlider, QSpinBox, QVBoxLayout, QWidget)
 
 from workbench.document.commands import SetParameter
 
+from ..widgets import ProgressBar
 from ..workers import ProcessWorkerHandle
 
 
@@ -60,7 +61,7 @@ class AgingPanel(QWidget):
         for b in (self.compute_button, self.series_button, self.cancel_button):
             buttons.addWidget(b)
         layout.addLayout(buttons)
-        self.progress = QProgressBar()
+        self.progress = ProgressBar()
         layout.addWidget(self.progress)
         display = QFormLayout()
         self.mode = QComboBox()
@@ -215,7 +216,7 @@ class AgingPanel(QWidget):
             v.remove("before")
         self.message.setText(f"Preview: {self.window.case.age or before.age:g} → {self.target.value()} years"
                              + (f", spread up to {np.nanmax(scalars):.1f} mm" if scalars is not None else ""))
-        v.plotter.render()
+        v.request_render()
 
     def restore_view(self) -> None:
         """Show the case's own head again (after previews)."""

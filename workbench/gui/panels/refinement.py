@@ -3,10 +3,11 @@ from __future__ import annotations
 
 import time
 
-from PySide6.QtWidgets import (QCheckBox, QFormLayout, QHBoxLayout, QLabel, QProgressBar, QPushButton, QSlider,
+from PySide6.QtWidgets import (QCheckBox, QFormLayout, QHBoxLayout, QLabel, QPushButton, QSlider,
                                QSpinBox, QVBoxLayout, QWidget)
 from PySide6.QtCore import Qt
 
+from ..widgets import ProgressBar
 from ..workers import ProcessWorkerHandle
 
 
@@ -16,6 +17,7 @@ class RefinementPanel(QWidget):
         self.window = window
         self.handle = None
         self.result = None          # (Outcome, FitResult) of the last finished fit, until accepted/reverted
+        self.preview_done = False   # the chosen iteration is fully drawn (its overlays come one per frame)
         layout = QVBoxLayout(self)
         form = QFormLayout()
         self.iterations = QSpinBox(minimum=0, maximum=8, value=3)
@@ -31,7 +33,7 @@ class RefinementPanel(QWidget):
         row.addWidget(self.run_button)
         row.addWidget(self.cancel_button)
         layout.addLayout(row)
-        self.progress = QProgressBar()
+        self.progress = ProgressBar()
         self.progress.setRange(0, 100)
         layout.addWidget(self.progress)
         self.message = QLabel("Place landmarks (or run automatic initialisation), then fit.")
@@ -121,9 +123,11 @@ class RefinementPanel(QWidget):
         self.result = result
         outcome, fit = result
         n = len(getattr(fit, "iterations", []) or [])
+        self.step.blockSignals(True)      # one preview below, not a second one from valueChanged
         self.step.setRange(0, max(n - 1, 0))
         self.step.setEnabled(n > 0)
         self.step.setValue(max(n - 1, 0))
+        self.step.blockSignals(False)
         self.accept_button.setEnabled(True)
         self.revert_button.setEnabled(True)
         m = outcome.metrics
@@ -138,30 +142,61 @@ class RefinementPanel(QWidget):
 
         if self.result is None:
             return
+        self.preview_done = False
         outcome, fit = self.result
         view = adapters.fit_iteration_view(fit, k, self.window.scan_mesh is not None)
         v = self.window.viewer
         if v.scene is None or v.scene.head.skin.n_vertices != len(view["skin"]):
-            # Preview the fitted head over the scan until it is accepted or reverted.
+            # Preview the fitted head over the scan until it is accepted or reverted; its actors are built off
+            # the GUI thread (a scene build is ~0.1-0.3 s of work) and the overlays follow once it is shown.
             from ..main_window import _to_scan_frame
 
             shown = _to_scan_frame(fit.head) if self.window.scan_mesh is not None else fit.head
-            v.show_head(shown, shading="plain")
-        v.scene.set_skin_vertices(view["skin"])
+            self.step_label.setText("Drawing the fitted head…")
+            result = self.result
+            v.show_head(shown, shading="plain", done=lambda error: self._preview_ready(result, error))
+            return
+        # One overlay per event-loop turn: the window handles input and timers between them.
+        steps = [lambda: self._show_distance(view), lambda: self._show_features(view),
+                 lambda: self._show_added(view)]
+        self._overlay_serial = getattr(self, "_overlay_serial", 0) + 1
+        self._run_steps(steps, self._overlay_serial, self.result)
+
+    def _run_steps(self, steps: list, serial: int, result) -> None:
+        if serial != self._overlay_serial or result is not self.result:
+            return                                     # superseded by a newer preview, an accept or a revert
+        if not steps:
+            self.preview_done = True
+            return
+        steps[0]()
+        self.window.viewer.after_next_render(lambda: self._run_steps(steps[1:], serial, result))
+
+    def _preview_ready(self, result, error) -> None:
+        if error is not None:
+            self.window.show_error("The fitted head cannot be drawn", error)
+            return
+        if result is self.result:
+            self.show_iteration(self.step.value())
+
+    def _show_distance(self, view: dict) -> None:
+        scene = self.window.viewer.scene
+        scene.clear_scalars()             # the colour map's own copy of the skin is drawn fresh below
+        scene.set_skin_vertices(view["skin"])
         if self.show_distance.isChecked():
-            v.scene.set_scalars(view["distance"], title="distance (mm)",
-                                clim=(0.0, view["distance_max"]))
-        else:
-            v.scene.clear_scalars()
+            scene.set_scalars(view["distance"], title="distance (mm)", clim=(0.0, view["distance_max"]))
+        self.step_label.setText(view["text"])
+
+    def _show_features(self, view: dict) -> None:
+        v = self.window.viewer
         for layer in ("feature_mesh", "feature_target"):
             if layer in v.scene.actors:
                 v.plotter.remove_actor(v.scene.actors.pop(layer), reset_camera=False)
         if self.show_features.isChecked() and view["F"] is not None:
             v.scene.set_feature_mesh(view["F"][0], view["F*"][0], view["F"][1])
+
+    def _show_added(self, view: dict) -> None:
         added = view["added"]
-        v.set_points("refined", added, ["#00c8c8"] * len(added), radius=view["marker"])
-        self.step_label.setText(view["text"])
-        v.plotter.render()
+        self.window.viewer.set_points("refined", added, ["#00c8c8"] * len(added), radius=view["marker"])
 
     def accept(self) -> None:
         if self.result is None:

@@ -4,7 +4,6 @@ The mass-spring simulation runs in its own QThread; it sends skin frames to the 
 """
 from __future__ import annotations
 
-import multiprocessing
 import queue
 import time
 
@@ -28,7 +27,9 @@ class SimulationLoop(QThread):
     def __init__(self, head, parent=None):
         super().__init__(parent)
         self.head = head
-        ctx = multiprocessing.get_context("spawn")
+        from ..workers import job_context
+
+        ctx = job_context()
         self._ctx = ctx
         self._controls = ctx.Queue()
         self._frames = ctx.Queue()
@@ -48,9 +49,11 @@ class SimulationLoop(QThread):
     def run(self) -> None:
         from ..jobs import run_simulation
 
+        from ..workers import start_child
+
         child = self._ctx.Process(target=run_simulation, daemon=True,
                                   args=(self.head, FRAME_S, self._controls, self._frames, self._drawn, self._stop))
-        child.start()
+        start_child(child)
         try:
             while not self._stop.is_set():
                 try:
@@ -85,6 +88,10 @@ class SimulationPanel(QWidget):
         self.last_frame_time = 0.0
         self._frame_seconds: list[float] = []
         self._downgraded = False
+        self._pending_frame = None       # newest (skin, time) not yet drawn
+        self._awaiting_render = False    # a frame was applied; the simulation waits until it is rendered
+        self._update_s = 0.0
+        window.viewer.rendered.connect(self._on_rendered)
         layout = QVBoxLayout(self)
         top = QHBoxLayout()
         self.run_button = QPushButton("Start simulation")
@@ -198,6 +205,8 @@ class SimulationPanel(QWidget):
             self.thread.wait(10000)
             self.thread = None
             self.loop = None
+        self._pending_frame = None
+        self._awaiting_render = False
         if self.run_button.isChecked():
             self.run_button.setChecked(False)
         self.run_button.setText("Start simulation")
@@ -207,8 +216,17 @@ class SimulationPanel(QWidget):
         self.stop()
 
     def _on_frame(self, skin: np.ndarray, sim_time: float) -> None:
+        """Keep only the newest frame; it is drawn at the viewer's next render (renders never pile up)."""
         if self.loop is None:
             return
+        self._pending_frame = (skin, sim_time)
+        self.window.viewer.request_render(before=self._draw_pending)
+
+    def _draw_pending(self) -> None:
+        if self._pending_frame is None or self.loop is None:
+            return
+        skin, sim_time = self._pending_frame
+        self._pending_frame = None
         self.frames += 1
         self.last_frame_time = sim_time
         scene = self.window.viewer.scene
@@ -216,11 +234,23 @@ class SimulationPanel(QWidget):
             start = time.perf_counter()
             scene.set_skin_vertices(_to_view(self.window, skin))
             scene.set_contractions(self.contractions())
-            self.window.viewer.plotter.render()
-            self._adapt_quality(scene, time.perf_counter() - start)
-        self.loop.frame_drawn()
+            self._update_s = time.perf_counter() - start
+            self._awaiting_render = True
+        else:
+            self.loop.frame_drawn()
         if self.frames % 15 == 0:
             self.message.setText(f"Simulated {sim_time:.1f} s ({self.frames} frames)")
+
+    def _on_rendered(self, seconds: float) -> None:
+        """The frame is on screen: ask the simulation for the next one."""
+        if not self._awaiting_render:
+            return
+        self._awaiting_render = False
+        scene = self.window.viewer.scene
+        if scene is not None:
+            self._adapt_quality(scene, self._update_s + seconds)
+        if self.loop is not None:
+            self.loop.frame_drawn()
 
     def _adapt_quality(self, scene, seconds: float) -> None:
         """On a slow (software) renderer, animate with plain shading so a frame never stalls the window."""
