@@ -108,7 +108,7 @@ def run(method, scan, m, unit_known, truth):
     return err, wall, a, conf
 
 
-def picture(method, path: Path, size: int = 420) -> Path:
+def picture(method, path: Path, size: int = 560) -> Path:
     """Front and side views of each scan moved into the standard frame by its automatic pose: the proposed
     face landmarks as spheres coloured by confidence (red 0 → green 1), the truth as small black dots."""
     import imageio.v3 as iio
@@ -118,7 +118,7 @@ def picture(method, path: Path, size: int = 420) -> Path:
     from workbench.render.scene import polydata
     from workbench.render.views import frame_camera
 
-    panels = []
+    rows = []
     for name, scan, truth, stated in cases(method.ref):
         if name == "synthetic":
             continue
@@ -128,7 +128,8 @@ def picture(method, path: Path, size: int = 420) -> Path:
         p = sim.apply(m, np.array([pos[n] for n in shown]))
         c = np.array([conf[n] for n in shown])
         colours = np.column_stack([1 - c, c, np.zeros_like(c)])
-        for view in ("front", "right"):
+        panels = []
+        for view in ("front", "right", "three-quarter"):
             plotter = offscreen_plotter((size, size))
             plotter.add_mesh(polydata(sim.apply(m, scan.vertices), scan.faces), color="tan", smooth_shading=True)
             plotter.add_mesh(pv.PolyData(p), scalars=colours, rgb=True, point_size=14,
@@ -136,10 +137,11 @@ def picture(method, path: Path, size: int = 420) -> Path:
             if truth is not None:
                 plotter.add_mesh(pv.PolyData(sim.apply(m, np.array(list(truth.values())))), color="black",
                                  point_size=7, render_points_as_spheres=True)
-            frame_camera(plotter, p, view, margin=1.9)
+            frame_camera(plotter, p, view, margin=1.5)
             panels.append(snapshot(plotter))
             plotter.close()
-    iio.imwrite(path, np.hstack(panels))
+        rows.append(np.hstack(panels))
+    iio.imwrite(path, np.vstack(rows))
     return path
 
 

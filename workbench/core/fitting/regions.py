@@ -120,6 +120,17 @@ def _project(scan: Surface, pts: np.ndarray, normals: np.ndarray):
     return pos, face, np.where(use, tk, dist)
 
 
+def nose_tip(scan: Surface, affine: np.ndarray, guess: np.ndarray, radius: float = 10.0) -> np.ndarray | None:
+    """Pronasale: the scan vertex farthest forward (+z of the reference frame) within ``radius`` mm of the guess
+    and 3 mm of the symmetry plane; None where the scan has no vertex there (a hole at the nose)."""
+    x = sim.apply(affine, scan.mesh.vertices)
+    g = sim.apply(affine, guess[None])[0]
+    near = (np.linalg.norm(x - g, axis=1) < radius) & (np.abs(x[:, 0]) < 3.0)
+    if not near.any():
+        return None
+    return scan.mesh.vertices[np.flatnonzero(near)[np.argmax(x[near, 2])]]
+
+
 def propose_landmarks(alignment, affine: np.ndarray, names: list, ref_pos: np.ndarray, ref_n: np.ndarray,
                       scan: Surface, snap_mm: float = SNAP_MM):
     """The first landmark set on ``scan`` (the frame ``affine`` maps onto the reference): reference landmarks
@@ -150,4 +161,13 @@ def propose_landmarks(alignment, affine: np.ndarray, names: list, ref_pos: np.nd
     ok = (dist <= snap_mm) & (agree > _COS_PROPOSAL)
     edge = np.where(scan.border[face], _BORDER_TRUST, 1.0)
     conf = np.where(ok, np.exp(-dist / (0.5 * snap_mm)) * (0.5 + 0.5 * agree) * edge, 0.0) * factor
-    return np.where(ok[:, None], pos, moved), ok, dist, conf
+    pos = np.where(ok[:, None], pos, moved)
+    if "prn" in names and ok[names.index("prn")]:          # the nose tip is found, not transferred
+        k = names.index("prn")
+        tip = nose_tip(scan, affine, pos[k])
+        if tip is not None:
+            inside = np.linalg.norm(sim.apply(affine, tip[None]) - sim.apply(affine, pos[k][None])) < 8.0
+            pos[k] = tip
+            if inside:                   # a true local maximum, not the edge of the search ball: trust it
+                conf[k] = max(conf[k], 0.8 * factor[k])
+    return pos, ok, dist, conf
