@@ -94,6 +94,8 @@ def main(out: Path) -> None:
         ref.start_fit()
         while ref.handle is not None and ref.handle.is_running():
             settle(app, 200)
+        while ref.result is not None and not ref.preview_done:   # the preview is drawn over a few frames
+            settle(app, 100)
         settle(app)
         w.save_screenshot(out / "gui-refinement.png")
     w._force_close = True

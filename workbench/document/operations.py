@@ -1,7 +1,8 @@
 """The long operations of a case (fit, age, simulate) as pure functions that return an ``Outcome``.
 
-The GUI runs them in a worker thread and applies the outcome with ``ApplyOutcome``; ``replay`` runs the same
-``execute`` from the logged parameters. Calls into core stay in the small ``_execute_*`` functions below.
+The GUI runs them in a worker process and applies the outcome with ``ApplyOutcome``; ``replay`` runs the same
+``execute`` from the logged parameters. Calls into core stay in the small ``_execute_*`` functions below and in
+the workbench's interactive helpers at the end (landmark prediction, fit preview, measurements, live simulation).
 """
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import numpy as np
 from workbench.core.errors import HeadShopError, InputError
 
 from .audit import file_sha256, head_sha256
-from .case import Case
+from .case import Case, PlacedLandmark
 from .commands import Outcome, landmarks_sha256
 
 
@@ -167,3 +168,147 @@ def run_simulation(case: Case, head=None, progress=None, cancel=None) -> Outcome
     params = simulation_parameters(case)
     out, metrics = _execute_simulate(head, params, progress, cancel)
     return Outcome("simulate", out, params, {"head": head_sha256(head)}, metrics)
+
+
+# -- interactive helpers of the workbench (Qt-free: they also run in its job processes) --------------------
+# landmarking
+def _reference(case):
+    from workbench.core.resources import load_head_or_reference
+
+    return load_head_or_reference(case.reference)
+
+
+def predict_case_landmarks(case: Case, scan, placed: dict) -> dict:
+    """name -> PlacedLandmark (predicted or mid-air) for every other skin landmark, from ≥ 3 placed ones (§6.1)."""
+    from workbench.core.fitting import predict_landmarks as predict
+
+    if len(placed) < 3:
+        raise HeadShopError(f"{len(placed)} landmark(s) placed; place at least 3 to predict the others.")
+    result = predict(_reference(case), placed, scan)
+    return _as_placed(result.names, result.positions, result.status, skip=placed)
+
+
+def auto_landmarks(case, progress=None, cancel=None) -> dict:
+    """Automatic initialisation (no landmarks): name -> (position in the scan's frame, status, confidence).
+
+    Runs the fit's automatic pose search and landmark transfer (``fit_head`` with no refinement iterations).
+    """
+    from workbench.core.fitting import fit_head
+    from workbench.core.meshio import read_mesh
+
+    if case.scan is None:
+        raise HeadShopError("this case has no scan; open a scan first.")
+    scan, report = read_mesh(case.scan.path, units=str(case.scan.unit_report.get("requested", "auto")))
+    fit = fit_head(scan, _reference(case), landmarks=None, iterations=0, progress=progress, cancel=cancel,
+                   scale_known=not report.arbitrary)
+    pred = fit.landmarks                       # in the fit's working frame (the reference's size)
+    back = np.linalg.inv(np.asarray(fit.scan_to_standard, float))
+    pts = np.asarray(pred.positions, float) * float(fit.working_to_final)
+    pts = pts @ back[:3, :3].T + back[:3, 3]
+    return {n: (p, st, float(c)) for n, p, st, c in zip(pred.names, pts, pred.status, pred.confidence)}
+
+
+def _as_placed(names, positions, status, skip=()) -> dict:
+    out = {}
+    for n, p, s in zip(names, np.asarray(positions, float), status):
+        if n not in skip:
+            out[n] = PlacedLandmark(n, p, s if s in ("predicted", "mid-air") else "predicted")
+    return out
+
+
+# fitting
+def run_fit_preview(case: Case, iterations: int = 3, progress=None, cancel=None):
+    """(Outcome, FitResult) for the workbench's refinement panel: the iteration records kept, the scan copies not."""
+    outcome, fit = run_fit_result(case, iterations=iterations, progress=progress, cancel=cancel)
+    # The scan copies are not drawn; leaving them out keeps the result small to send and unpickle.
+    fit.scan_standard = fit.working_scan = None
+    return outcome, fit
+
+
+# anthropometry and aging
+def _norms(case):
+    from workbench.core.anthropometry.norms import load_norms
+
+    return load_norms([case.norm_table] if case.norm_table else None)
+
+
+def measure_case(case, head) -> list:
+    from workbench.core.anthropometry.measure import measure_head
+
+    age = case.age if case.age is not None else head.age
+    return measure_head(head, _norms(case), sex=case.sex, age=float(age))
+
+
+def run_ages(case, ages: list, progress=None, cancel=None) -> dict:
+    """{target age: Outcome} computed one after the other, with the case's settings."""
+    out = {}
+    for i, age in enumerate(ages):
+        def sub(f, msg="", i=i):
+            if progress:
+                progress((i + f) / len(ages), f"age {ages[i]:g}: {msg}")
+        out[float(age)] = run_age(case, float(age), progress=sub, cancel=cancel)
+    return out
+
+
+# live simulation
+def expression_names() -> list:
+    from workbench.core.simulation import list_expressions
+
+    try:
+        return list(list_expressions())
+    except Exception:  # no expression library: the panel still offers sliders
+        return []
+
+
+def expression_controls(name: str, head) -> tuple[dict, float]:
+    from workbench.core.simulation import load_expression
+
+    pose = load_expression(name)
+    pose.validate([m.name for m in head.muscles])
+    return dict(pose.muscles), float(pose.jaw)
+
+
+def make_simulator(head):
+    from workbench.core.simulation import Simulator, build_system, parameters_for_head
+
+    if not head.muscles:
+        raise HeadShopError("this head has no muscles, so it cannot be animated; use a head derived from the "
+                            "reference head.")
+    return Simulator(build_system(head, parameters_for_head(head)))
+
+
+def set_simulation_controls(sim, contraction: dict, jaw: float) -> None:
+    names = sim.system.layer.names
+    sim.set_controls(contraction=np.array([float(contraction.get(n, 0.0)) for n in names]), jaw=float(jaw))
+
+
+def advance_simulation(sim, seconds: float) -> float:
+    """Step the simulator by about ``seconds`` of simulated time; returns the time advanced."""
+    n = max(1, int(round(seconds / sim.dt)))
+    sim.step(n)
+    return n * sim.dt
+
+
+def demo_keyframes(head):
+    """neutral → smile → surprise → jaw open → neutral over 4 s, looping."""
+    from workbench.core.simulation import Pose, Timeline, load_expression
+
+    names = [m.name for m in head.muscles]
+    poses = [Pose(name="neutral")]
+    for n in ("smile", "surprise", "jaw_open"):
+        try:
+            p = load_expression(n)
+            p.validate(names)
+            poses.append(p)
+        except HeadShopError:
+            continue
+    poses.append(Pose(name="neutral"))
+    times = list(np.linspace(0.0, 1.0 * (len(poses) - 1), len(poses)))
+    return Timeline(times, poses), names
+
+
+def keyframes_at(keyframes, t: float) -> tuple[dict, float, float]:
+    timeline, names = keyframes
+    length = float(timeline.times[-1])
+    c, jaw, _ = timeline.sample(np.array([t % max(length, 1e-6)]), names)
+    return {n: float(v) for n, v in zip(names, c[0]) if v > 1e-4}, float(jaw[0]), length

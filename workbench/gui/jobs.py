@@ -57,10 +57,10 @@ def run_simulation(head, frame_s: float, controls, frames, drawn, stop) -> None:
     import queue
     import time
 
-    from workbench.gui import adapters
+    from workbench.document import operations
 
     try:
-        sim = adapters.make_simulator(head)
+        sim = operations.make_simulator(head)
         frames.put(("ready", len(head.muscles)))
         sim_time = 0.0
         while not stop.is_set():
@@ -72,11 +72,11 @@ def run_simulation(head, frame_s: float, controls, frames, drawn, stop) -> None:
                 except queue.Empty:
                     break
             if latest is not None:
-                adapters.set_simulation_controls(sim, *latest)
-            sim_time += adapters.advance_simulation(sim, frame_s)
+                operations.set_simulation_controls(sim, *latest)
+            sim_time += operations.advance_simulation(sim, frame_s)
             if drawn.is_set():
                 drawn.clear()
-                frames.put(("frame", adapters.simulation_skin(sim).copy(), sim_time))
+                frames.put(("frame", sim.skin.copy(), sim_time))
             rest = frame_s - (time.perf_counter() - start)
             if rest > 0:
                 time.sleep(rest)

@@ -433,14 +433,14 @@ class MainWindow(QMainWindow):
                                    source="accept predicted"))
 
     def predict_landmarks(self) -> None:
-        from . import adapters
+        from workbench.document.operations import predict_case_landmarks
 
         placed = {n: lm.position for n, lm in self.case.landmarks.items() if lm.status == "placed" or lm.locked}
         if self.scan_mesh is None:
             self.show_error("No scan", HeadShopError("open a scan first (File ▸ New case from scan)."))
             return
         try:
-            predicted = adapters.predict_landmarks(self.case, self.scan_mesh, placed)
+            predicted = predict_case_landmarks(self.case, self.scan_mesh, placed)
         except Exception as exc:
             self.show_error("The landmarks cannot be predicted", exc)
             return
@@ -459,7 +459,7 @@ class MainWindow(QMainWindow):
         if getattr(self, "_auto_handle", None) is not None and self._auto_handle.is_running():
             return
         self.status("Automatic initialisation: finding the face…")
-        self._auto_handle = ProcessWorkerHandle("workbench.gui.adapters:auto_landmarks", self, case=self.case)
+        self._auto_handle = ProcessWorkerHandle("workbench.document.operations:auto_landmarks", self, case=self.case)
         w = self._auto_handle.worker
         w.progress.connect(lambda f, m: self.show_progress(f, f"Automatic initialisation: {m}"))
         w.finished.connect(self._auto_finished)

@@ -81,6 +81,9 @@ class HeadViewer(QObject):
         self._bounds = None
         self.scene = None                 # workbench.render.scene.HeadScene of the head shown
         self.plotter.add_axes(interactive=False)
+        # The translucent scan over the head blends plainly: order-independent transparency costs a quarter of each
+        # frame in a software renderer (translucent skin switches depth peeling on, which takes over).
+        self.plotter.renderer.SetUseOIT(False)
         # pyvista renders after every actor added or removed (a scene build made ~20 renders, ~1 s on a software
         # renderer): the viewer renders itself, once per batch of changes.
         self.plotter.suppress_rendering = True

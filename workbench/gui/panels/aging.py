@@ -146,7 +146,7 @@ class AgingPanel(QWidget):
         self.compute_button.setEnabled(False)
         self.series_button.setEnabled(False)
         self.cancel_button.setEnabled(True)
-        self.handle = ProcessWorkerHandle("workbench.gui.adapters:run_ages", self, case=self.window.case, ages=ages)
+        self.handle = ProcessWorkerHandle("workbench.document.operations:run_ages", self, case=self.window.case, ages=ages)
         w = self.handle.worker
         w.progress.connect(lambda f, m: (self.progress.setValue(int(100 * f)), self.message.setText(m)))
         w.finished.connect(self._finished)
@@ -244,10 +244,8 @@ class AgingPanel(QWidget):
             self.export_to(Path(path))
 
     def export_to(self, path: Path) -> Path:
-        from .. import adapters
-
         try:
-            return adapters.export_age_series({a: o.head for a, o in self.previews.items()}, path)
+            return export_age_series({a: o.head for a, o in self.previews.items()}, path)
         except Exception as exc:
             self.window.show_error("The age series was not exported", exc)
             raise
@@ -257,3 +255,17 @@ def _in_view_frame(window, head):
     from ..main_window import _to_scan_frame
 
     return _to_scan_frame(head) if window.scan_mesh is not None else head
+
+
+def export_age_series(heads: dict, path: Path) -> Path:
+    """An age series as a GLB with one morph target per age, or a video (.mp4/.gif)."""
+    path = Path(path)
+    ordered = [heads[a] for a in sorted(heads)]
+    if path.suffix.lower() in (".mp4", ".gif"):
+        from workbench.report.export_media import write_age_video
+
+        return write_age_video(ordered, path)
+    from workbench.report.export_meshes import write_age_series_glb
+
+    write_age_series_glb(ordered, path, names=[f"age {a:g}" for a in sorted(heads)])
+    return path

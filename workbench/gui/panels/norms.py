@@ -279,7 +279,7 @@ class NormsPanel(QWidget):
         self.plot.set_curve(f"{mid} ({'female' if sex == 'f' else 'male'})", ages, means, sds, marker)
 
     def refresh_measurements(self) -> None:
-        from .. import adapters
+        from workbench.document import operations
 
         self._values = {}
         head = self.window.case.head
@@ -287,7 +287,7 @@ class NormsPanel(QWidget):
         if head is None:
             return
         try:
-            rows = adapters.measure_case(self.window.case, head)
+            rows = operations.measure_case(self.window.case, head)
         except Exception as exc:
             self.validation.setText(f"<span style='color:#b00'>Measurements unavailable: {exc}</span>")
             return

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+
 from PySide6.QtWidgets import (QCheckBox, QFormLayout, QHBoxLayout, QLabel, QPushButton, QSlider,
                                QSpinBox, QVBoxLayout, QWidget)
 from PySide6.QtCore import Qt
@@ -78,7 +80,7 @@ class RefinementPanel(QWidget):
         self.cancel_button.setEnabled(True)
         self.progress.setValue(0)
         self.message.setText("Fitting…")
-        self.handle = ProcessWorkerHandle("workbench.gui.adapters:run_fit", self, case=self.window.case,
+        self.handle = ProcessWorkerHandle("workbench.document.operations:run_fit_preview", self, case=self.window.case,
                                           iterations=self.iterations.value())
         w = self.handle.worker
         w.progress.connect(self._on_progress)
@@ -138,13 +140,11 @@ class RefinementPanel(QWidget):
 
     # -- stepping through iterations ---------------------------------------------------------------
     def show_iteration(self, k: int) -> None:
-        from .. import adapters
-
         if self.result is None:
             return
         self.preview_done = False
         outcome, fit = self.result
-        view = adapters.fit_iteration_view(fit, k, self.window.scan_mesh is not None)
+        view = fit_iteration_view(fit, k, self.window.scan_mesh is not None)
         v = self.window.viewer
         if v.scene is None or v.scene.head.skin.n_vertices != len(view["skin"]):
             # Preview the fitted head over the scan until it is accepted or reverted; its actors are built off
@@ -236,3 +236,38 @@ class RefinementPanel(QWidget):
         self.run_button.setEnabled(has_scan)
         self.message.setText("Place landmarks (or run automatic initialisation), then fit." if has_scan
                              else "Open a scan (File ▸ New case from scan) to fit the reference head to it.")
+
+
+def fit_iteration_view(fit, k: int, scan_frame: bool) -> dict:
+    """What the refinement panel draws for iteration ``k``: F and F*, the pairs added, the distance map."""
+    head = fit.head
+    m = np.asarray(head.standard_to_scan, float) if scan_frame else np.eye(4)
+    unit = float(getattr(fit, "working_to_final", 1.0))
+
+    def frame(p):   # the fit's working frame (reference size) → what the view shows
+        p = np.asarray(p, float).reshape(-1, 3) * unit
+        return p @ m[:3, :3].T + m[:3, 3]
+
+    records = list(fit.iterations or [])
+    dist = np.asarray(head.skin_fields.get("scan_distance", np.full(head.skin.n_vertices, np.nan)), float)
+    finite = dist[np.isfinite(dist)]
+    skin = head.skin.vertices @ m[:3, :3].T + m[:3, 3]
+    out = {"skin": skin, "distance": dist, "F": None, "F*": None, "added": np.zeros((0, 3)),
+           "distance_max": float(np.percentile(finite, 98)) if len(finite) else 1.0,
+           "marker": 0.004 * float(np.ptp(skin, axis=0).max())}
+    summary = fit.distances[min(k + 1, len(fit.distances) - 1)] if fit.distances else {}
+    if not records:
+        out["text"] = f"No refinement iterations; median distance {summary.get('median_mm', float('nan')):.2f} mm"
+        return out
+    rec = records[min(k, len(records) - 1)]
+    tris = np.asarray(rec.triangles)
+    out["F"] = (frame(rec.f_vertices), tris)
+    out["F*"] = (frame(rec.fstar_vertices), tris)
+    n_old = len(rec.fstar_vertices) - int(rec.accepted_new + rec.rejected_scan + rec.rejected_skin)
+    new = np.asarray(rec.fstar_vertices)[max(n_old, 0):]
+    out["added"] = frame(new[np.isfinite(new).all(axis=1)])
+    out["text"] = (f"Iteration {rec.iteration} of {len(records)}: {rec.accepted_new} landmark pairs added "
+                   f"({rec.rejected_scan} rejected on the scan, {rec.rejected_skin} on the skin), "
+                   f"{rec.pairs_total} in all; median scan-to-skin distance {summary.get('median_mm', float('nan')):.2f} mm, "
+                   f"95th percentile {summary.get('p95_mm', float('nan')):.2f} mm.")
+    return out

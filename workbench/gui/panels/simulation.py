@@ -133,9 +133,9 @@ class SimulationPanel(QWidget):
 
     # -- building the controls --------------------------------------------------------------------
     def _fill_expressions(self) -> None:
-        from .. import adapters
+        from workbench.document import operations
 
-        for i, name in enumerate(adapters.expression_names()):
+        for i, name in enumerate(operations.expression_names()):
             b = QPushButton(name.replace("_", " "))
             b.clicked.connect(lambda _=False, n=name: self.apply_expression(n))
             self.expressions_grid.addWidget(b, i // 4, i % 4)
@@ -294,10 +294,10 @@ class SimulationPanel(QWidget):
         self._controls_changed()
 
     def apply_expression(self, name: str) -> None:
-        from .. import adapters
+        from workbench.document import operations
 
         try:
-            contraction, jaw = adapters.expression_controls(name, self.window.case.head)
+            contraction, jaw = operations.expression_controls(name, self.window.case.head)
         except Exception as exc:
             self.window.show_error(f"Expression {name} cannot be used", exc)
             return
@@ -307,7 +307,7 @@ class SimulationPanel(QWidget):
         self.message.setText(f"Expression: {name}")
 
     def _toggle_play(self, on: bool) -> None:
-        from .. import adapters
+        from workbench.document import operations
 
         if not on:
             self._keyframe_timer.stop()
@@ -315,15 +315,15 @@ class SimulationPanel(QWidget):
         if self.loop is None and not self.start():
             self.play_button.setChecked(False)
             return
-        self._keyframes = adapters.demo_keyframes(self.window.case.head)
+        self._keyframes = operations.demo_keyframes(self.window.case.head)
         self._keyframe_t = 0.0
         self._keyframe_timer.start()
 
     def _keyframe_tick(self) -> None:
-        from .. import adapters
+        from workbench.document import operations
 
         self._keyframe_t += FRAME_S
-        contraction, jaw, length = adapters.keyframes_at(self._keyframes, self._keyframe_t)
+        contraction, jaw, length = operations.keyframes_at(self._keyframes, self._keyframe_t)
         if self._keyframe_t > length:
             self._keyframe_t = 0.0
         self.apply_contractions(contraction, jaw)
