@@ -55,16 +55,40 @@ def test_rest_state_does_not_drift(head, system):
 def test_smile_lifts_and_draws_back_both_mouth_corners(smile):
     r, l = smile["ch_r"], smile["ch_l"]
     for d in (r, l):
-        assert d[1] > 2.0, f"mouth corner rises only {d[1]:.2f} mm"
-        assert d[2] < -1.0, f"mouth corner goes back only {-d[2]:.2f} mm"
-        assert np.linalg.norm(d) > 3.0
-    assert r[0] < -0.5 and l[0] > 0.5            # each corner moves outwards on its own side
+        assert d[1] > 3.0, f"mouth corner rises only {d[1]:.2f} mm"
+        assert d[2] < -3.0, f"mouth corner goes back only {-d[2]:.2f} mm"
+    assert r[0] < -3.0 and l[0] > 3.0, (r, l)     # the mouth widens: each corner outwards on its own side
     mirrored = l * np.array([-1.0, 1.0, 1.0])
-    assert np.linalg.norm(r - mirrored) < 0.1 * np.linalg.norm(r), (r, l)
+    for k in range(3):                             # each component mirror-symmetric within 10 %
+        assert abs(r[k] - mirrored[k]) < 0.1 * max(abs(r[k]), abs(mirrored[k])), (k, r, l)
     # The upper face barely moves in a smile.
     assert np.linalg.norm(smile["n"]) < 0.5 and np.linalg.norm(smile["g"]) < 0.5
 
 
+def folded_triangles(head, skin) -> np.ndarray:
+    """Indices of skin triangles whose normal turned against their rest normal."""
+    f = head.skin.faces
+
+    def normals(x):
+        return np.cross(x[f[:, 1]] - x[f[:, 0]], x[f[:, 2]] - x[f[:, 0]])
+
+    return np.flatnonzero(np.einsum("ij,ij->i", normals(head.skin.vertices), normals(skin)) < 0)
+
+
+def test_expressions_fold_little_skin(head, system):
+    """Every library expression at full strength, settled: bending, through-the-lip springs and the jaw-shared
+    tissue frame keep folded skin to a few small triangles at the mouth corners (before: 6-106 per
+    expression). Zero is not reached (docs/simulation.md, known limitations)."""
+    area = 0.5 * np.linalg.norm(np.cross(*(head.skin.vertices[head.skin.faces[:, k]]
+                                            - head.skin.vertices[head.skin.faces[:, 0]] for k in (1, 2))), axis=1)
+    folded = {}
+    for name in list_expressions():
+        fl = folded_triangles(head, settle(system, load_expression(name)).skin)
+        folded[name] = (len(fl), float(area[fl].sum()))
+    assert folded["neutral"] == (0, 0.0)
+    assert sum(n == 0 for n, _ in folded.values()) >= 8, folded
+    for name, (n, a) in folded.items():
+        assert n <= 20 and a < 20.0, (name, folded)
 def test_jaw_opening_moves_the_chin_down_and_keeps_the_upper_face(head, system):
     sim = settle(system, Pose(jaw=20.0), steps=300)
     moves = landmark_moves(head, sim.skin, ["gn", "n", "g", "ex_r", "ex_l", "sto"])

@@ -5,10 +5,10 @@ import numpy as np
 
 from ..errors import Cancelled, InputError
 from . import kernels
-from .jaw import jaw_rotation
+from .jaw import jaw_rotation, turn_vectors
 from .muscle_layer import MAX_ACTIVATION, TONE
 from .parameters import DEFAULT_DT
-from .tissue import SpringSystem
+from .tissue import SpringSystem, bending_offsets
 
 
 class Simulator:
@@ -100,10 +100,14 @@ class Simulator:
         off = s.off2.copy()
         off[s.off2_mandible] = off[s.off2_mandible] @ rot.T
         self._c1 = s.dk1 @ kin
-        self._r2 = s.dx2.T @ (s.k2[:, None] * (s.dk2 @ kin - off))
-        self._anchor = kin[: s.n_skin]
-        self._normal = s.normal.copy()
-        self._normal[s.skin_on_mandible] = s.normal[s.skin_on_mandible] @ rot.T
+        self._r2 = s.dx2.T @ (s.k2[:, None] * (s.dk2 @ kin - off)) + bending_offsets(s, self.jaw)
+        # The tissue frame (bone anchor and normal of the volume springs and the skull constraint) of skin over
+        # the mandible turns by the vertex's jaw share, like its rest place: turned rigidly while its neighbours
+        # over the maxilla stay, the mouth-corner skin is torn between the two and folds.
+        share = np.where(s.skin_on_mandible, s.home_weight, 0.0)
+        rest_anchor = s.kin_rest[: s.n_skin]
+        self._anchor = rest_anchor + share[:, None] * (kin[: s.n_skin] - rest_anchor)
+        self._normal = turn_vectors(s.normal, s.jaw_hinge, self.jaw, share)
         self._kv = s.params.stiffness("volume_stiffness") * s.volume_on
         self._kv_vec = np.ascontiguousarray(self._kv, dtype=float)
 

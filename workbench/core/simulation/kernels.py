@@ -28,6 +28,19 @@ def _row(ip, ix, dv, x, r):
     return a0, a1, a2
 
 
+def _skull(x, v, anchor, normal, clearance, n_skin):
+    """Skull non-penetration (``Simulator._constrain``)."""
+    for i in range(n_skin):
+        h = ((x[i, 0] - anchor[i, 0]) * normal[i, 0] + (x[i, 1] - anchor[i, 1]) * normal[i, 1]
+             + (x[i, 2] - anchor[i, 2]) * normal[i, 2]) - clearance[i]
+        if h < 0.0:
+            vn = v[i, 0] * normal[i, 0] + v[i, 1] * normal[i, 1] + v[i, 2] * normal[i, 2]
+            for c in range(3):
+                x[i, c] -= h * normal[i, c]
+                if vn < 0.0:
+                    v[i, c] -= vn * normal[i, c]
+
+
 def _steps(n, x, v, keep, gain, dt, ip1, ix1, dv1, c1, k1, kl, ip2, ix2, dv2, r2,
            anchor, normal, kv, depth0, clearance, kd, target, n_skin):
     N = x.shape[0]
@@ -75,20 +88,13 @@ def _steps(n, x, v, keep, gain, dt, ip1, ix1, dv1, c1, k1, kl, ip2, ix2, dv2, r2
                 v[i, c] = keep[i] * v[i, c] + gain[i] * f[i, c]
                 x[i, c] += dt * v[i, c]
         # skull non-penetration
-        for i in range(n_skin):
-            h = ((x[i, 0] - anchor[i, 0]) * normal[i, 0] + (x[i, 1] - anchor[i, 1]) * normal[i, 1]
-                 + (x[i, 2] - anchor[i, 2]) * normal[i, 2]) - clearance[i]
-            if h < 0.0:
-                vn = v[i, 0] * normal[i, 0] + v[i, 1] * normal[i, 1] + v[i, 2] * normal[i, 2]
-                for c in range(3):
-                    x[i, c] -= h * normal[i, c]
-                    if vn < 0.0:
-                        v[i, c] -= vn * normal[i, c]
+        _skull(x, v, anchor, normal, clearance, n_skin)
 
 
 if njit is not None:
-    _row = njit(cache=True, fastmath=True, nogil=True)(_row)      # called from the kernel as a global
-    leapfrog_steps = njit(cache=True, fastmath=True, nogil=True)(_steps)
+    _row = njit(cache=True, fastmath=True, nogil=True, error_model="numpy")(_row)      # called from the kernel as a global
+    _skull = njit(cache=True, fastmath=True, nogil=True, error_model="numpy")(_skull)
+    leapfrog_steps = njit(cache=True, fastmath=True, nogil=True, error_model="numpy")(_steps)
 else:
     leapfrog_steps = None
 AVAILABLE = leapfrog_steps is not None

@@ -18,6 +18,7 @@ class TissueParameters:
     vertex_mass: float = 1.0              # g per skin vertex (uniform: the result scales with the head)
     muscle_node_mass: float = 4.0         # g per muscle-layer node (a slab of muscle; sets the stable step)
     edge_stiffness: float = 1500.0        # skin mesh edges (g/s²)
+    bending_stiffness: float = 5000.0     # skin bending: k_b/2 |L x - L x_rest|², L the umbrella operator
     anchor_stiffness: float = 100.0       # skin → skull/mandible tethers (× median depth / local depth)
     volume_stiffness: float = 1500.0      # skin-to-bone normal springs: keep the tissue thickness (volume)
     attachment_stiffness: float = 6000.0  # skin → muscle layer, times the insertion weight

@@ -7,6 +7,9 @@ Two spring families, each as a sparse incidence over X plus one over Kin:
   * length springs (skin edges, muscle axes, merged-muscle couplings): f = k (1 - L0/|d|) d, d = Dx X + Dk Kin;
   * zero-length springs with a rest offset (skull tethers, skin-to-muscle attachments):
     f = k (Dx X + Dk Kin - O); linear, so their force is one sparse product A X + r.
+Skin bending is the linear (quadratic-energy) bending model: E = k_b/2 Σ |L x - δ|², L the umbrella operator
+(vertex minus the mean of its neighbours), δ its value at rest (turned with the jaw): a fold or crumple changes L x
+sharply, a smooth stretch hardly at all. Its force is linear too, so it joins A and r.
 Two per-particle terms need no matrix: the volume springs along each skin vertex's bone normal (they keep the
 tissue thickness, and so its volume) and the drive springs pulling each muscle node to its contracted shape
 with a stiffness that grows with the activation (a relaxed muscle is soft and follows the skin).
@@ -25,6 +28,8 @@ from .muscle_layer import MAX_ACTIVATION, MuscleLayer, build_muscle_layer
 from .parameters import TissueParameters
 
 SHEAR_RANGE = (0.5, 2.0)
+CORNER_RADIUS, CORNER_ROUNDS = 16.0, 60   # mm, neighbour averages: the jaw share relaxed around the mouth corners
+FLAP_REACH = 12.0               # mm: thickest flap (lip) tied through its thickness
 MIN_DEPTH_KEPT = 0.6            # the skin keeps at least this share of a thin tissue layer      # limits of the thickness factor on the skull tethers
 
 
@@ -52,7 +57,9 @@ class SpringSystem:
     k2: np.ndarray
     off2: np.ndarray             # (E2, 3) rest offsets
     off2_mandible: np.ndarray    # (E2,) offsets that turn with the jaw
-    a2: sp.csr_matrix            # Dx2ᵀ K2 Dx2
+    a2: sp.csr_matrix            # Dx2ᵀ K2 Dx2 + the bending term k_b LᵀL on the skin rows
+    bend_t: sp.csr_matrix        # (V, V) k_b Lᵀ: the bending force's constant part is k_b Lᵀ δ
+    bend_delta: np.ndarray       # (V, 3) umbrella vectors δ = L x at rest
     # Volume springs keep, and the skull constraint bounds, each vertex's height over its bone anchor
     # along the outward skin normal at rest (turned with the jaw for mandible-anchored skin).
     normal: np.ndarray           # (V, 3)
@@ -105,6 +112,37 @@ def skin_edges(faces: np.ndarray) -> np.ndarray:
     return np.unique(e, axis=0)
 
 
+def umbrella_operator(faces: np.ndarray, n: int) -> sp.csr_matrix:
+    """L = I - D⁻¹A over the mesh edges: each vertex minus the mean of its edge neighbours."""
+    e = skin_edges(faces)
+    adj = sp.coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), (n, n)).tocsr()
+    deg = np.asarray(adj.sum(axis=1)).ravel()
+    return (sp.identity(n, format="csr") - sp.diags(1.0 / np.maximum(deg, 1.0)) @ adj).tocsr()
+
+
+def flap_pairs(skin, reach: float) -> np.ndarray:
+    """(P, 2) skin vertex pairs across thin flaps (lips, nose wings, lids): each vertex to the nearest corner of
+    the skin triangle its inward normal ray meets from behind within ``reach`` mm, the flap's other side."""
+    from ..mesh import Mesh  # noqa: F401  (skin is a Mesh)
+    import open3d as o3d
+
+    x, f = skin.vertices, skin.faces
+    normal = skin.vertex_normals()
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(x.astype(np.float32)), o3d.core.Tensor(f.astype(np.uint32)))
+    start = x - 0.05 * normal                       # just inside, so the vertex's own triangles are not hit
+    hit = scene.cast_rays(o3d.core.Tensor(np.hstack([start, -normal]).astype(np.float32)))
+    t, tri = hit["t_hit"].numpy().astype(float), hit["primitive_ids"].numpy()
+    ok = np.flatnonzero(np.isfinite(t) & (t < reach))
+    fn = np.cross(x[f[tri[ok], 1]] - x[f[tri[ok], 0]], x[f[tri[ok], 2]] - x[f[tri[ok], 0]])
+    ok = ok[np.einsum("ij,ij->i", fn, normal[ok]) < 0]          # met from behind: the flap's far side
+    point = start[ok] - t[ok, None] * normal[ok]
+    corners = f[tri[ok]]
+    near = corners[np.arange(len(ok)), np.linalg.norm(x[corners] - point[:, None], axis=2).argmin(1)]
+    pairs = np.unique(np.sort(np.stack([ok, near], axis=1), axis=1), axis=0)
+    return pairs[pairs[:, 0] != pairs[:, 1]]
+
+
 def bone_anchors(head):
     """Per skin vertex: closest point on the skull or the mandible (whichever is nearer) and which one."""
     for part in ("skull", "mandible"):
@@ -137,7 +175,9 @@ def jaw_weights(head, on_mandible: np.ndarray, depth: np.ndarray, rounds: int = 
     below) follows it fully; the share is then smoothed over the mesh (``rounds`` neighbour
     averages) so the border to the skin over the skull does not tear. The reference's own skinning weights
     (``skin_fields['jaw_weight']``, carried by every derived head) raise it where they are larger (chin, neck);
-    they are not used alone because they leave the lower lip on the skull.
+    they are not used alone because they leave the lower lip on the skull. Around the mouth corners, where
+    the upper and lower lip meet, the share is relaxed much further (a harmonic blend within
+    ``CORNER_RADIUS``): a sharp step there folds the corner's small triangles over as the mouth opens.
     """
     faces = head.skin.faces
     n = len(on_mandible)
@@ -151,7 +191,23 @@ def jaw_weights(head, on_mandible: np.ndarray, depth: np.ndarray, rounds: int = 
     rig = (head.skin_fields or {}).get("jaw_weight") if hasattr(head, "skin_fields") else None
     if rig is not None and np.shape(rig) == (n,) and np.isfinite(rig).all():
         w = np.maximum(w, np.asarray(rig, dtype=float))
+    corner = _near_mouth_corners(head, CORNER_RADIUS * _size_scale(head))
+    if corner.any():
+        fixed = w.copy()
+        for _ in range(CORNER_ROUNDS):
+            w = np.where(corner, avg @ w, fixed)
     return np.clip(w, 0.0, 1.0)
+
+
+def _near_mouth_corners(head, radius: float) -> np.ndarray:
+    """(V,) bool: skin vertices within ``radius`` of either mouth corner (none if the landmarks are missing)."""
+    skin = head.skin.vertices
+    try:
+        lm = head.skin_landmark_positions()
+        corners = np.array([lm["ch_r"], lm["ch_l"]])
+    except (KeyError, AttributeError, InputError):
+        return np.zeros(len(skin), bool)
+    return (np.linalg.norm(skin[:, None] - corners[None], axis=2) < radius).any(1)
 
 
 def build_system(head, params: TissueParameters | None = None) -> SpringSystem:
@@ -180,7 +236,7 @@ def build_system(head, params: TissueParameters | None = None) -> SpringSystem:
         return ref >= 0, np.where(ref >= 0, V + ref, 2 * V + (-1 - ref))
 
     # ---- length springs -----------------------------------------------------------------------
-    edges = skin_edges(head.skin.faces)
+    edges = np.concatenate([skin_edges(head.skin.faces), flap_pairs(head.skin, FLAP_REACH * _size_scale(head))])
     E_e, n_axis, n_cpl = len(edges), len(layer.axis_a), len(layer.couple_a)
     E1 = E_e + n_axis + n_cpl
     rows_e = np.arange(E_e)
@@ -218,7 +274,10 @@ def build_system(head, params: TissueParameters | None = None) -> SpringSystem:
     off2 = dx2 @ rest_dyn + dk2 @ kin_rest
     off2_mandible = np.concatenate([np.zeros(V, bool), np.array(
         [head.muscles[k].bone == "mandible" for k in layer.att_muscle], bool).reshape(-1)])
-    a2 = (dx2.T @ sp.diags(k2) @ dx2).tocsr()
+    lap = umbrella_operator(head.skin.faces, V)
+    bend_t = (params.stiffness("bending_stiffness") * lap.T).tocsr()
+    bend = sp.block_diag([bend_t @ lap, sp.csr_matrix((M, M))])
+    a2 = (dx2.T @ sp.diags(k2) @ dx2 + bend).tocsr()
     # ---- masses and the non-penetration constraint ---------------------------------------------
     mass = np.concatenate([np.full(V, params.vertex_mass), np.full(M, params.muscle_node_mass)])
     # Volume springs and non-penetration both work along the skin's own outward normal: sliding over the
@@ -234,7 +293,18 @@ def build_system(head, params: TissueParameters | None = None) -> SpringSystem:
         n_skin=V, n_dyn=N, layer=layer, params=params, rest=rest_dyn, mass=mass, kin_rest=kin_rest,
         kin_mandible=kin_mandible, drive_slice=slice(k_drive, k_drive + M), dx1=dx1, dx1_t=dx1.T.tocsr(),
         dk1=dk1, k1=k1, len1=len1, axis_slice=slice(E_e, E_e + n_axis), dx2=dx2, dk2=dk2, k2=k2,
-        off2=off2, off2_mandible=off2_mandible, a2=a2, normal=skin_normal, depth=height, volume_on=behind, clearance=clearance,
+        off2=off2, off2_mandible=off2_mandible, a2=a2,
+        bend_t=bend_t, bend_delta=lap @ skin, normal=skin_normal, depth=height, volume_on=behind, clearance=clearance,
         skin_on_mandible=on_mandible, jaw_hinge=np.asarray(head.jaw_hinge, float),
         home_weight=home_weight, home_slice=slice(k_home, k_home + V),
         node_stiffness=(dx1.T @ sp.diags(k1) @ dx1 + a2).diagonal()[V:])
+
+
+def bending_offsets(system: SpringSystem, jaw: float) -> np.ndarray:
+    """(N, 3) constant part of the bending force for a jaw angle: -k_b Lᵀ δ, δ turned by each vertex's jaw share."""
+    from .jaw import turn_vectors
+
+    delta = turn_vectors(system.bend_delta, system.jaw_hinge, jaw, system.home_weight)
+    out = np.zeros((system.n_dyn, 3))
+    out[: system.n_skin] = -(system.bend_t @ delta)
+    return out
