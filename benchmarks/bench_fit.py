@@ -8,7 +8,8 @@ workbench/core/fitting/metrics.py), for our fit, the same fit without its dense 
 refinement's TPS skin, i.e. before/after), and nricp_amberg started from the same initial warp on the same
 reference skin; wall and CPU time of each; flipped triangles (normal reversed vs. the reference)
 and self-intersecting triangles (beyond the reference's own) of the fitted skin; the largest displacement,
-relative to the initial warp, of skin vertices where the scan has no data. Synthetic scans made from the
+relative to the initial warp, of skin vertices where the scan has no data, and the roughness there ("rough":
+the largest |d_i − mean of the neighbours' d| of that displacement d; a spike shows up here). Synthetic scans made from the
 reference (random smooth warp, noise, holes, cropping, dense remesh) report held-out landmark errors.
 """
 from __future__ import annotations
@@ -25,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from fitting_synth import GIVEN, HELD_OUT, face_scan, random_pose, smooth_warp, truth_landmarks  # noqa: E402
 from workbench.core.errors import InputError  # noqa: E402
-from workbench.core.fitting import fit_head, metrics  # noqa: E402
+from workbench.core.fitting import dense, fit_head, metrics  # noqa: E402
 from workbench.core.fitting.surface import Surface  # noqa: E402
 from workbench.core.meshio import read_mesh  # noqa: E402
 from workbench.core.resources import load_reference  # noqa: E402
@@ -61,12 +62,16 @@ def evaluate(ref, result, skin_working: np.ndarray, samples) -> dict:
     no_data = np.isnan(metrics.skin_scan_distance(skin, Surface(result.working_scan)))
     move = np.linalg.norm(skin_working - result.initial_skin, axis=1)[no_data]
     s["nodata_max_mm"] = float(move.max() * result.working_to_final) if len(move) else 0.0
+    # a spike is a vertex that moved differently from its neighbours: |d_i − mean of the neighbours' d|
+    lap = dense.graph_laplacian(ref.skin.faces, ref.skin.n_vertices)
+    rough = np.linalg.norm(lap @ (skin_working - result.initial_skin), axis=1) / lap.diagonal()
+    s["nodata_rough_mm"] = float(rough[no_data].max() * result.working_to_final) if no_data.any() else 0.0
     return s
 
 
 def row(name, method, s, wall, cpu, extra=""):
     print(f"{name:24s} {method:8s} {s['median_mm']:7.3f} {s['p95_mm']:7.3f} {s['fraction']:6.2f} {wall:7.2f} "
-          f"{cpu:7.2f} {s['flipped']:5d} {s['self_x']:6d} {s['nodata_max_mm']:8.2f}  {extra}")
+          f"{cpu:7.2f} {s['flipped']:5d} {s['self_x']:6d} {s['nodata_max_mm']:8.2f} {s['nodata_rough_mm']:7.2f}  {extra}")
 
 
 def run_case(ref, name, scan, landmarks=None, scale_known=True, truth=None, with_nricp=True, without_dense=True):
@@ -129,7 +134,7 @@ def main() -> None:
     ref = load_reference()
     print(f"reference skin: {ref.skin.n_vertices} vertices, {ref.skin.n_faces} triangles")
     print(f"{'scan':24s} {'method':8s} {'median':>7s} {'p95':>7s} {'frac':>6s} {'wall s':>7s} {'cpu s':>7s} "
-          f"{'flip':>5s} {'self-x':>6s} {'nodata':>8s}")
+          f"{'flip':>5s} {'self-x':>6s} {'nodata':>8s} {'rough':>7s}")
     if SCANS.is_dir():
         for rel, lm in (("lee-perry-smith/LeePerrySmith_decoded.obj", None), ("rvcg/humface.obj", "auto"),
                         ("rvcg/humface.obj", "7"), ("rvcg/dummyhead.obj", "auto")):

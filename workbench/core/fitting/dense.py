@@ -22,20 +22,21 @@ from ..mesh import Mesh, barycentric_of
 from . import metrics
 from .surface import Surface
 
-STIFFNESS = (3.0, 1.0, 0.3, 0.1)      # membrane weight per outer step (stiff → soft), × the data weight 1
+STIFFNESS = (3.0, 1.0, 0.3, 0.1, 0.03)  # membrane weight per outer step (stiff → soft), × the data weight 1
 BENDING = 0.3                          # bending (Laplacian²) weight relative to the membrane weight
 ITERATIONS = 2                         # correspondence updates per stiffness level
-BOUND_MM = (15.0, 12.0, 10.0, 8.0)       # largest accepted vertex-to-scan distance per level (working mm)
+BOUND_MM = (15.0, 12.0, 10.0, 8.0, 8.0)     # largest accepted vertex-to-scan distance per level (working mm)
 COS_MIN = np.cos(np.radians(45.0))     # skin normal vs. scan normal at an accepted counterpart
 PLANE = 0.8                            # share of point-to-plane (sliding allowed) vs. point-to-point pull
 SCAN_WEIGHT = 0.5                      # weight of the scan → skin pulls relative to skin → scan
 SCAN_SAMPLES = 12000                   # scan samples for the scan → skin direction
-COS_FOLD = np.cos(np.radians(70.0))    # a triangle turned more than this from the TPS skin is a fold
+COS_FOLD = np.cos(np.radians(80.0))    # a triangle turned more than this from the TPS skin is a fold
 OCCLUDED_MM = 8.0                      # a vertex facing its own skin this close has no scan counterpart
 OCCLUDED_RINGS = 1
 BORDER_RINGS = 0                       # rings of skin vertices next to the neck cut with no data term
 BACKOFF_ROUNDS = 4
 ANCHOR = 1.0                           # first weight holding a backed-off vertex at the TPS skin (×10 a round)
+PIN_WEIGHT = 10.0                      # weight of a placed landmark (a vertex's own pull weighs ≤ 1)
 FOLLOW_POINTS = 700                    # skin vertices that steer the TPS carrying the rest of the head
 FOLLOW_SMOOTHING = 0.5                 # its λ (mm): the residual is small and goes to the skin alone
 
@@ -173,13 +174,16 @@ def _folds(x0_normals: np.ndarray, ref_normals: np.ndarray, faces: np.ndarray, x
     return ((x0_normals * nrm).sum(1) < COS_FOLD) | ((ref_normals * nrm).sum(1) < 0)
 
 
-def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, samples: tuple | None = None, keep: np.ndarray | None = None,
-              stiffness=None, bounds=None, iterations: int | None = None) -> DenseResult:
+def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, samples: tuple | None = None,
+              keep: np.ndarray | None = None, pins: tuple | None = None, stiffness=None, bounds=None,
+              iterations: int | None = None) -> DenseResult:
     """Move each vertex of ``skin`` (the TPS-fitted reference skin, working frame) onto ``scan``.
 
     ``reference``: the undeformed reference skin (no triangle may turn over against it).
     ``samples``: (points, normals) on the scan for the scan → skin direction (drawn here if None).
     ``keep``: (V,) True for vertices that must not take data terms (beyond the neck cut, which is automatic).
+    ``pins``: (SurfacePoints on the skin, targets (P, 3)) held there with weight ``PIN_WEIGHT`` (the landmarks
+    the analyst placed: the dense pulls must not slide them along the surface).
     Vertex count, order and triangles are kept; the result has no fold or new self-intersection relative to
     ``skin``: where a step would make one, the neighbourhood loses its data terms and is stiffened ×10, and the
     step is solved again (the regulariser then carries it smoothly with its surroundings).
@@ -210,6 +214,13 @@ def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, sampl
     timings = {"correspond_s": 0.0, "solve_s": 0.0, "check_s": 0.0}
 
     cache: dict = {}
+    if pins is not None and len(pins[1]):
+        tri = faces[pins[0].triangles]
+        m = len(tri)
+        pin_b = sp.csr_matrix((pins[0].barycentric.ravel(), (np.repeat(np.arange(m), 3), tri.ravel())), shape=(m, n))
+        pin_t, pin_w = np.asarray(pins[1], float), np.full(m, PIN_WEIGHT)
+    else:
+        pin_b, pin_t, pin_w = sp.csr_matrix((0, n)), np.zeros((0, 3)), np.zeros(0)
 
     def reg_of(stiff):                                 # rebuilt only after a back-off changed the stiffness
         key = stiff.tobytes()
@@ -236,8 +247,8 @@ def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, sampl
         w_all = w + anchor                             # backed-off vertices are held at the TPS skin
         rhs_v = (w[:, None] * c["pull"] + anchor[:, None] * x0) / np.maximum(w_all, 1e-12)[:, None]
         rows = ~off[c["tri"]].any(1)
-        new = _solve(alpha * reg_of(stiff), w_all, rhs_v, c["b"][rows], SCAN_WEIGHT * c["wb"][rows],
-                     c["tb"][rows], x0)
+        new = _solve(alpha * reg_of(stiff), w_all, rhs_v, sp.vstack([c["b"][rows], pin_b]).tocsr(),
+                     np.r_[SCAN_WEIGHT * c["wb"][rows], pin_w], np.vstack([c["tb"][rows], pin_t]), x0)
         timings["solve_s"] += time.perf_counter() - tb_
         accepted[:] = ok
         levels.append({"stiffness": alpha, "bound_mm": c["bound"], "vertices": int(ok.sum()),

@@ -281,7 +281,9 @@ def fit_head(scan: Mesh, reference, landmarks: dict | None = None, iterations: i
               f"{dist_summary['median_mm']:.2f} mm")
     dense_result = None
     if dense:
-        dense_result = dense_stage.dense_fit(skin, surface, reference=reference.skin)
+        fixed = np.array([names.index(n) for n in given], int)   # placed landmarks stay where they were put
+        pins = (reference.skin_landmarks.points.subset(fixed), pred.positions[fixed])
+        dense_result = dense_stage.dense_fit(skin, surface, reference=reference.skin, pins=pins)
         skin = reference.skin.with_vertices(dense_result.vertices)
         dist_summary, _ = _distances(surface, pts, pnorm, skin, unit)
         distances.append(dist_summary)

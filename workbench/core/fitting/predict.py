@@ -80,7 +80,10 @@ def patch_match(reference_skin: Mesh, moved_vertices: np.ndarray, ref_points: np
         ok = (dist <= 0.5 * SNAP_MM) & ((scan.normals[face] * nrm).sum(1) >= COS_SNAP) & ~scan.border[face]
         d = np.where(ok[:, None], pos - pts - shift[gid], 0.0)
         cover = np.bincount(gid, ok, k) / size
-        shift += np.stack([np.bincount(gid, d[:, j], k) for j in range(3)], 1) / np.maximum(cover * size, 1)[:, None]
+        step = np.stack([np.bincount(gid, d[:, j], k) for j in range(3)], 1) / np.maximum(cover * size, 1)[:, None]
+        shift += step
+        if np.abs(step).max() < 0.01:        # every patch has settled (0.01 mm)
+            break
     trusted = (cover >= PATCH_COVER) & (np.linalg.norm(shift, axis=1) <= PATCH_SHIFT_MM)
     return np.where(trusted[:, None], shift, 0.0), trusted
 
