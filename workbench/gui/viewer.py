@@ -146,6 +146,11 @@ class HeadViewer(QObject):
                                            "vertical": True, "position_x": 0.88, "position_y": 0.1})
             kwargs["show_scalar_bar"] = bool(legend)
         actor = self.plotter.add_mesh(pd, name=key, opacity=opacity, reset_camera=False, pickable=True, **kwargs)
+        if key == "scan":
+            # A fitted head lies on the scan within a millimetre: pushed back in depth, the scan no longer
+            # stripes the head where the two coincide and shows only where it is really in front.
+            actor.mapper.SetResolveCoincidentTopologyToPolygonOffset()
+            actor.mapper.SetRelativeCoincidentTopologyPolygonOffsetParameters(4.0, 40.0)
         self.actors[key], self.meshes[key] = actor, pd
         actor.SetVisibility(self.visible.get(key.split(":")[0], True))
         if self._bounds is None:
