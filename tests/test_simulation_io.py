@@ -153,10 +153,12 @@ def test_missing_muscles_in_a_head_file(tmp_path, capsys, head):
 
 
 def test_simulate_api_matches_cli_frames(head):
-    anim = simulate(head, Timeline.expression(load_expression("smile"), 0.4), seconds=0.4, fps=10)
+    smile = load_expression("smile")
+    anim = simulate(head, Timeline.expression(smile, 0.4), seconds=0.4, fps=10)
     assert len(anim.times) == 5 and anim.contraction.shape == (5, len(head.muscles))
     k = anim.muscle_names.index("zygomaticus_major_r")
-    assert anim.contraction[0, k] == 0 and anim.contraction[-1, k] == pytest.approx(0.7)
+    full = smile.muscles["zygomaticus_major_r"]
+    assert full > 0.5 and anim.contraction[0, k] == 0 and anim.contraction[-1, k] == pytest.approx(full)
 
 
 def test_keyframe_file_drives_a_sequence(tmp_path, head):

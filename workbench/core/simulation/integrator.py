@@ -8,7 +8,7 @@ from . import kernels
 from .jaw import jaw_rotation, turn_vectors
 from .muscle_layer import MAX_ACTIVATION, TONE
 from .parameters import DEFAULT_DT
-from .tissue import SpringSystem, bending_offsets
+from .tissue import SpringSystem, bending_targets
 
 
 class Simulator:
@@ -100,7 +100,8 @@ class Simulator:
         off = s.off2.copy()
         off[s.off2_mandible] = off[s.off2_mandible] @ rot.T
         self._c1 = s.dk1 @ kin
-        self._r2 = s.dx2.T @ (s.k2[:, None] * (s.dk2 @ kin - off)) + bending_offsets(s, self.jaw)
+        self._r2 = s.dx2.T @ (s.k2[:, None] * (s.dk2 @ kin - off))
+        self._delta = bending_targets(s, self.jaw)
         # The tissue frame (bone anchor and normal of the volume springs and the skull constraint) of skin over
         # the mandible turns by the vertex's jaw share, like its rest place: turned rigidly while its neighbours
         # over the maxilla stay, the mouth-corner skin is torn between the two and folds.
@@ -142,6 +143,9 @@ class Simulator:
         f += self._r2
         np.negative(f, out=f)
         V = s.n_skin
+        u = s.lap @ x[:V]                                             # skin bending: -k_b Lᵀ(L x - δ)
+        u -= self._delta
+        f[:V] -= s.bend_k * (s.lap_t @ u)
         depth = _dot(x[:V] - self._anchor, self._normal)              # volume springs along the normal
         f[:V] -= (self._kv * (depth - s.depth))[:, None] * self._normal
         f[V:] -= self._kd * (x[V:] - self._target)                     # muscle drive springs
@@ -180,8 +184,9 @@ class Simulator:
         while done < n or (n == 0 and done == 0):                 # n == 0 only compiles the kernel
             chunk = min(256, n - done)
             kernels.leapfrog_steps(
-                chunk, self.x, self.v, keep[:, 0], gain[:, 0], self.dt, s.dx1.indptr, s.dx1.indices, s.dx1.data,
-                self._c1, s.k1, self._kl, s.a2.indptr, s.a2.indices, s.a2.data, self._r2, self._anchor,
+                chunk, self.x, self.v, keep[:, 0], gain[:, 0], self.dt, s.edge_a, s.edge_b, s.dx1.indptr,
+                s.dx1.indices, s.dx1.data, self._c1, s.k1, self._kl, s.a2.indptr, s.a2.indices, s.a2.data,
+                self._r2, s.lap.indptr, s.lap.indices, s.lap.data, s.bend_k, self._delta, self._anchor,
                 self._normal, self._kv_vec, s.depth, clearance, self._kd[:, 0], self._target, V)
             done += max(chunk, 1)
             if cancel is not None and cancel():

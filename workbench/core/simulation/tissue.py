@@ -9,7 +9,7 @@ Two spring families, each as a sparse incidence over X plus one over Kin:
     f = k (Dx X + Dk Kin - O); linear, so their force is one sparse product A X + r.
 Skin bending is the linear (quadratic-energy) bending model: E = k_b/2 Σ |L x - δ|², L the umbrella operator
 (vertex minus the mean of its neighbours), δ its value at rest (turned with the jaw): a fold or crumple changes L x
-sharply, a smooth stretch hardly at all. Its force is linear too, so it joins A and r.
+sharply, a smooth stretch hardly at all. Its force -k_b Lᵀ(L x - δ) is two products with the sparse L.
 Two per-particle terms need no matrix: the volume springs along each skin vertex's bone normal (they keep the
 tissue thickness, and so its volume) and the drive springs pulling each muscle node to its contracted shape
 with a stiffness that grows with the activation (a relaxed muscle is soft and follows the skin).
@@ -27,10 +27,10 @@ from .jaw import hinge_axis
 from .muscle_layer import MAX_ACTIVATION, MuscleLayer, build_muscle_layer
 from .parameters import TissueParameters
 
-SHEAR_RANGE = (0.5, 2.0)
+SHEAR_RANGE = (0.5, 2.0)        # limits of the thickness factor on the skull tethers
 CORNER_RADIUS, CORNER_ROUNDS = 16.0, 60   # mm, neighbour averages: the jaw share relaxed around the mouth corners
 FLAP_REACH = 12.0               # mm: thickest flap (lip) tied through its thickness
-MIN_DEPTH_KEPT = 0.6            # the skin keeps at least this share of a thin tissue layer      # limits of the thickness factor on the skull tethers
+MIN_DEPTH_KEPT = 0.6            # the skin keeps at least this share of a thin tissue layer
 
 
 @dataclass
@@ -57,9 +57,14 @@ class SpringSystem:
     k2: np.ndarray
     off2: np.ndarray             # (E2, 3) rest offsets
     off2_mandible: np.ndarray    # (E2,) offsets that turn with the jaw
-    a2: sp.csr_matrix            # Dx2ᵀ K2 Dx2 + the bending term k_b LᵀL on the skin rows
-    bend_t: sp.csr_matrix        # (V, V) k_b Lᵀ: the bending force's constant part is k_b Lᵀ δ
+    a2: sp.csr_matrix            # Dx2ᵀ K2 Dx2
+    # Skin bending.
+    lap: sp.csr_matrix           # (V, V) umbrella operator L
+    lap_t: sp.csr_matrix         # its transpose
+    bend_k: float                # k_b
     bend_delta: np.ndarray       # (V, 3) umbrella vectors δ = L x at rest
+    edge_a: np.ndarray           # (E,) ends of the skin-edge and through-flap springs (the first E rows of dx1),
+    edge_b: np.ndarray           #      for the compiled kernel's two-particle loop
     # Volume springs keep, and the skull constraint bounds, each vertex's height over its bone anchor
     # along the outward skin normal at rest (turned with the jaw for mandible-anchored skin).
     normal: np.ndarray           # (V, 3)
@@ -82,6 +87,8 @@ class SpringSystem:
         """
         if self._dt_limit is None:
             lap = (self.dx1.T @ sp.diags(self.k1) @ self.dx1 + self.a2).tocsr()
+            lap = lap + sp.block_diag([self.bend_k * (self.lap_t @ self.lap),
+                                       sp.csr_matrix((self.n_dyn - self.n_skin,) * 2)])
             diag = np.zeros(self.n_dyn)
             diag[: self.n_skin] = self.params.stiffness("volume_stiffness")
             diag[self.n_skin:] = self.params.stiffness("muscle_drive_stiffness") * MAX_ACTIVATION
@@ -275,9 +282,7 @@ def build_system(head, params: TissueParameters | None = None) -> SpringSystem:
     off2_mandible = np.concatenate([np.zeros(V, bool), np.array(
         [head.muscles[k].bone == "mandible" for k in layer.att_muscle], bool).reshape(-1)])
     lap = umbrella_operator(head.skin.faces, V)
-    bend_t = (params.stiffness("bending_stiffness") * lap.T).tocsr()
-    bend = sp.block_diag([bend_t @ lap, sp.csr_matrix((M, M))])
-    a2 = (dx2.T @ sp.diags(k2) @ dx2 + bend).tocsr()
+    a2 = (dx2.T @ sp.diags(k2) @ dx2).tocsr()
     # ---- masses and the non-penetration constraint ---------------------------------------------
     mass = np.concatenate([np.full(V, params.vertex_mass), np.full(M, params.muscle_node_mass)])
     # Volume springs and non-penetration both work along the skin's own outward normal: sliding over the
@@ -294,17 +299,16 @@ def build_system(head, params: TissueParameters | None = None) -> SpringSystem:
         kin_mandible=kin_mandible, drive_slice=slice(k_drive, k_drive + M), dx1=dx1, dx1_t=dx1.T.tocsr(),
         dk1=dk1, k1=k1, len1=len1, axis_slice=slice(E_e, E_e + n_axis), dx2=dx2, dk2=dk2, k2=k2,
         off2=off2, off2_mandible=off2_mandible, a2=a2,
-        bend_t=bend_t, bend_delta=lap @ skin, normal=skin_normal, depth=height, volume_on=behind, clearance=clearance,
+        lap=lap, lap_t=lap.T.tocsr(), bend_k=params.stiffness("bending_stiffness"), bend_delta=lap @ skin,
+        edge_a=np.ascontiguousarray(edges[:, 0]), edge_b=np.ascontiguousarray(edges[:, 1]), normal=skin_normal,
+        depth=height, volume_on=behind, clearance=clearance,
         skin_on_mandible=on_mandible, jaw_hinge=np.asarray(head.jaw_hinge, float),
         home_weight=home_weight, home_slice=slice(k_home, k_home + V),
         node_stiffness=(dx1.T @ sp.diags(k1) @ dx1 + a2).diagonal()[V:])
 
 
-def bending_offsets(system: SpringSystem, jaw: float) -> np.ndarray:
-    """(N, 3) constant part of the bending force for a jaw angle: -k_b Lᵀ δ, δ turned by each vertex's jaw share."""
+def bending_targets(system: SpringSystem, jaw: float) -> np.ndarray:
+    """(V, 3) rest umbrella vectors δ for a jaw angle, each turned by its vertex's jaw share."""
     from .jaw import turn_vectors
 
-    delta = turn_vectors(system.bend_delta, system.jaw_hinge, jaw, system.home_weight)
-    out = np.zeros((system.n_dyn, 3))
-    out[: system.n_skin] = -(system.bend_t @ delta)
-    return out
+    return turn_vectors(system.bend_delta, system.jaw_hinge, jaw, system.home_weight)
