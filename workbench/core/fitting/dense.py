@@ -24,17 +24,17 @@ from .surface import Surface
 
 STIFFNESS = (3.0, 1.0, 0.3, 0.1, 0.03)  # membrane weight per outer step (stiff → soft), × the data weight 1
 BENDING = 0.3                          # bending (Laplacian²) weight relative to the membrane weight
-ITERATIONS = 2                         # correspondence updates per stiffness level
-BOUND_MM = (15.0, 12.0, 10.0, 8.0, 8.0)     # largest accepted vertex-to-scan distance per level (working mm)
+ITERATIONS = (1, 1, 1, 1, 2)                      # correspondence updates per stiffness level (or a tuple, one per level)
+BOUND_MM = (15.0, 12.0, 10.0, 8.0, 8.0)  # largest accepted vertex-to-scan distance per level (working mm)
 COS_MIN = np.cos(np.radians(45.0))     # skin normal vs. scan normal at an accepted counterpart
 PLANE = 0.8                            # share of point-to-plane (sliding allowed) vs. point-to-point pull
 SCAN_WEIGHT = 0.5                      # weight of the scan → skin pulls relative to skin → scan
 SCAN_SAMPLES = 12000                   # scan samples for the scan → skin direction
 COS_FOLD = np.cos(np.radians(80.0))    # a triangle turned more than this from the TPS skin is a fold
 OCCLUDED_MM = 8.0                      # a vertex facing its own skin this close has no scan counterpart
-OCCLUDED_RINGS = 1
-BORDER_RINGS = 0                       # rings of skin vertices next to the neck cut with no data term
-BACKOFF_ROUNDS = 4
+OCCLUDED_RINGS = 1                     # … nor its neighbours this many edges away
+BORDER_RINGS = 0                       # the neck cut (0: its own vertices only) takes no data term
+BACKOFF_ROUNDS = 4                     # re-solves per step to undo folds before giving up on them
 ANCHOR = 1.0                           # first weight holding a backed-off vertex at the TPS skin (×10 a round)
 PIN_WEIGHT = 10.0                      # weight of a placed landmark (a vertex's own pull weighs ≤ 1)
 FOLLOW_POINTS = 700                    # skin vertices that steer the TPS carrying the rest of the head
@@ -270,15 +270,15 @@ def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, sampl
         stiff[near] *= 10.0
         anchor[near] = np.maximum(anchor[near] * 10.0, ANCHOR)
 
-    c = None
-    for level, (alpha, bound) in enumerate(zip(stiffness, bounds)):
+    per_level = list(iterations) if np.ndim(iterations) else [int(iterations)] * len(stiffness)
+    for level, (alpha, bound, count) in enumerate(zip(stiffness, bounds, per_level)):
         last = level == len(stiffness) - 1
-        for it in range(iterations):
+        for it in range(count):
             c = correspond(bound, x)
             new = solve(alpha, c)
             # undo folds before going softer; self-intersections are looked for after the last step only
             for _ in range(BACKOFF_ROUNDS):
-                bad = bad_faces(new, last and it == iterations - 1)
+                bad = bad_faces(new, last and it == count - 1)
                 if not bad.any():
                     break
                 back_off(bad)
