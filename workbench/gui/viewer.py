@@ -94,6 +94,7 @@ class HeadViewer(QObject):
         self._last_render_end = 0.0
         self.last_render_s = 0.0
         self._build_serial = 0
+        self._closed = False
         self._built.connect(self._on_built)
 
     # -- rendering --------------------------------------------------------------------------------
@@ -203,15 +204,17 @@ class HeadViewer(QObject):
 
         try:
             stage = pv.Plotter(off_screen=True)
-            scene = HeadScene(stage, head, shading=shading, visible=visible)
+            item = (serial, HeadScene(stage, head, shading=shading, visible=visible), head, None, done)
         except Exception as exc:  # shown in the window like a failed synchronous build
-            self._built.emit((serial, None, head, exc, done))
-            return
-        self._built.emit((serial, scene, head, None, done))
+            item = (serial, None, head, exc, done)
+        try:
+            self._built.emit(item)
+        except RuntimeError:      # the window was closed meanwhile
+            pass
 
     def _on_built(self, item) -> None:
         serial, scene, head, error, done = item
-        if serial != self._build_serial:              # a newer head was asked for meanwhile
+        if serial != self._build_serial or self._closed:   # a newer head was asked for meanwhile, or closed
             return
         if error is not None:
             done(error)
@@ -331,5 +334,6 @@ class HeadViewer(QObject):
             self.picked.emit(np.asarray(point, dtype=float))
 
     def close(self) -> None:
+        self._closed = True
         self._render_timer.stop()
         self.plotter.close()

@@ -208,7 +208,8 @@ class AgingPanel(QWidget):
             if mode == "side":   # before on the screen's right (the subject's left), both framed together
                 shift[0] = 1.15 * float(np.ptp(base.skin.vertices[:, 0]))
             v.set_mesh("before", base.skin.with_vertices(base.skin.vertices + shift),
-                       opacity=0.3 if mode == "overlay" else 1.0, style={"color": "#b0c4de"})
+                       opacity=0.3 if mode == "overlay" else 1.0,
+                       style={"color": "#b0c4de", "smooth_shading": True})
             both = np.vstack([shown.skin.vertices, base.skin.vertices + shift])
             v._bounds = tuple(np.ravel(np.column_stack([both.min(0), both.max(0)])))
             v.view("front")
