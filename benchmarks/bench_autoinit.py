@@ -98,14 +98,14 @@ def cases(ref):
 
 def run(method, scan, m, unit_known, truth):
     posed = Mesh(sim.apply(m, scan.vertices), scan.faces)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     pos, conf, a = method(posed, unit_known)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     if truth is None:
-        return None, wall, a, conf
+        return None, (wall, cpu), a, conf
     back = np.linalg.inv(m)
     err = np.array([np.linalg.norm(sim.apply(back, pos[n][None])[0] - truth[n]) for n in RVCG7])
-    return err, wall, a, conf
+    return err, (wall, cpu), a, conf
 
 
 def picture(method, path: Path, size: int = 560) -> Path:
@@ -156,31 +156,32 @@ def main() -> None:
     if args.picture:
         print(picture(new, args.picture))
         return
-    print("landmark error (mm) against truth:", " ".join(f"{n:>5s}" for n in RVCG7), "  max   wall s")
+    print("landmark error (mm) against truth:", " ".join(f"{n:>5s}" for n in RVCG7), "  max  wall s  CPU s")
     summary: dict = {}
     for name, scan, truth, stated in cases(ref):
         for label, m, unit, known in poses(args.poses):
             for tag, method in (("new", new), ("previous", old)):
-                err, wall, a, conf = run(method, scan, m, known and stated, truth)
-                summary.setdefault((name, tag), []).append((err, wall))
+                err, (wall, cpu), a, conf = run(method, scan, m, known and stated, truth)
+                summary.setdefault((name, tag), []).append((err, wall, cpu))
                 head = f"{name:16s} {label:18s} {tag:8s}"
                 if err is None:
                     print(f"{head} (no truth) evidence {a.face_evidence:.2f}, profile {a.profile_mm:.2f} mm, "
-                          f"pose median {a.median_mm:.2f} mm {'':8s} {wall:6.2f}")
+                          f"pose median {a.median_mm:.2f} mm {'':8s} {wall:6.2f} {cpu:6.2f}")
                 else:
                     extra = ("  conf " + " ".join(f"{conf[n]:.2f}" for n in RVCG7)) if tag == "new" else ""
-                    print(f"{head} " + " ".join(f"{e:5.1f}" for e in err) + f" {err.max():5.1f} {wall:7.2f}{extra}")
+                    print(f"{head} " + " ".join(f"{e:5.1f}" for e in err)
+                          + f" {err.max():5.1f} {wall:7.2f} {cpu:6.2f}{extra}")
     print("\nsummary over poses: median / max landmark error (mm) at eyes (ex, en), nose (prn), mouth (ch); "
-          "median wall s")
+          "median wall s, CPU s")
     for (name, tag), rows in summary.items():
-        walls = np.median([w for _, w in rows])
+        walls, cpus = np.median([r[1] for r in rows]), np.median([r[2] for r in rows])
         if rows[0][0] is None:
-            print(f"{name:16s} {tag:8s} (no truth) {walls:6.2f}")
+            print(f"{name:16s} {tag:8s} (no truth) {walls:6.2f} {cpus:6.2f}")
             continue
-        e = np.array([r for r, _ in rows])
+        e = np.array([r[0] for r in rows])
         parts = {"eyes": e[:, :4], "nose": e[:, 4], "mouth": e[:, 5:]}
         print(f"{name:16s} {tag:8s} " + "  ".join(f"{k} {np.median(v):4.1f}/{v.max():4.1f}" for k, v in parts.items())
-              + f"  {walls:6.2f}")
+              + f"  {walls:6.2f} {cpus:6.2f}")
     if not args.no_fit:
         truth, skin = truth_landmarks(ref, smooth_warp(ref, seed=3))
         dense = face_scan(skin, seed=3, subdivide=2)
@@ -188,11 +189,12 @@ def main() -> None:
         turn[:3, :3] = Rotation.random(random_state=7).as_matrix()
         posed = Mesh(sim.apply(turn, dense.vertices), dense.faces)          # mm, turned
 
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         result = fitmod.fit_head(posed, ref)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         stages = ", ".join(f"{k} {v:.2f}" for k, v in result.timings.items())
-        print(f"\nwhole automatic fit_head of a {dense.n_faces}-triangle scan: {wall:.2f} s wall ({stages})")
+        print(f"\nwhole automatic fit_head of a {dense.n_faces}-triangle scan: {wall:.2f} s wall, {cpu:.2f} s CPU "
+              f"(wall s per stage: {stages})")
 
 
 if __name__ == "__main__":

@@ -26,6 +26,8 @@ _RADIUS_MM = 22.0          # patch radius beyond the centre landmarks' spread
 _MAX_SHIFT_MM = 15.0       # a region moved farther than this is a wrong fit, not a different face
 _RIDGE = 0.05              # keeps a shift small along directions the patch does not constrain
 _STEPS = 10
+_PIT_MM = 0.5               # depth scale of the soft minimum (mm)
+_DESCENT_STEPS = 1          # mouth-corner search: one ball of 4 mm (more steps overshot on humface: 6-8 mm)
 _COS_PROPOSAL = 0.0         # a proposal snaps onto scan skin facing the same side (within 90°)
 _BORDER_TRUST = 0.6         # confidence factor for a proposal on the scan's edge or a hole's
 MIRROR_WEIGHT = 0.0         # eye shifts: own fit vs the other eye's mirrored (0.5: exact mirror images)
@@ -131,6 +133,40 @@ def nose_tip(scan: Surface, affine: np.ndarray, guess: np.ndarray, radius: float
     return scan.mesh.vertices[np.flatnonzero(near)[np.argmax(x[near, 2])]]
 
 
+def deepest(scan: Surface, affine: np.ndarray, guess: np.ndarray, normal: np.ndarray, radius: float = 5.0,
+            cos_min: float = 0.8) -> np.ndarray | None:
+    """The scan vertex deepest along ``normal`` (reference frame) within ``radius`` mm of the guess, among
+    vertices facing the same way (not the walls of a mouth slit); None where there is none. The commissure
+    is the small pit where the lips meet."""
+    x = sim.apply(affine, scan.mesh.vertices)
+    g = sim.apply(affine, guess[None])[0]
+    near = np.flatnonzero(np.linalg.norm(x - g, axis=1) < radius)
+    if not len(near):
+        return None
+    vn = _vertex_normals(scan, near) @ np.linalg.inv(affine[:3, :3])
+    vn /= np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-12)
+    near = near[vn @ normal > cos_min]
+    if not len(near):
+        return None
+    depth = (x[near] - g) @ normal
+    r2 = ((x[near] - g) ** 2).sum(1) / (0.5 * radius) ** 2
+    w = np.exp(-(depth - depth.min()) / _PIT_MM - r2)   # soft minimum, fading with distance: no flips
+    return (w[:, None] * scan.mesh.vertices[near]).sum(0) / w.sum()
+
+
+def _vertex_normals(scan: Surface, vertices: np.ndarray) -> np.ndarray:
+    """Area-weighted normals of some vertices of the (oriented) scan, from the faces around them."""
+    faces = scan.mesh.faces
+    hit = np.isin(faces, vertices)
+    rows = np.flatnonzero(hit.any(1))
+    v = scan.mesh.vertices[faces[rows]]
+    area_n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+    out = np.zeros((len(scan.mesh.vertices), 3))
+    for j in range(3):
+        np.add.at(out, faces[rows, j], area_n)
+    return out[vertices]
+
+
 def propose_landmarks(alignment, affine: np.ndarray, names: list, ref_pos: np.ndarray, ref_n: np.ndarray,
                       scan: Surface, snap_mm: float = SNAP_MM):
     """The first landmark set on ``scan`` (the frame ``affine`` maps onto the reference): reference landmarks
@@ -170,4 +206,15 @@ def propose_landmarks(alignment, affine: np.ndarray, names: list, ref_pos: np.nd
             pos[k] = tip
             if inside:                   # a true local maximum, not the edge of the search ball: trust it
                 conf[k] = max(conf[k], 0.8 * factor[k])
+    for name in ("ch_r", "ch_l"):                           # the mouth corners: found where the lips meet
+        if name in names and ok[names.index(name)]:
+            k = names.index(name)
+            corner = pos[k]
+            for _ in range(_DESCENT_STEPS):      # walk down to the pit: it may lie just beyond the first ball
+                step = deepest(scan, affine, corner, ref_n[k])
+                if step is None or np.allclose(step, corner):
+                    break
+                corner = step
+            if step is not None:
+                pos[k] = corner
     return pos, ok, dist, conf
