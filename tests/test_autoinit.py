@@ -155,8 +155,9 @@ def test_rvcg_automatic_landmarks_within_5_mm_in_any_pose(setup, rvcg, stem):
     scan, true = rvcg[stem]
     a, pos, conf = propose(setup, scan)
     err = np.linalg.norm(np.array([pos[n] for n in RVCG7]) - true, axis=1)
-    assert err.max() < 5.5 and np.median(err) < 4.0, dict(zip(RVCG7, err.round(1)))
+    assert err.max() < 4.5 and np.median(err) < 3.0, dict(zip(RVCG7, err.round(1)))
     assert err[RVCG7.index("prn")] < 2.0 and conf["prn"] > 0.5        # the nose tip is found on the scan
+    assert err[-2:].max() < 3.5                                         # mouth corners: the pits of the lips
     assert a.face_evidence >= fitmod.NOT_HEAD_EVIDENCE and a.median_mm < fitmod.NOT_HEAD_MEDIAN_MM
     posed, m = random_pose(scan, seed=5, scale=0.1)                   # centimetres, turned, unit unknown
     _, pos2, _ = propose(setup, posed, unit_known=False)

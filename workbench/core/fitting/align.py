@@ -196,7 +196,7 @@ def align_scan(scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: floa
         if landmarks is not None:          # the not-a-head threshold is calibrated on affine-refined evidence
             aff = affine_refine(scan, ref, best.scan_to_std, face_mask=face_mask if FACE_FOCUS else None)
             best.face_evidence = max(best.face_evidence, landmarks(aff))
-        best.regions = regions.fit_regions(scan, ref, best.affine, reference_landmarks, best.symmetry)
+        best.regions = regions.fit_regions(scan, ref, best.affine, reference_landmarks)
         lm_names = list(reference_landmarks)
         normals = regions.smoothed_normals(ref, np.array([reference_landmarks[n] for n in lm_names]))
         best.landmark_normals = dict(zip(lm_names, normals))

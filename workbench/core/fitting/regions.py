@@ -4,7 +4,9 @@ A global similarity cannot follow a face whose eyes sit higher or whose mouth is
 each region's reference skin patch is shifted (point-to-plane ICP, translation only, trimmed) onto the scan,
 and its landmarks move with it. The nose and mouth stay on the symmetry plane (x = 0); how far the two eye
 shifts are from mirror images of each other lowers the confidence of both eyes (they are not forced to be
-mirror images: MIRROR_WEIGHT = 0 measured best on asymmetric synthetic faces and equal on the rvcg scans)."""
+mirror images: MIRROR_WEIGHT = 0 measured best on asymmetric synthetic faces and equal on the rvcg scans).
+Pronasale (the most forward point) and the mouth corners (the pits where the lips meet) are then found on the
+scan near their proposals; the rest stay transferred."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -27,7 +29,6 @@ _MAX_SHIFT_MM = 15.0       # a region moved farther than this is a wrong fit, no
 _RIDGE = 0.05              # keeps a shift small along directions the patch does not constrain
 _STEPS = 10
 _PIT_MM = 0.5               # depth scale of the soft minimum (mm)
-_DESCENT_STEPS = 1          # mouth-corner search: one ball of 4 mm (more steps overshot on humface: 6-8 mm)
 _COS_PROPOSAL = 0.0         # a proposal snaps onto scan skin facing the same side (within 90°)
 _BORDER_TRUST = 0.6         # confidence factor for a proposal on the scan's edge or a hole's
 MIRROR_WEIGHT = 0.0         # eye shifts: own fit vs the other eye's mirrored (0.5: exact mirror images)
@@ -67,8 +68,8 @@ def _fit_patch(scan: Surface, affine: np.ndarray, p: np.ndarray, pn: np.ndarray)
     return RegionFit(d, float(ok.mean()), float(np.linalg.eigvalsh(a)[0]))
 
 
-def fit_regions(scan: Surface, ref: Surface, affine: np.ndarray, landmarks: dict, symmetry=None,
-                count: int = 20000, seed: int = 11) -> dict:
+def fit_regions(scan: Surface, ref: Surface, affine: np.ndarray, landmarks: dict, count: int = 20000,
+                seed: int = 11) -> dict:
     """Region name → RegionFit, for the regions whose centre landmarks the reference has."""
     pts, faces = ref.sample(count, seed)
     normals = ref.normals[faces]
@@ -135,9 +136,10 @@ def nose_tip(scan: Surface, affine: np.ndarray, guess: np.ndarray, radius: float
 
 def deepest(scan: Surface, affine: np.ndarray, guess: np.ndarray, normal: np.ndarray, radius: float = 5.0,
             cos_min: float = 0.8) -> np.ndarray | None:
-    """The scan vertex deepest along ``normal`` (reference frame) within ``radius`` mm of the guess, among
-    vertices facing the same way (not the walls of a mouth slit); None where there is none. The commissure
-    is the small pit where the lips meet."""
+    """The deepest point along ``normal`` (reference frame) near the guess: a soft minimum over the scan
+    vertices within ``radius`` mm that face the same way (not the walls of a mouth slit), fading with distance
+    (Gaussian, σ = radius / 2); None where there is none. The commissure is the pit where the lips meet.
+    One ball only: walking on to the next pit overshot on humface (6–8 mm)."""
     x = sim.apply(affine, scan.mesh.vertices)
     g = sim.apply(affine, guess[None])[0]
     near = np.flatnonzero(np.linalg.norm(x - g, axis=1) < radius)
@@ -167,12 +169,32 @@ def _vertex_normals(scan: Surface, vertices: np.ndarray) -> np.ndarray:
     return out[vertices]
 
 
+def _detect(scan: Surface, affine: np.ndarray, names: list, pos, ok, conf, factor, ref_n) -> None:
+    """Landmarks found on the scan itself, near their proposals (in place): pronasale (the tip) and the mouth
+    corners (the pits where the lips meet). Other landmarks stay transferred."""
+    if "prn" in names and ok[names.index("prn")]:
+        k = names.index("prn")
+        tip = nose_tip(scan, affine, pos[k])
+        if tip is not None:
+            inside = np.linalg.norm(sim.apply(affine, tip[None]) - sim.apply(affine, pos[k][None])) < 8.0
+            pos[k] = tip
+            if inside:                   # a true local maximum, not the edge of the search ball: trust it
+                conf[k] = max(conf[k], 0.8 * factor[k])
+    for name in ("ch_r", "ch_l"):
+        if name in names and ok[names.index(name)]:
+            k = names.index(name)
+            corner = deepest(scan, affine, pos[k], ref_n[k])
+            if corner is not None:
+                pos[k] = corner
+
+
 def propose_landmarks(alignment, affine: np.ndarray, names: list, ref_pos: np.ndarray, ref_n: np.ndarray,
                       scan: Surface, snap_mm: float = SNAP_MM):
     """The first landmark set on ``scan`` (the frame ``affine`` maps onto the reference): reference landmarks
     moved by their region's shift, through the inverse pose, snapped. Returns (positions, on_scan, distance,
     confidence); confidence = surface support (distance, normal agreement, not at a hole's edge) × region
-    support (how much of the region's patch found the scan) × left/right agreement of the region fits."""
+    support (how much of the region's patch found the scan) × left/right agreement of the region fits.
+    Pronasale and the mouth corners are then found on the scan near their proposals (`_detect`)."""
     shift = np.zeros_like(ref_pos)
     factor = np.ones(len(names))
     fits = (alignment.regions if alignment is not None else None) or {}
@@ -198,23 +220,5 @@ def propose_landmarks(alignment, affine: np.ndarray, names: list, ref_pos: np.nd
     edge = np.where(scan.border[face], _BORDER_TRUST, 1.0)
     conf = np.where(ok, np.exp(-dist / (0.5 * snap_mm)) * (0.5 + 0.5 * agree) * edge, 0.0) * factor
     pos = np.where(ok[:, None], pos, moved)
-    if "prn" in names and ok[names.index("prn")]:          # the nose tip is found, not transferred
-        k = names.index("prn")
-        tip = nose_tip(scan, affine, pos[k])
-        if tip is not None:
-            inside = np.linalg.norm(sim.apply(affine, tip[None]) - sim.apply(affine, pos[k][None])) < 8.0
-            pos[k] = tip
-            if inside:                   # a true local maximum, not the edge of the search ball: trust it
-                conf[k] = max(conf[k], 0.8 * factor[k])
-    for name in ("ch_r", "ch_l"):                           # the mouth corners: found where the lips meet
-        if name in names and ok[names.index(name)]:
-            k = names.index(name)
-            corner = pos[k]
-            for _ in range(_DESCENT_STEPS):      # walk down to the pit: it may lie just beyond the first ball
-                step = deepest(scan, affine, corner, ref_n[k])
-                if step is None or np.allclose(step, corner):
-                    break
-                corner = step
-            if step is not None:
-                pos[k] = corner
+    _detect(scan, affine, names, pos, ok, conf, factor, ref_n)
     return pos, ok, dist, conf
