@@ -7,7 +7,7 @@ import pytest
 pytest.importorskip("pytestqt")
 pytestmark = pytest.mark.gui
 
-from PySide6.QtCore import QPoint, Qt  # noqa: E402
+from PySide6.QtCore import QPoint, Qt, QTimer  # noqa: E402
 
 
 @pytest.fixture(autouse=True)
@@ -180,7 +180,16 @@ def test_landmark_clicks_prediction_fit_age_undo_save_reopen(window, qtbot, tmp_
     _assert_responsive(beat.largest(start=panel.finished_at), "fit result shown")
     assert {"scalars", "feature_mesh"} <= set(window.viewer.scene.actors)
     assert window.viewer.scene.is_visible("scalars") and not window.viewer.scene.is_visible("skin")
-    panel.accept()
+    # Accepting the fit draws the fitted head as the case's head: also without stalling the window.
+    beat = Heartbeat().start()
+    try:
+        QTimer.singleShot(0, panel.accept)
+        qtbot.waitUntil(lambda: window.case.fitted is not None and not window.viewer.building, timeout=20_000)
+        qtbot.wait(200)
+    finally:
+        beat.stop()
+    _assert_responsive(beat.largest(), "fit accepted")
+    assert window.viewer.scene.is_visible("skin") and "scalars" not in window.viewer.scene.actors
     fitted = window.case.head
     assert fitted is not None and window.case.fitted is fitted
     # Age the fitted head to 5 years in the worker and apply it.

@@ -81,7 +81,7 @@ def test_viewer_renders_once_per_batch_and_builds_a_scene_off_the_gui_thread(qtb
         viewer.show_head(moved, done=done.append)
         assert viewer.scene is first                  # the old scene stays until the new one is ready
         qtbot.waitUntil(lambda: bool(done), timeout=20_000)
-        assert done == [None] and built_in[-1] == "head-scene-build"
+        assert done == [None] and built_in[-1].startswith("head-scene-build")
         assert viewer.scene is not first and viewer.scene.is_visible("skin")
         np.testing.assert_allclose(viewer.scene.head.skin.vertices, moved.skin.vertices)
         assert not any(a in viewer.plotter.renderer.actors.values() for a in first.actors.values())

@@ -6,6 +6,7 @@ the workbench's interactive helpers at the end (landmark prediction, fit preview
 """
 from __future__ import annotations
 
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -227,9 +228,18 @@ def run_fit_preview(case: Case, iterations: int = 3, progress=None, cancel=None)
 
 # anthropometry and aging
 def _norms(case):
+    table = case.norm_table or ""
+    mtime = Path(table).stat().st_mtime if table and Path(table).is_file() else 0.0
+    return _load_norms(table, mtime)
+
+
+@lru_cache(maxsize=8)
+def _load_norms(table: str, mtime: float):
+    """Parsing the tables takes ~0.25 s and the workbench measures after every head change: parse once per
+    table and version of its file (``mtime`` is part of the key)."""
     from workbench.core.anthropometry.norms import load_norms
 
-    return load_norms([case.norm_table] if case.norm_table else None)
+    return load_norms([table] if table else None)
 
 
 def measure_case(case, head) -> list:

@@ -172,7 +172,7 @@ class MainWindow(QMainWindow):
         if event.kind == "landmarks":
             self.refresh_landmarks()
         elif event.kind == "head":
-            self.refresh_view()
+            self.refresh_view(in_background=True)
             for panel in (self.norms_panel, self.aging_panel, self.simulation_panel):
                 if hasattr(panel, "head_changed"):
                     panel.head_changed()
@@ -353,20 +353,28 @@ class MainWindow(QMainWindow):
         QApplication.instance().quit()
 
     # -- the 3D view ------------------------------------------------------------------------------
-    def refresh_view(self) -> None:
+    def refresh_view(self, in_background: bool = False) -> None:
+        """Draw the case: scan, head, landmarks. ``in_background`` (a new head in the same case: a fit accepted,
+        an aged head applied, undo): the head's scene is built off the GUI thread and replaces the old one
+        once ready, so the window never stalls; opening a case draws it at once."""
         head = self.case.head
         if self.scan_mesh is not None:
             self.viewer.set_mesh("scan", self.scan_mesh, opacity=0.85 if head is not None else 1.0)
         if head is not None:
             # Over a scan the head is shown in the scan's frame and units.
             shown = _to_scan_frame(head) if self.scan_mesh is not None else head
+            shading = "skin" if self.shader_action.isChecked() else "plain"
             try:
-                self.viewer.show_head(shown, shading="skin" if self.shader_action.isChecked() else "plain")
+                self.viewer.show_head(shown, shading=shading, done=self._head_drawn if in_background else None)
             except Exception as exc:  # a head that cannot be drawn is reported, the case is kept
                 self.show_error("The head cannot be drawn", exc)
         else:
             self.viewer.remove_head()
         self.refresh_landmarks()
+
+    def _head_drawn(self, error) -> None:
+        if error is not None:
+            self.show_error("The head cannot be drawn", error)
 
     def refresh_landmarks(self) -> None:
         states = {n: (lm.position, lm.state) for n, lm in self.case.landmarks.items()}

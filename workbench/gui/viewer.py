@@ -1,8 +1,8 @@
 """The central 3D view: a pyvistaqt QtInteractor showing the scan, the head's parts, landmarks and overlays."""
 from __future__ import annotations
 
-import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pyvista as pv
@@ -94,6 +94,8 @@ class HeadViewer(QObject):
         self._last_render_end = 0.0
         self.last_render_s = 0.0
         self._build_serial = 0
+        self._active_build = None         # serial of the scene being built or revealed in the background
+        self._builder = None
         self._closed = False
         self._built.connect(self._on_built)
 
@@ -194,9 +196,15 @@ class HeadViewer(QObject):
             self._adopt(HeadScene(self.plotter, head, shading=shading, visible=visible), head)
             return
         self._build_serial += 1
-        serial = self._build_serial
-        threading.Thread(target=self._build_offstage, args=(serial, head, shading, visible, done),
-                         daemon=True, name="head-scene-build").start()
+        serial = self._active_build = self._build_serial
+        if self._builder is None:   # one lasting thread: starting a thread per build waits for it to start
+            self._builder = ThreadPoolExecutor(1, thread_name_prefix="head-scene-build")
+        self._builder.submit(self._build_offstage, serial, head, shading, visible, done)
+
+    @property
+    def building(self) -> bool:
+        """A head's scene is being built or revealed in the background."""
+        return self._active_build is not None and self._active_build == self._build_serial
 
     def _build_offstage(self, serial, head, shading, visible, done) -> None:
         """Background thread: the HeadScene on an off-screen stand-in plotter (never rendered, no GL context)."""
@@ -221,6 +229,7 @@ class HeadViewer(QObject):
             return
         stage = scene.plotter
         self.remove_head()
+        self._active_build = self._build_serial
         shown = []
         for name, actor in scene.actors.items():
             stage.renderer.RemoveActor(actor)
@@ -238,6 +247,7 @@ class HeadViewer(QObject):
         if serial != self._build_serial:
             return
         if not actors:
+            self._active_build = None
             done(None)
             return
         actors[0].SetVisibility(True)
@@ -336,4 +346,6 @@ class HeadViewer(QObject):
     def close(self) -> None:
         self._closed = True
         self._render_timer.stop()
+        if self._builder is not None:
+            self._builder.shutdown(wait=False)
         self.plotter.close()
