@@ -159,7 +159,13 @@ def run_fit(app, w, trace, scan, truth) -> tuple:
     wait(app, trace, until=lambda: panel.result is not None or not panel.cancel_button.isEnabled())
     arrived = panel.finished_at or time.perf_counter()
     wait(app, trace, 1.0)                      # the preview of the fitted head is drawn in this second
-    return t0, arrived, time.perf_counter()
+    shown = time.perf_counter()
+    if panel.result is not None:               # accept: the fitted head becomes the case's head
+        QTimer.singleShot(0, panel.accept)
+        wait(app, trace, 0.1)
+        wait(app, trace, until=lambda: not getattr(w.viewer, "building", False), timeout=30)
+        wait(app, trace, 0.3)
+    return t0, arrived, shown, time.perf_counter()
 
 
 def run_sim(app, w, trace) -> tuple:
@@ -231,24 +237,28 @@ def main() -> None:
         scan, truth = synthetic_scan(Path(tmp))
         for run in range(args.runs):
             if "fit" in args.what:
-                t0, arrived, t1 = run_fit(app, w, trace, scan, truth)
+                t0, arrived, t1, t2 = run_fit(app, w, trace, scan, truth)
                 during, after = largest(trace, t0, arrived), largest(trace, arrived, t1)
-                rows.append(("fit", run, during, after, os.getloadavg()[0]))
+                rows.append(("fit", run, during, after, largest(trace, t1, t2), os.getloadavg()[0]))
                 print(f"run {run} fit ({arrived - t0:.1f} s: {w.refinement_panel.message.text()[:60]}), "
                       f"load {os.getloadavg()[0]:.2f}")
                 report("during the fit", trace, t0, arrived, args.trace)
                 report("result shown", trace, arrived, t1, args.trace)
+                report("fit accepted", trace, t1, t2, args.trace)
             if "sim" in args.what:
                 t0, t1, frames = run_sim(app, w, trace)
-                rows.append(("sim", run, largest(trace, t0, t1), float("nan"), os.getloadavg()[0]))
+                rows.append(("sim", run, largest(trace, t0, t1), float("nan"), float("nan"), os.getloadavg()[0]))
                 print(f"run {run} simulation ({frames} frames in {t1 - t0:.1f} s, "
                       f"{frames / (t1 - t0):.1f} fps), load {os.getloadavg()[0]:.2f}")
                 report("simulating", trace, t0, t1, args.trace)
     trace.stop()
-    print("\n| operation | run | largest gap during (ms) | largest gap as the result is shown (ms) | load |")
-    print("|---|---|---|---|---|")
-    for what, run, during, after, load in rows:
-        print(f"| {what} | {run} | {during:.0f} | {'' if np.isnan(after) else f'{after:.0f}'} | {load:.2f} |")
+    print("\n| operation | run | largest gap during (ms) | as the result is shown (ms) | as it is accepted (ms) | load |")
+    print("|---|---|---|---|---|---|")
+    def cell(v: float) -> str:
+        return "" if np.isnan(v) else f"{v:.0f}"
+
+    for what, run, during, after, accepted, load in rows:
+        print(f"| {what} | {run} | {during:.0f} | {cell(after)} | {cell(accepted)} | {load:.2f} |")
     w._force_close = True
     w.close()
 
