@@ -250,3 +250,21 @@ def test_dense_fit_backs_off_folds(ref, synthetic):
     assert metrics.self_intersections(out) <= metrics.self_intersections(start)
     assert r.vertices.shape == ref.skin.vertices.shape
     assert r.backed_off.any() and not r.backed_off.all()                # it did back off, and only locally
+
+
+def test_skull_follows_the_dense_skin_at_the_paired_landmarks(ref, fitted):
+    # §6 step 6: the skull is re-fitted so the skin–skull depths hold at the paired landmarks
+    head = fitted[0].head
+    sk0, sb0 = ref.skin_landmark_positions(), ref.skull_landmark_positions()
+    sk1, sb1 = head.skin_landmark_positions(), head.skull_landmark_positions()
+    d0 = np.array([np.linalg.norm(sk0[ref.pairs[b]] - sb0[b]) for b in ref.pairs])
+    d1 = np.array([np.linalg.norm(sk1[ref.pairs[b]] - sb1[b]) for b in ref.pairs])
+    # the synthetic warp (±3 mm, 5 % anisotropic scale) changes depths by its local stretch: measured ratio
+    # 0.92–1.15, at most 2.1 mm (subspinale); a skull left behind would be off by the skin's 3–8 mm motion
+    assert 0.85 < (d1 / d0).min() and (d1 / d0).max() < 1.2 and np.abs(d1 - d0).max() < 3.0
+    moved = np.array([np.linalg.norm(sb1[b] - sb0[b]) for b in ref.pairs])
+    skin_moved = np.array([np.linalg.norm(sk1[ref.pairs[b]] - sk0[ref.pairs[b]]) for b in ref.pairs])
+    assert np.abs(moved - skin_moved).max() < 3.0 and np.median(moved) > 2.0
+    # the skin of the head file is exactly the dense result (scaled to the scan's size), muscles rebuilt on it
+    r = fitted[0]
+    assert np.allclose(head.skin.vertices, r.dense.vertices * r.working_to_final)
