@@ -166,7 +166,7 @@ def main() -> None:
                 head = f"{name:16s} {label:18s} {tag:8s}"
                 if err is None:
                     print(f"{head} (no truth) evidence {a.face_evidence:.2f}, profile {a.profile_mm:.2f} mm, "
-                          f"pose median {a.median_mm:.2f} mm {'':8s} {wall:6.2f} {cpu:6.2f}")
+                          f"pose median {a.median_mm:.2f} (final {a.final_median_mm:.2f}) mm {wall:6.2f} {cpu:6.2f}")
                 else:
                     extra = ("  conf " + " ".join(f"{conf[n]:.2f}" for n in RVCG7)) if tag == "new" else ""
                     print(f"{head} " + " ".join(f"{e:5.1f}" for e in err)

@@ -44,6 +44,7 @@ class Alignment:
     regions: dict | None = None           # region name → RegionFit (local shift of eyes, nose, mouth)
     landmark_normals: dict | None = None  # name → reference skin normal smoothed over 12 mm (for snapping)
     trim: float = _TRIM                   # share of scan→reference pairs kept (0.3: the head is part of a bust)
+    final_median_mm: float = float("nan")  # median scan→reference distance at the final (face-corrected) pose
 
     @property
     def scale(self) -> float:
@@ -204,13 +205,14 @@ def align_scan(scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: floa
 
 
 def _score_at(scan: Surface, ref: Surface, face_mask: np.ndarray, a: Alignment, seed: int) -> None:
-    """Median distance, inliers and coverage of the final pose (the face correction moved it off the ICP's)."""
+    """Median distance at the final pose (the face correction moved it off the ICP's optimum, which stays in
+    ``median_mm``: the not-a-head threshold is calibrated on that)."""
     q, qf = scan.sample(_SCHEDULE[-1][0], seed)
     p, pf = ref.sample(_SCHEDULE[-1][0], seed + 1, mask=face_mask)
     s, r, t = sim.scale_of(a.scan_to_std), a.scan_to_std[:3, :3] / sim.scale_of(a.scan_to_std), a.scan_to_std[:3, 3]
     out = _icp(scan, ref, q, scan.normals[qf], p, ref.normals[pf], np.array([s]), r[None], t[None],
                np.array([a.trim]), steps=0)
-    a.median_mm, a.inlier_fraction, a.coverage = float(out[4][0]), float(min(out[5][0], 1.0)), float(out[6][0])
+    a.final_median_mm = float(out[4][0])
 
 
 def _same_pose(a: np.ndarray, b: np.ndarray, degrees: float = 3.0, mm: float = 3.0) -> bool:
