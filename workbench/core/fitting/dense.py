@@ -28,13 +28,13 @@ ITERATIONS = (1, 1, 1, 1, 2)                      # correspondence updates per s
 BOUND_MM = (15.0, 12.0, 10.0, 8.0, 8.0)  # largest accepted vertex-to-scan distance per level (working mm)
 COS_MIN = np.cos(np.radians(45.0))     # skin normal vs. scan normal at an accepted counterpart
 PLANE = 0.8                            # share of point-to-plane (sliding allowed) vs. point-to-point pull
-SCAN_WEIGHT = 0.5                      # weight of the scan → skin pulls relative to skin → scan
-SCAN_SAMPLES = 12000                   # scan samples for the scan → skin direction
+SCAN_WEIGHT = 2.0                      # weight of the scan → skin pulls relative to skin → scan
+SCAN_SAMPLES = 20000                   # scan samples for the scan → skin direction (not at hole borders)
 COS_FOLD = np.cos(np.radians(80.0))    # a triangle turned more than this from the TPS skin is a fold
 OCCLUDED_MM = 8.0                      # a vertex facing its own skin this close has no scan counterpart
 OCCLUDED_RINGS = 1                     # … nor its neighbours this many edges away
 BORDER_RINGS = 0                       # the neck cut (0: its own vertices only) takes no data term
-BACKOFF_ROUNDS = 4                     # re-solves per step to undo folds before giving up on them
+BACKOFF_ROUNDS = 6                     # re-solves per step to undo folds (1, 1, 2, 2, 3, 3 rings)
 ANCHOR = 1.0                           # first weight holding a backed-off vertex at the TPS skin (×10 a round)
 PIN_WEIGHT = 10.0                      # weight of a placed landmark (a vertex's own pull weighs ≤ 1)
 FOLLOW_POINTS = 700                    # skin vertices that steer the TPS carrying the rest of the head
@@ -202,7 +202,7 @@ def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, sampl
     if keep is not None:
         no_data |= keep
     if samples is None:
-        pts, f = scan.sample(SCAN_SAMPLES, seed=3)
+        pts, f = scan.sample(SCAN_SAMPLES, seed=3, mask=~scan.border)
         samples = (pts, scan.normals[f])
     base_self = metrics.self_intersecting_faces(skin)
     x = x0.copy()
@@ -264,8 +264,8 @@ def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, sampl
         timings["check_s"] += time.perf_counter() - tc
         return bad
 
-    def back_off(bad) -> None:
-        near = _rings(faces, np.isin(np.arange(n), faces[bad].ravel()), 1, n)
+    def back_off(bad, rings: int = 1) -> None:
+        near = _rings(faces, np.isin(np.arange(n), faces[bad].ravel()), rings, n)
         off[near] = True
         stiff[near] *= 10.0
         anchor[near] = np.maximum(anchor[near] * 10.0, ANCHOR)
@@ -277,16 +277,22 @@ def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, sampl
             c = correspond(bound, x)
             new = solve(alpha, c)
             # undo folds before going softer; self-intersections are looked for after the last step only
-            for _ in range(BACKOFF_ROUNDS):
+            for round_ in range(BACKOFF_ROUNDS):       # a fold that comes back takes a wider neighbourhood
                 bad = bad_faces(new, last and it == count - 1)
                 if not bad.any():
                     break
-                back_off(bad)
+                back_off(bad, 1 + round_ // 2)
                 new = solve(alpha, c)
             x = new
-    if bad_faces(x, True).any():   # last resort: the whole stage is dropped rather than a folded skin returned
-        x, off[:] = x0.copy(), True
-        accepted[:] = False
+    bad = bad_faces(x, True)
+    if bad.any():   # still folded: blend back to the fold-free TPS skin around it, over three rings
+        seed = np.isin(np.arange(n), faces[bad].ravel())
+        hold = (_rings(faces, seed, 1, n) + _rings(faces, seed, 2, n) + _rings(faces, seed, 3, n)) / 3.0
+        x = x0 + (1.0 - hold)[:, None] * (x - x0)
+        off |= hold > 0
+        if bad_faces(x, True).any():   # last resort: the stage is dropped rather than a folded skin returned
+            x, off[:] = x0.copy(), True
+            accepted[:] = False
     timings["total_s"] = time.perf_counter() - t0
     return DenseResult(x, x0, accepted & ~off, off, timings, levels)
 
