@@ -1,11 +1,14 @@
-"""Workbench responsiveness: the GUI thread's largest event-loop gap while a fit or a simulation runs, and what
-fills each long gap (timed slots, renders, scene builds, garbage collections, sampled stacks of the GUI thread).
+"""Workbench responsiveness: the GUI thread's largest event-loop gap while a fit runs, while its result is drawn,
+while it is accepted and while a simulation runs, and what fills each long gap (timed slots, renders, scene
+builds, garbage collections, sampled stacks of the GUI thread).
 
     xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python benchmarks/bench_gui_responsiveness.py \
         [--runs 3] [--what fit,sim] [--trace]
 
-A 10 ms QTimer records when the event loop turns; a watchdog thread samples the GUI thread's Python stack while
-no tick has come for 30 ms (what it was doing during a stall). Baseline in the same run: an idle window (no job).
+``workbench.gui.heartbeat.Heartbeat`` (a 10 ms timer) gives each gap with the GUI thread's CPU in it; a watchdog
+thread samples the GUI thread's Python stack while no tick has come for 30 ms. Baseline in the same run: an idle
+window. To compare with another version of the workbench, export it (``git archive REV workbench tools``) to a
+folder and run with ``HEADSHOP_BENCH_ROOT=FOLDER HEADSHOP_RESOURCES=$PWD/resources`` (copy heartbeat.py in).
 """
 from __future__ import annotations
 
@@ -252,7 +255,8 @@ def main() -> None:
                       f"{frames / (t1 - t0):.1f} fps), load {os.getloadavg()[0]:.2f}")
                 report("simulating", trace, t0, t1, args.trace)
     trace.stop()
-    print("\n| operation | run | largest gap during (ms) | as the result is shown (ms) | as it is accepted (ms) | load |")
+    print("\n| operation | run | largest gap during (ms) | as the result is shown (ms) | as it is accepted (ms) "
+          "| load |")
     print("|---|---|---|---|---|---|")
     def cell(v: float) -> str:
         return "" if np.isnan(v) else f"{v:.0f}"

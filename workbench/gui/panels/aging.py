@@ -146,7 +146,8 @@ class AgingPanel(QWidget):
         self.compute_button.setEnabled(False)
         self.series_button.setEnabled(False)
         self.cancel_button.setEnabled(True)
-        self.handle = ProcessWorkerHandle("workbench.document.operations:run_ages", self, case=self.window.case, ages=ages)
+        self.handle = ProcessWorkerHandle("workbench.document.operations:run_ages", self, case=self.window.case,
+                                          ages=ages)
         w = self.handle.worker
         w.progress.connect(lambda f, m: (self.progress.setValue(int(100 * f)), self.message.setText(m)))
         w.finished.connect(self._finished)

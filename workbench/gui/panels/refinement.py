@@ -268,6 +268,7 @@ def fit_iteration_view(fit, k: int, scan_frame: bool) -> dict:
     out["added"] = frame(new[np.isfinite(new).all(axis=1)])
     out["text"] = (f"Iteration {rec.iteration} of {len(records)}: {rec.accepted_new} landmark pairs added "
                    f"({rec.rejected_scan} rejected on the scan, {rec.rejected_skin} on the skin), "
-                   f"{rec.pairs_total} in all; median scan-to-skin distance {summary.get('median_mm', float('nan')):.2f} mm, "
+                   f"{rec.pairs_total} in all; median scan-to-skin distance "
+                   f"{summary.get('median_mm', float('nan')):.2f} mm, "
                    f"95th percentile {summary.get('p95_mm', float('nan')):.2f} mm.")
     return out
