@@ -27,6 +27,7 @@ FACE_FOCUS = True         # the affine refinement pairs only on the reference fa
 _FACE_MM = 4.0             # face coverage: reference face samples with scan data this close
 _FLOOR_MM = 3.0            # distance always counted as close (mm), whatever the current median
 _TRIM = 0.6                 # keep the best 60 % of scan→reference pairs (shoulders, hair, specks drop out)
+_SIZE_RANGE = (0.6, 1.6)   # with a stated unit, a head 0.6-1.6× the reference's size (as fit.SCALE_WARN)
 _TRIMS = np.array([0.6, 0.3])   # … or the best 30 % when the head is a small part of the scan (a bust)
 
 
@@ -191,10 +192,16 @@ def align_scan(scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: floa
             a.affine = a.scan_to_std
         a.face_evidence = landmarks(a.affine) if landmarks is not None else -_cost(a.median_mm, a.inlier_fraction,
                                                                                    a.coverage)
+    sized = cands
+    if unit_mm:                           # a stated unit: a head far from the reference's size is the wrong unit
+        sized = [a for a in cands if _SIZE_RANGE[0] <= unit_mm / a.scale <= _SIZE_RANGE[1]]
+        for a in cands if not sized else []:
+            a.face_evidence = 0.0         # no head at this unit: the caller may retry with a free scale
+        cands = sized or cands
     best = max(cands, key=lambda a: (round(a.face_evidence, 2), -a.profile_mm if np.isfinite(a.profile_mm) else 0))
     if reference_landmarks is not None:
         _score_at(scan, ref, face_mask, best, seed)
-        if landmarks is not None:          # the not-a-head threshold is calibrated on affine-refined evidence
+        if landmarks is not None and sized:   # the not-a-head threshold is calibrated on affine-refined evidence
             aff = affine_refine(scan, ref, best.scan_to_std, face_mask=face_mask if FACE_FOCUS else None)
             best.face_evidence = max(best.face_evidence, landmarks(aff))
         best.regions = regions.fit_regions(scan, ref, best.affine, reference_landmarks)
