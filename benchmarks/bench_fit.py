@@ -9,8 +9,8 @@ refinement's TPS skin, i.e. before/after), and nricp_amberg started from the sam
 reference skin; wall and CPU time of each; flipped triangles (normal reversed vs. the reference)
 and self-intersecting triangles (beyond the reference's own) of the fitted skin; the largest displacement,
 relative to the initial warp, of skin vertices where the scan has no data, and the roughness there ("rough":
-the largest |d_i − mean of the neighbours' d| of that displacement d; a spike shows up here). Synthetic scans made from the
-reference (random smooth warp, noise, holes, cropping, dense remesh) report held-out landmark errors.
+the largest |d_i − mean of the neighbours' d| of that displacement d; a spike shows up here). Synthetic scans
+made from the reference (random smooth warp, noise, holes, cropping, dense remesh) report held-out landmark errors.
 """
 from __future__ import annotations
 
@@ -71,7 +71,8 @@ def evaluate(ref, result, skin_working: np.ndarray, samples) -> dict:
 
 def row(name, method, s, wall, cpu, extra=""):
     print(f"{name:24s} {method:8s} {s['median_mm']:7.3f} {s['p95_mm']:7.3f} {s['fraction']:6.2f} {wall:7.2f} "
-          f"{cpu:7.2f} {s['flipped']:5d} {s['self_x']:6d} {s['nodata_max_mm']:8.2f} {s['nodata_rough_mm']:7.2f}  {extra}")
+          f"{cpu:7.2f} {s['flipped']:5d} {s['self_x']:6d} {s['nodata_max_mm']:8.2f} {s['nodata_rough_mm']:7.2f}"
+          f"  {extra}")
 
 
 def run_case(ref, name, scan, landmarks=None, scale_known=True, truth=None, with_nricp=True, without_dense=True):

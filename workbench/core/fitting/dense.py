@@ -24,7 +24,7 @@ from .surface import Surface
 
 STIFFNESS = (3.0, 1.0, 0.3, 0.1, 0.03)  # membrane weight per outer step (stiff → soft), × the data weight 1
 BENDING = 0.3                          # bending (Laplacian²) weight relative to the membrane weight
-ITERATIONS = (1, 1, 1, 1, 2)                      # correspondence updates per stiffness level (or a tuple, one per level)
+ITERATIONS = (1, 1, 1, 1, 2)           # correspondence updates per stiffness level (an int: the same for all)
 BOUND_MM = (15.0, 12.0, 10.0, 8.0, 8.0)  # largest accepted vertex-to-scan distance per level (working mm)
 COS_MIN = np.cos(np.radians(45.0))     # skin normal vs. scan normal at an accepted counterpart
 PLANE = 0.8                            # share of point-to-plane (sliding allowed) vs. point-to-point pull
@@ -161,7 +161,7 @@ def _scan_pulls(skin: Mesh, samples: np.ndarray, snormals: np.ndarray, bound: fl
 
 def _solve(reg: sp.csr_matrix, w: np.ndarray, rhs_v: np.ndarray, b: sp.csr_matrix, wb: np.ndarray,
            rhs_b: np.ndarray, x0: np.ndarray) -> np.ndarray:
-    """argmin_X  ‖X − X0‖²_reg + Σ w ‖X − t‖² + Σ wb ‖B X − tb‖²  (three coordinates share one factorisation)."""
+    """argmin_X  ‖X − X0‖²_reg + Σ w ‖X − t‖² + Σ wb ‖B X − tb‖² (three coordinates, one LU)."""
     a = reg + sp.diags(w) + (b.T @ sp.diags(wb) @ b)
     rhs = reg @ x0 + w[:, None] * rhs_v + b.T @ (wb[:, None] * rhs_b)
     # symmetric positive definite: a symmetric ordering factorises 3-7× faster than the default

@@ -1,4 +1,5 @@
-"""Fit the reference head to a raw scan (paper §6): pose, landmarks, feature-mesh refinement, final warp."""
+"""Fit the reference head to a raw scan (paper §6): pose, landmarks, feature-mesh refinement, dense
+correspondence (dense.py), final warp of the whole head."""
 from __future__ import annotations
 
 import time
