@@ -1,12 +1,12 @@
 """Automatic pose: a robust similarity (rotation, scale, translation) from a scan onto the reference skin.
 
-Many hypotheses (60 icosahedral rotations × scan seeds × scales) run as one batched trimmed ICP: each step is
-one open3d closest-point call for all hypotheses and one batched Umeyama fit. Correspondences go both ways
-(scan → reference, and reference → scan where the scan has data) so a partial scan cannot shrink onto the
-reference. The best few are refined with more points, then corrected by the face's own geometry (`face_pose`): the scan's
-bilateral symmetry plane (mirror ICP, `symmetry.py`) fixes yaw and roll, the facial profile in that plane
-(`profile.py`) fixes pitch, scale and the shift, and small local fits of the eye, nose and mouth regions place
-the first landmarks (`regions.py`).
+Many hypotheses (48 principal-axis rotations × scan seeds × scales × overlaps) run as one batched trimmed ICP:
+each step is one closest-point call for all hypotheses and one batched Umeyama fit. Correspondences go both
+ways (scan → reference, and reference → scan where the scan has data) so a partial scan cannot shrink onto the
+reference. The best few are refined with more points, then corrected by the face's own geometry
+(`face_pose`): the scan's bilateral symmetry plane (mirror ICP, `symmetry.py`) fixes yaw and roll, the facial
+profile in that plane (`profile.py`) fixes pitch, scale and the shift, and small local fits of the eye, nose
+and mouth regions place the first landmarks (`regions.py`).
 """
 from __future__ import annotations
 
