@@ -285,6 +285,9 @@ def fit_head(scan: Mesh, reference, landmarks: dict | None = None, iterations: i
         fixed = np.array([names.index(n) for n in given], int)   # placed landmarks stay where they were put
         pins = (reference.skin_landmarks.points.subset(fixed), pred.positions[fixed])
         dense_result = dense_stage.dense_fit(skin, surface, reference=reference.skin, pins=pins)
+        if dense_result.backed_off.all():
+            warnings.append("the dense correspondence stage could not avoid folding the skin and was dropped: the "
+                            "fitted skin is the feature-mesh refinement's smooth warp (less close to the scan).")
         skin = reference.skin.with_vertices(dense_result.vertices)
         dist_summary, _ = _distances(surface, pts, pnorm, skin, unit)
         distances.append(dist_summary)
