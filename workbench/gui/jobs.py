@@ -48,11 +48,24 @@ def run_job(target: str, kwargs: dict, queue, cancel_event) -> None:
         queue.put(("done", result))
 
 
-def run_simulation(head, frame_s: float, controls, frames, drawn, stop) -> None:
+def view_frame(rest_skin, vertices, view=None):
+    """Skin ``vertices`` (topology of the Mesh ``rest_skin``) in the frame the window shows the head in
+    (``view``: 4x4 matrix or None) and their unit area-weighted normals, both float32: the window then only
+    copies them into the arrays VTK draws."""
+    import numpy as np
+
+    if view is not None:
+        vertices = vertices @ view[:3, :3].T + view[:3, 3]
+    normals = rest_skin.with_vertices(vertices).vertex_normals()
+    return np.ascontiguousarray(vertices, dtype=np.float32), np.ascontiguousarray(normals, dtype=np.float32)
+
+
+def run_simulation(head, frame_s: float, controls, frames, drawn, stop, view=None) -> None:
     """Real-time simulation loop of the simulation panel, in a child process.
 
     ``controls`` brings (contractions, jaw) from the window; a frame goes out on ``frames`` only when the
     window has drawn the previous one (``drawn``), so a slow renderer drops frames instead of queueing them.
+    A frame is (vertices, normals, simulated time): see ``view_frame``.
     """
     import queue
     import time
@@ -76,7 +89,7 @@ def run_simulation(head, frame_s: float, controls, frames, drawn, stop) -> None:
             sim_time += operations.advance_simulation(sim, frame_s)
             if drawn.is_set():
                 drawn.clear()
-                frames.put(("frame", sim.skin.copy(), sim_time))
+                frames.put(("frame", *view_frame(head.skin, sim.skin, view), sim_time))
             rest = frame_s - (time.perf_counter() - start)
             if rest > 0:
                 time.sleep(rest)

@@ -64,6 +64,19 @@ def _set_normals(data, normals: np.ndarray) -> None:
     data.Modified()
 
 
+def _copy_normals(data, normals: np.ndarray) -> None:
+    """New values into a vtkPolyData's point normals in place (one copy, no new VTK array) when it has them."""
+    from vtk.util.numpy_support import vtk_to_numpy
+
+    arr = data.GetPointData().GetNormals()
+    if arr is None or arr.GetNumberOfTuples() != len(normals) or arr.GetNumberOfComponents() != 3:
+        _set_normals(data, normals)
+        return
+    vtk_to_numpy(arr)[:] = normals
+    arr.Modified()
+    data.Modified()
+
+
 def muscle_lines(muscles) -> pv.PolyData:
     """Every fibre as a polyline with cell data ``muscle`` (index); sphincter rings closed."""
     points, lines, ids = [], [], []
@@ -175,6 +188,7 @@ class HeadScene:
 
     def _add_landmarks(self):
         self._landmark_polys = {}
+        self._stale_landmarks: set = set()   # hidden landmark layers whose part moved since they were drawn
         for layer, lms in (("landmarks", self.head.skin_landmarks), ("skull_landmarks", self.head.skull_landmarks)):
             if not len(lms.names):
                 continue
@@ -203,6 +217,8 @@ class HeadScene:
         if name == "labels" and visible and "labels" not in self.actors:
             self.show_labels()
         for key in GROUPS.get(name, (name,)):
+            if visible and key in self._stale_landmarks:
+                self._move_landmarks(key)
             if key in self.actors:
                 self.actors[key].SetVisibility(bool(visible))
             elif key not in PARTS and key not in ("muscles", "landmarks", "skull_landmarks", "scalars",
@@ -374,32 +390,49 @@ class HeadScene:
         """(part name, polydata) of every head part drawn."""
         return list(self._part_polys.items())
 
-    def set_skin_vertices(self, vertices) -> None:
-        """Move the skin to ``vertices`` (same topology): points, normals, skin landmarks, no new actors."""
-        self.set_part_vertices("skin", vertices)
+    def set_skin_vertices(self, vertices, normals=None) -> None:
+        """Move the skin to ``vertices`` (same topology): points, normals, skin landmarks, no new actors.
 
-    def set_part_vertices(self, part: str, vertices) -> None:
-        """Move one head part to ``vertices`` (same topology) in place; landmarks on it follow."""
-        v = np.asarray(vertices, dtype=float)
+        ``normals`` (V, 3), unit vertex normals computed elsewhere (the simulation's child process), spare the
+        caller's thread computing them: the update is then copies into the arrays VTK already draws."""
+        self.set_part_vertices("skin", vertices, normals)
+
+    def set_part_vertices(self, part: str, vertices, normals=None) -> None:
+        """Move one head part to ``vertices`` (same topology) in place; landmarks on it follow (hidden landmark
+        layers are brought up to date when shown again, so no work is spent on what is not drawn)."""
+        v = np.asarray(vertices)
         poly = self._part_polys.get(part)
         if poly is None or v.shape != (poly.n_points, 3):
             n = 0 if poly is None else poly.n_points
             raise InputError(f"new {part} vertices must be ({n}, 3), got {v.shape}.")
+        if normals is None:
+            normals = self._normals[part](np.asarray(v, dtype=float))
+        elif np.shape(normals) != v.shape:
+            raise InputError(f"{part} normals must be {v.shape}, got {np.shape(normals)}.")
         poly.points[:] = v
         poly.GetPoints().Modified()
-        normals = self._normals[part](v)
-        _set_normals(poly, normals)
+        _copy_normals(poly, normals)
         for data in self._drawn.get(part, []):
             if data.GetPoints() is not poly.GetPoints():                  # not shared: copy the new positions
                 data.GetPoints().DeepCopy(poly.GetPoints())
             data.GetPoints().Modified()
-            _set_normals(data, normals)
+            if data.GetPointData().GetNormals() is not poly.GetPointData().GetNormals():
+                _copy_normals(data, normals)
         setattr(self.head, part, self.head.part(part).with_vertices(v))   # our own copy of the head
         for layer, lms in (("landmarks", self.head.skin_landmarks), ("skull_landmarks", self.head.skull_landmarks)):
             if layer in self._landmark_polys and part in lms.meshes:
-                poly = self._landmark_polys[layer]
-                poly.points[:] = self._landmark_glyphs(lms.array(self.head)).points
-                poly.Modified()
+                if self.is_visible(layer):
+                    self._move_landmarks(layer)
+                else:
+                    self._stale_landmarks.add(layer)
+
+    def _move_landmarks(self, layer: str) -> None:
+        lms = self.head.skin_landmarks if layer == "landmarks" else self.head.skull_landmarks
+        poly = self._landmark_polys[layer]
+        pts = np.asarray(lms.array(self.head), dtype=float).reshape(-1, 1, 3)
+        poly.points[:] = (pts + self._sphere[0][None]).reshape(-1, 3)   # same tiling as _landmark_glyphs
+        poly.Modified()
+        self._stale_landmarks.discard(layer)
 
     def remove(self) -> None:
         """Take every actor of this scene (and its scalar bar) out of the plotter."""

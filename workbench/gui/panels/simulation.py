@@ -21,12 +21,13 @@ class SimulationLoop(QThread):
     Python's GIL; in this process they would stall the window). This thread relays frames to the GUI thread."""
 
     ready = Signal(int)               # number of muscles, once the mass-spring system is built
-    frame = Signal(object, float)     # skin vertices (V, 3), simulated time (s)
+    frame = Signal(object, object, float)   # skin vertices (V, 3) in the view's frame, their normals, time (s)
     failed = Signal(str)
 
-    def __init__(self, head, parent=None):
+    def __init__(self, head, parent=None, view=None):
         super().__init__(parent)
         self.head = head
+        self.view = view                  # 4x4 standard-to-view matrix (the scan's frame), or None
         from ..workers import job_context
 
         ctx = job_context()
@@ -52,7 +53,8 @@ class SimulationLoop(QThread):
         from ..workers import start_child
 
         child = self._ctx.Process(target=run_simulation, daemon=True,
-                                  args=(self.head, FRAME_S, self._controls, self._frames, self._drawn, self._stop))
+                                  args=(self.head, FRAME_S, self._controls, self._frames, self._drawn, self._stop,
+                                        self.view))
         start_child(child)
         try:
             while not self._stop.is_set():
@@ -64,7 +66,7 @@ class SimulationLoop(QThread):
                         return
                     continue
                 if msg[0] == "frame":
-                    self.frame.emit(msg[1], msg[2])
+                    self.frame.emit(msg[1], msg[2], msg[3])
                 elif msg[0] == "ready":
                     self.ready.emit(msg[1])
                 else:
@@ -88,6 +90,8 @@ class SimulationPanel(QWidget):
         self.last_frame_time = 0.0
         self._frame_seconds: list[float] = []
         self._downgraded = False
+        self._hid_landmarks = False      # the panel hid the landmark spheres for the simulation
+        self._note = ""                  # what the panel changed in the view for the simulation, said in it
         self._pending_frame = None       # newest (skin, time) not yet drawn
         self._awaiting_render = False    # a frame was applied; the simulation waits until it is rendered
         self._update_s = 0.0
@@ -108,6 +112,10 @@ class SimulationPanel(QWidget):
         self.message = QLabel("Start the simulation, then move the sliders or pick an expression.")
         self.message.setWordWrap(True)
         layout.addWidget(self.message)
+        # Texts that change while animating sit in fixed-size labels: a label whose size hint changes makes Qt
+        # lay out and repaint the whole window, which would land in the frame's event-loop pass.
+        self.counter = _fixed_label("Simulated 9999.9 s (99999 frames)")
+        layout.addWidget(self.counter)
         self.expressions_box = QGroupBox("Expressions")
         self.expressions_grid = QGridLayout(self.expressions_box)
         layout.addWidget(self.expressions_box)
@@ -116,7 +124,8 @@ class SimulationPanel(QWidget):
         self.jaw = QSlider(Qt.Horizontal)
         self.jaw.setRange(0, 30)
         self.jaw.valueChanged.connect(lambda _: self._controls_changed())
-        self.jaw_label = QLabel("0°")
+        self.jaw_label = _fixed_label("30°")
+        self.jaw_label.setText("0°")
         jaw_row.addWidget(self.jaw, 1)
         jaw_row.addWidget(self.jaw_label)
         layout.addLayout(jaw_row)
@@ -186,15 +195,16 @@ class SimulationPanel(QWidget):
         from ..workers import quiet_garbage_collector
 
         quiet_garbage_collector()
-        self.loop = SimulationLoop(head, self)
+        self.loop = SimulationLoop(head, self, view=_view_matrix(self.window))
         self.thread = self.loop
         self.loop.frame.connect(self._on_frame)
         self.loop.failed.connect(self._on_failed)
-        self.loop.ready.connect(lambda n: self.message.setText(f"Simulating {n} muscles in real time"))
+        self.loop.ready.connect(lambda n: self.message.setText(f"Simulating {n} muscles in real time" + self._note))
         self.thread.start()
         self.message.setText("Building the mass-spring system…")
         self.run_button.setText("Stop simulation")
         self.frames = 0
+        self._lighten_scene()
         self._controls_changed()
         return True
 
@@ -215,31 +225,31 @@ class SimulationPanel(QWidget):
     def shutdown(self) -> None:
         self.stop()
 
-    def _on_frame(self, skin: np.ndarray, sim_time: float) -> None:
+    def _on_frame(self, skin: np.ndarray, normals: np.ndarray, sim_time: float) -> None:
         """Keep only the newest frame; it is drawn at the viewer's next render (renders never pile up)."""
         if self.loop is None:
             return
-        self._pending_frame = (skin, sim_time)
+        self._pending_frame = (skin, normals, sim_time)
         self.window.viewer.request_render(before=self._draw_pending)
 
     def _draw_pending(self) -> None:
         if self._pending_frame is None or self.loop is None:
             return
-        skin, sim_time = self._pending_frame
+        skin, normals, sim_time = self._pending_frame
         self._pending_frame = None
         self.frames += 1
         self.last_frame_time = sim_time
         scene = self.window.viewer.scene
         if scene is not None:
             start = time.perf_counter()
-            scene.set_skin_vertices(_to_view(self.window, skin))
+            scene.set_skin_vertices(skin, normals)      # computed by the child: copies only
             scene.set_contractions(self.contractions())
             self._update_s = time.perf_counter() - start
             self._awaiting_render = True
         else:
             self.loop.frame_drawn()
         if self.frames % 15 == 0:
-            self.message.setText(f"Simulated {sim_time:.1f} s ({self.frames} frames)")
+            self.counter.setText(f"Simulated {sim_time:.1f} s ({self.frames} frames)")
 
     def _on_rendered(self, seconds: float) -> None:
         """The frame is on screen: ask the simulation for the next one."""
@@ -262,12 +272,37 @@ class SimulationPanel(QWidget):
             self.message.setText(f"Frames take {1000 * np.median(self._frame_seconds[-5:]):.0f} ms with the skin "
                                  "shader on this renderer: plain shading while animating.")
 
+    def _lighten_scene(self) -> None:
+        """Before the first frame: landmark spheres hidden (they cost a quarter of a software-rendered frame) and,
+        on a software renderer or a view that already renders slowly, plain shading from the first frame."""
+        viewer = self.window.viewer
+        scene = viewer.scene
+        if scene is None:
+            return
+        notes = []
+        if scene.is_visible("landmarks"):
+            scene.set_visible("landmarks", False)
+            self._hid_landmarks = True
+            notes.append("landmarks hidden while simulating (shown again when it stops)")
+        if scene.shading == "skin" and (software_renderer(viewer.plotter) or viewer.last_render_s > SLOW_FRAME_S):
+            scene.set_shading("plain")
+            self._downgraded = True
+            notes.append("plain shading while animating on this software renderer")
+        self._note = "".join(f"; {n}" for n in notes)
+        if notes:
+            self.message.setText(f"Building the mass-spring system…{self._note}")
+        viewer.request_render()
+
     def _restore_quality(self) -> None:
         scene = self.window.viewer.scene
-        if self._downgraded and scene is not None and self.window.shader_action.isChecked():
-            scene.set_shading("skin")
+        if scene is not None and (self._downgraded or self._hid_landmarks):
+            if self._downgraded and self.window.shader_action.isChecked():
+                scene.set_shading("skin")
+            if self._hid_landmarks and self.window.viewer.visible.get("landmarks", True):
+                scene.set_visible("landmarks", True)
             self.window.viewer.request_render()
         self._downgraded = False
+        self._hid_landmarks = False
         self._frame_seconds = []
 
     def _on_failed(self, text: str) -> None:
@@ -329,9 +364,32 @@ class SimulationPanel(QWidget):
         self.apply_contractions(contraction, jaw)
 
 
-def _to_view(window, skin: np.ndarray) -> np.ndarray:
-    """Skin vertices in the frame the view shows the head in (the scan's frame when a scan is open)."""
+def _view_matrix(window):
+    """The 4x4 matrix to the frame the view shows the head in (the scan's frame when a scan is open), or None."""
     if window.scan_mesh is None:
-        return skin
-    m = np.asarray(window.case.head.standard_to_scan, dtype=float)
-    return skin @ m[:3, :3].T + m[:3, 3]
+        return None
+    return np.asarray(window.case.head.standard_to_scan, dtype=float)
+
+
+def _fixed_label(widest: str) -> QLabel:
+    """A label of fixed size, wide enough for ``widest``: new text repaints it alone, never the layout."""
+    label = QLabel(widest)
+    label.setFixedSize(label.sizeHint())
+    label.setText("")
+    return label
+
+
+_SOFTWARE = {}
+
+
+def software_renderer(plotter) -> bool:
+    """The OpenGL implementation is a CPU one (Mesa llvmpipe/softpipe, SwiftShader): asked once per window."""
+    ren_win = plotter.ren_win
+    key = id(ren_win)
+    if key not in _SOFTWARE:
+        try:
+            text = ren_win.ReportCapabilities().lower()
+        except Exception:  # no GL context yet: decide from measured frames instead
+            return False
+        _SOFTWARE[key] = any(name in text for name in ("llvmpipe", "softpipe", "swiftshader", "software rasterizer"))
+    return _SOFTWARE[key]
