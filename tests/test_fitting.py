@@ -12,7 +12,8 @@ from fitting_synth import GIVEN, HELD_OUT, face_scan, random_pose, smooth_warp, 
 from workbench.core.errors import Cancelled, InputError, LandmarkError
 from workbench.core.fitting import fit_head, metrics, predict_landmarks
 from workbench.core.fitting import dense, featuremesh as fm
-from workbench.core.fitting.predict import patch_match, reference_landmarks
+from workbench.core.fitting.predict import (AFFINE_LANDMARKS, landmark_warp_from, patch_affine, patch_match,
+                                           reference_landmarks)
 from workbench.core.fitting.surface import Surface
 from workbench.core.mesh import Mesh
 
@@ -71,8 +72,9 @@ def test_fit_with_landmarks_transfers_held_out_landmarks(ref, synthetic, fitted)
     truth, _, scan = synthetic
     result, seen = fitted
     err = _errors(result.head, truth, HELD_OUT)
-    # measured 0.56 / 2.26 mm (before the patch matching of predicted landmarks: 1.99 / 4.19)
-    assert np.median(err) < 1.0 and err.max() < 3.0, dict(zip(HELD_OUT, err.round(2)))
+    # measured 0.58 / 1.97 mm (ch_l; translation patches only: 0.58 / 2.31, no patch matching: 1.99 / 4.19).
+    # Not < 2 mm: over seeds 0-7 the worst is under 2 mm on 2 only (ch_l up to 6.96 mm on seed 4), see fitting.md
+    assert np.median(err) < 1.0 and err.max() < 2.5, dict(zip(HELD_OUT, err.round(2)))
     d = result.distances
     assert d[-1]["median_mm"] < 0.5 and d[-1]["median_mm"] < d[0]["median_mm"]
     assert result.pairs_per_iteration[0] > 60 and result.pairs_per_iteration == sorted(result.pairs_per_iteration)
@@ -237,6 +239,26 @@ def test_patch_match_recovers_a_tangential_slide(ref):
     assert np.median(err) < 0.1 and err.max() < 0.6, shift[corners].round(2)     # measured 0.03 / 0.48 (ch_l)
     snapped = scan.closest(pos[corners])[0] - pos[corners]
     assert np.abs(snapped[:, 0]).mean() < 0.5 * np.abs(shift[corners, 0]).mean()   # what a plain snap gets
+
+
+def test_affine_patch_follows_a_stretched_mouth(ref, synthetic):
+    # the synthetic warp widens the mouth: a translated patch leaves ch_l behind, an affine one follows part way
+    truth, _, scan = synthetic
+    surface = Surface(scan, orient=True)
+    names, pos, _ = reference_landmarks(ref)
+    idx = [names.index(n) for n in GIVEN]
+    warp = landmark_warp_from(pos[idx], np.array([truth[n] for n in GIVEN]), list(GIVEN))
+    mouth = [names.index(n) for n in AFFINE_LANDMARKS]
+    pred, moved = warp.transform(pos[mouth]), warp.transform(ref.skin.vertices)
+    shift, _ = patch_match(ref.skin, moved, pos[mouth], surface)
+    stretched, trusted = patch_affine(ref.skin, moved, pos[mouth], pred, surface)
+    true = np.array([truth[n] for n in AFFINE_LANDMARKS])
+    e_t = np.linalg.norm(pred + shift - true, axis=1)
+    e_a = np.linalg.norm(pred + stretched - true, axis=1)
+    assert trusted.all()
+    k = AFFINE_LANDMARKS.index("ch_l")
+    # measured: ch_l 2.38 → 2.02 mm, mouth mean 0.69 → 0.55 mm (lower on 7 of 8 seeds)
+    assert e_a[k] < e_t[k] - 0.2 and e_a.mean() < e_t.mean() - 0.08, (e_t.round(2), e_a.round(2))
 
 
 def test_dense_fit_backs_off_folds(ref, synthetic):

@@ -16,6 +16,11 @@ PATCH_MM = 10.0                        # reference skin around a landmark that i
 PATCH_SHIFT_MM = 6.0                   # a patch that would have to move farther than this is not trusted
 PATCH_COVER = 0.4                      # … nor one whose points find the scan less often than this
 PATCH_ITERATIONS = 25
+AFFINE_RIDGE = 2.0                     # mm²: pull of an affine patch towards the identity
+AFFINE_STRETCH = 1.4                   # an affine patch stretched or shrunk beyond this is not trusted
+# the mouth stretches (a wider or narrower mouth): there an affine patch beat a translation on 4 of 8 synthetic
+# seeds and lost on none by more than 0.1 mm; at the eyes it lost (en_l 1.8 → 2.5 mm on seed 0)
+AFFINE_LANDMARKS = ("ch_r", "ch_l", "ls", "li", "sto", "cph_r", "cph_l", "sl")
 
 
 @dataclass
@@ -54,6 +59,29 @@ def snap(points: np.ndarray, normals: np.ndarray, scan: Surface, snap_mm: float 
     return np.where(ok[:, None], pos, points), ok, dist, confidence
 
 
+def _patches(reference_skin: Mesh, moved_vertices: np.ndarray, ref_points: np.ndarray, radius: float):
+    """The warped reference skin vertices within ``radius`` of each landmark: (patch id, points, normals)."""
+    from scipy.spatial import cKDTree
+
+    groups = cKDTree(reference_skin.vertices).query_ball_point(ref_points, radius)
+    gid = np.repeat(np.arange(len(groups)), [len(g) for g in groups])
+    vid = np.concatenate([np.asarray(g, int) for g in groups]) if len(gid) else np.zeros(0, int)
+    nrm = reference_skin.with_vertices(moved_vertices).vertex_normals()[vid]
+    return gid, moved_vertices[vid], nrm
+
+
+def _partners(scan: Surface, points: np.ndarray, normals: np.ndarray):
+    """Closest scan points and which of them count: near, facing the same way, not on a hole's edge."""
+    pos, face, dist = scan.closest(points)
+    ok = (dist <= 0.5 * SNAP_MM) & ((scan.normals[face] * normals).sum(1) >= COS_SNAP) & ~scan.border[face]
+    return pos, ok
+
+
+def _group_mean(gid: np.ndarray, values: np.ndarray, weights: np.ndarray, k: int) -> np.ndarray:
+    total = np.maximum(np.bincount(gid, weights, k), 1e-12)
+    return np.stack([np.bincount(gid, weights * values[:, j], k) for j in range(values.shape[1])], 1) / total[:, None]
+
+
 def patch_match(reference_skin: Mesh, moved_vertices: np.ndarray, ref_points: np.ndarray, scan: Surface,
                 radius: float = PATCH_MM):
     """Shift per landmark that lays its warped neighbourhood of the reference skin onto the scan (translation ICP).
@@ -64,20 +92,13 @@ def patch_match(reference_skin: Mesh, moved_vertices: np.ndarray, ref_points: np
     stays). All patches run in one batch: one open3d closest-point query per iteration.
     Returns (shift (K, 3), trusted (K,) bool).
     """
-    from scipy.spatial import cKDTree
-
-    groups = cKDTree(reference_skin.vertices).query_ball_point(ref_points, radius)
-    gid = np.repeat(np.arange(len(groups)), [len(g) for g in groups])
-    vid = np.concatenate([np.asarray(g, int) for g in groups]) if len(gid) else np.zeros(0, int)
-    pts = moved_vertices[vid]
-    nrm = reference_skin.with_vertices(moved_vertices).vertex_normals()[vid]
-    k = len(groups)
+    gid, pts, nrm = _patches(reference_skin, moved_vertices, ref_points, radius)
+    k = len(ref_points)
     size = np.maximum(np.bincount(gid, minlength=k), 1)
     shift = np.zeros((k, 3))
     cover = np.zeros(k)
     for _ in range(PATCH_ITERATIONS):
-        pos, face, dist = scan.closest(pts + shift[gid])
-        ok = (dist <= 0.5 * SNAP_MM) & ((scan.normals[face] * nrm).sum(1) >= COS_SNAP) & ~scan.border[face]
+        pos, ok = _partners(scan, pts + shift[gid], nrm)
         d = np.where(ok[:, None], pos - pts - shift[gid], 0.0)
         cover = np.bincount(gid, ok, k) / size
         step = np.stack([np.bincount(gid, d[:, j], k) for j in range(3)], 1) / np.maximum(cover * size, 1)[:, None]
@@ -85,6 +106,44 @@ def patch_match(reference_skin: Mesh, moved_vertices: np.ndarray, ref_points: np
         if np.abs(step).max() < 0.01:        # every patch has settled (0.01 mm)
             break
     trusted = (cover >= PATCH_COVER) & (np.linalg.norm(shift, axis=1) <= PATCH_SHIFT_MM)
+    return np.where(trusted[:, None], shift, 0.0), trusted
+
+
+def patch_affine(reference_skin: Mesh, moved_vertices: np.ndarray, ref_points: np.ndarray, landmarks: np.ndarray,
+                 scan: Surface, radius: float = PATCH_MM, ridge: float = AFFINE_RIDGE):
+    """Like `patch_match`, but each patch may also stretch, shear and turn (affine ICP, ridge towards the
+    identity): a translation cannot follow a mouth that is wider than the warp says, an affine patch can move
+    the corner along the lip line. ``landmarks`` (K, 3) are the warped landmarks whose displacement is returned.
+    Distrusted (as `patch_match`, and where the patch stretched beyond AFFINE_STRETCH): (shift (K, 3), trusted).
+    """
+    gid, pts, nrm = _patches(reference_skin, moved_vertices, ref_points, radius)
+    k = len(ref_points)
+    size = np.maximum(np.bincount(gid, minlength=k), 1)
+    centre = _group_mean(gid, pts, np.ones(len(gid)), k)
+    local = pts - centre[gid]                  # patch coordinates about their centre: A and t decouple
+    a, t, cover = np.tile(np.eye(3), (k, 1, 1)), np.zeros((k, 3)), np.zeros(k)
+    for _ in range(PATCH_ITERATIONS):
+        pos, ok = _partners(scan, np.einsum("nij,nj->ni", a[gid], local) + centre[gid] + t[gid], nrm)
+        w = ok.astype(float)
+        cover = np.bincount(gid, w, k) / size
+        q = pos - centre[gid]
+        mp, mq = _group_mean(gid, local, w, k), _group_mean(gid, q, w, k)
+        pp, qq = local - mp[gid], q - mq[gid]
+        spp, sqp = np.zeros((k, 3, 3)), np.zeros((k, 3, 3))
+        np.add.at(spp, gid, w[:, None, None] * pp[:, :, None] * pp[:, None, :])
+        np.add.at(sqp, gid, w[:, None, None] * qq[:, :, None] * pp[:, None, :])
+        lam = ridge * np.maximum(np.bincount(gid, w, k), 1)[:, None, None] * np.eye(3)
+        # A (Spp + λ) = Sqp + λ I: least squares with a pull towards no deformation where the patch is flat
+        a_new = np.linalg.solve(spp + lam, (sqp + lam).transpose(0, 2, 1)).transpose(0, 2, 1)
+        t_new = mq - np.einsum("kij,kj->ki", a_new, mp)
+        step = np.abs(a_new - a).max() * radius + np.abs(t_new - t).max()
+        a, t = a_new, t_new
+        if step < 0.01:
+            break
+    shift = np.einsum("kij,kj->ki", a, landmarks - centre) + centre + t - landmarks
+    stretch = np.linalg.svd(a, compute_uv=False)
+    trusted = ((cover >= PATCH_COVER) & (np.linalg.norm(shift, axis=1) <= PATCH_SHIFT_MM)
+               & (stretch.min(1) >= 1 / AFFINE_STRETCH) & (stretch.max(1) <= AFFINE_STRETCH))
     return np.where(trusted[:, None], shift, 0.0), trusted
 
 
@@ -126,7 +185,11 @@ def predict_landmarks(reference_head, placed: dict, scan: Mesh | Surface, snap_m
     moved_n = warp.transform(ref_pos + ref_n) - pred
     moved_n /= np.maximum(np.linalg.norm(moved_n, axis=1, keepdims=True), 1e-12)
     if len(fixed) > 3:   # with a TPS the shape around each landmark is trustworthy enough to be matched
-        shift, _ = patch_match(reference_head.skin, warp.transform(reference_head.skin.vertices), ref_pos, surface)
+        moved = warp.transform(reference_head.skin.vertices)
+        shift, _ = patch_match(reference_head.skin, moved, ref_pos, surface)
+        mouth = np.flatnonzero(np.isin(names, AFFINE_LANDMARKS))
+        stretched, trusted = patch_affine(reference_head.skin, moved, ref_pos[mouth], pred[mouth], surface)
+        shift[mouth[trusted]] = stretched[trusted]              # translation where the affine is doubtful
         pred = pred + shift
     pos, ok, dist, conf = snap(pred, moved_n, surface, snap_mm)
     status = np.where(ok, "predicted", "mid-air").astype(object)
