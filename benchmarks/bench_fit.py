@@ -96,7 +96,9 @@ def run_case(ref, name, scan, landmarks=None, scale_known=True, truth=None, with
     if with_nricp:
         nr, w2, c2 = timed(lambda: nricp(result.initial_skin, ref.skin.faces, result.working_scan))
         base = evaluate(ref, result, nr, samples)
-        row(name, "nricp", base, w2, c2)
+        start = sum(result.timings.get(k, 0.0) for k in ("prepare", "pose", "landmarks", "initial_warp"))
+        # nricp needs the same start (pose, landmarks, initial warp) that our fit's wall time includes
+        row(name, "nricp", base, w2, c2, f"with the shared start ({start:.2f} s): {w2 + start:.2f} s wall")
         out.update(nricp=base, nricp_wall=w2, nricp_cpu=c2)
     init = evaluate(ref, result, result.initial_skin, samples)
     row(name, "initial", init, 0.0, 0.0, "(initial landmark warp, for reference)")
