@@ -88,6 +88,7 @@ class HeadViewer(QObject):
         # renderer): the viewer renders itself, once per batch of changes.
         self.plotter.suppress_rendering = True
         self._render_timer = QTimer(self, singleShot=True, timeout=self._on_render_timer)
+        self.hold_frames = False          # set while animating: see render_now's hold_frame
         self._frame_held = False          # a rendered frame waits for the event loop to turn before it is shown
         self._show_timer = QTimer(self, singleShot=True, interval=1, timeout=self._show_held_frame)
         self._show_timer.setTimerType(Qt.PreciseTimer)
@@ -113,7 +114,7 @@ class HeadViewer(QObject):
             self._render_timer.start(max(TURN_MS, int(1000 * wait)))
 
     def _on_render_timer(self) -> None:
-        self.render_now(hold_frame=True)
+        self.render_now(hold_frame=self.hold_frames)
 
     def render_now(self, hold_frame: bool = False) -> None:
         """Render at once (screenshots, tests); pending ``before`` callbacks run first.
