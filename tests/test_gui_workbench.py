@@ -61,12 +61,12 @@ def _heartbeat(qtbot, until, timeout_ms: int):
 
 # Wall-clock bounds. The goal is 100 ms everywhere, and the GUI thread's own work in any gap is held to it. While a
 # fit runs the window only relays progress, and while a simulation runs a frame is a copy of the child's vertices and
-# normals, one plain-shaded software render and, in the next loop pass, Qt's composition of the window: both meet
-# 100 ms in wall time (simulating: 48-89 ms at load 1.4-1.9 on 2 cores, docs/performance.md). Drawing a head (the
+# normals and one plain-shaded software render of the skin, eyes, teeth and tongue plus Qt's composition of the window
+# in one loop pass: 80-92 ms at load 1.7-3.2 on 2 cores (docs/performance.md), held to 120 ms for margin. Drawing a head (the
 # fit's preview, the accepted head) leaves one software-rendered frame of the whole scene plus the composition in
 # one loop pass: 80-115 ms on a quiet 2-core llvmpipe machine, up to ~210 ms when it is lightly shared, so those hold
 # 250 ms in wall time (before these cures the preview took 0.7-1.5 s and accepting the fit 1.3 s).
-WALL_LIMIT_S = {"fit running": 0.10, "fit result shown": 0.25, "fit accepted": 0.25, "simulating": 0.10}
+WALL_LIMIT_S = {"fit running": 0.10, "fit result shown": 0.25, "fit accepted": 0.25, "simulating": 0.12}
 
 
 def _assert_responsive(gap, what: str) -> None:

@@ -87,11 +87,7 @@ class HeadViewer(QObject):
         # pyvista renders after every actor added or removed (a scene build made ~20 renders, ~1 s on a software
         # renderer): the viewer renders itself, once per batch of changes.
         self.plotter.suppress_rendering = True
-        self._render_timer = QTimer(self, singleShot=True, timeout=self._on_render_timer)
-        self.hold_frames = False          # set while animating: see render_now's hold_frame
-        self._frame_held = False          # a rendered frame waits for the event loop to turn before it is shown
-        self._show_timer = QTimer(self, singleShot=True, interval=1, timeout=self._show_held_frame)
-        self._show_timer.setTimerType(Qt.PreciseTimer)
+        self._render_timer = QTimer(self, singleShot=True, timeout=self.render_now)
         self._render_timer.setTimerType(Qt.PreciseTimer)
         self._before_render: list = []
         self._after_render: list = []
@@ -113,46 +109,24 @@ class HeadViewer(QObject):
             wait = self._last_render_end + RENDER_SPACING_S - time.perf_counter()
             self._render_timer.start(max(TURN_MS, int(1000 * wait)))
 
-    def _on_render_timer(self) -> None:
-        self.render_now(hold_frame=self.hold_frames)
-
-    def render_now(self, hold_frame: bool = False) -> None:
-        """Render at once (screenshots, tests); pending ``before`` callbacks run first.
-
-        ``hold_frame``: the widget's repaint that shows the frame (Qt composes the whole window then, ~20 ms in a
-        software renderer) waits for the next event-loop turn instead of following the render in the same pass,
-        so input and timers that came due during the render are served first: two shorter passes, not one long.
-        """
+    def render_now(self) -> None:
+        """Render at once (screenshots, tests); pending ``before`` callbacks run first."""
         self._render_timer.stop()
-        self._show_held_frame()
         todo, self._before_render = self._before_render, []
         for fn in todo:
             fn()
-        hold = hold_frame and self.widget.isVisible() and self.widget.updatesEnabled()
         start = time.perf_counter()
         self.plotter.suppress_rendering = False
-        if hold:
-            self.widget.setUpdatesEnabled(False)   # the repaint the render asks for is dropped, done below
-            self._frame_held = True
         try:
             self.plotter.render()
         finally:
             self.plotter.suppress_rendering = True
-            if hold:
-                # A 1 ms timer, not a posted event: posted events (the repaint) run before due timers.
-                self._show_timer.start()
         self._last_render_end = time.perf_counter()
         self.last_render_s = self._last_render_end - start
         self.rendered.emit(self.last_render_s)
         then, self._after_render = self._after_render, []
         for fn in then:
             QTimer.singleShot(TURN_MS, fn)
-
-    def _show_held_frame(self) -> None:
-        if self._frame_held:
-            self._frame_held = False
-            if not self._closed:
-                self.widget.setUpdatesEnabled(True)    # repaints the widget: the frame VTK rendered is blitted
 
     def after_next_render(self, fn) -> None:
         """Run ``fn`` in a later event-loop turn once the next render is done (work spread over frames)."""

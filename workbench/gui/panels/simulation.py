@@ -204,7 +204,6 @@ class SimulationPanel(QWidget):
         self.message.setText("Building the mass-spring system…")
         self.run_button.setText("Stop simulation")
         self.frames = 0
-        self.window.viewer.hold_frames = True   # each frame's composition in its own event-loop pass
         self._lighten_scene()
         self._controls_changed()
         return True
@@ -218,7 +217,6 @@ class SimulationPanel(QWidget):
             self.loop = None
         self._pending_frame = None
         self._awaiting_render = False
-        self.window.viewer.hold_frames = False
         if self.run_button.isChecked():
             self.run_button.setChecked(False)
         self.run_button.setText("Start simulation")
