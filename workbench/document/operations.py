@@ -242,6 +242,12 @@ def _load_norms(table: str, mtime: float):
     return load_norms([table] if table else None)
 
 
+def warm_norms() -> None:
+    """Parse the bundled tables ahead of the first measurement (the workbench calls this in a background thread
+    as it opens, so the first head change does not pay the parse on the GUI thread)."""
+    _load_norms("", 0.0)
+
+
 def measure_case(case, head) -> list:
     from workbench.core.anthropometry.measure import measure_head
 

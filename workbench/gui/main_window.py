@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import threading
 import warnings
 from pathlib import Path
 
@@ -13,6 +14,7 @@ from PySide6.QtWidgets import QApplication, QDockWidget, QFileDialog, QLabel, QM
 from workbench import SOFTWARE_NAME, __version__
 from workbench.core.errors import HeadShopError
 from workbench.document import autosave as autosave_mod
+from workbench.document import operations
 from workbench.document import recent as recent_mod
 from workbench.document.case import Case, PlacedLandmark
 from workbench.document.casefile import is_case_file, open_case, save_case
@@ -20,7 +22,7 @@ from workbench.document.commands import (ApplyOutcome, DeleteLandmark, LockLandm
                                          PlaceLandmark, SetLandmarks)
 
 from .undo import CaseUndoCommand
-from .viewer import STATE_COLOURS, HeadViewer
+from .viewer import STATE_COLOURS, TURN_MS, HeadViewer
 from .widgets import ProgressBar
 
 MESH_FILTER = "Scans and meshes (*.obj *.ply *.stl *.off *.glb *.gltf *.vtk *.vtp);;All files (*)"
@@ -36,6 +38,8 @@ class MainWindow(QMainWindow):
 
         self._thread_limit = one_numeric_thread()
         prepare_job_processes()
+        # the norm tables are parsed off the GUI thread now, not on the first head change (~0.2 s)
+        threading.Thread(target=operations.warm_norms, name="warm-norms", daemon=True).start()
         self.case = Case()
         self.scan_mesh = None             # the scan as a Mesh (scan frame)
         self.undo_stack = QUndoStack(self)
@@ -172,16 +176,24 @@ class MainWindow(QMainWindow):
         if event.kind == "landmarks":
             self.refresh_landmarks()
         elif event.kind == "head":
-            self.refresh_view(in_background=True)
-            for panel in (self.norms_panel, self.aging_panel, self.simulation_panel):
-                if hasattr(panel, "head_changed"):
-                    panel.head_changed()
+            # one piece of work per event-loop turn, so the window answers between them
+            steps = [lambda: self.refresh_view(in_background=True)]
+            steps += [panel.head_changed for panel in (self.norms_panel, self.aging_panel, self.simulation_panel)
+                      if hasattr(panel, "head_changed")]
+            self._in_turns(steps)
         elif event.kind in ("dirty", "path"):
             self._update_title()
         elif event.kind == "parameters":
             for panel in (self.norms_panel, self.aging_panel):
                 if hasattr(panel, "parameters_changed"):
                     panel.parameters_changed()
+
+    def _in_turns(self, steps: list) -> None:
+        """Run ``steps`` one per event-loop turn, in order (the first at once)."""
+        if steps:
+            steps[0]()
+            if steps[1:]:
+                QTimer.singleShot(TURN_MS, lambda: self._in_turns(steps[1:]))
 
     def push(self, command) -> bool:
         """Apply a document command through the undo stack; a refused edit is shown, not raised."""
