@@ -31,3 +31,14 @@ def reference_head():
     from workbench.core.resources import load_reference
 
     return load_reference("f")
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """Release every VTK window while the virtual display still exists: pytest-xvfb stops Xvfb after this, and an X
+    connection closed after its server has gone makes Xlib end the process with status 1."""
+    import gc
+    import sys
+
+    if "pyvista" in sys.modules:
+        sys.modules["pyvista"].close_all()
+    gc.collect()

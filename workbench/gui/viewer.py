@@ -1,8 +1,6 @@
 """The central 3D view: a pyvistaqt QtInteractor showing the scan, the head's parts, landmarks and overlays."""
 from __future__ import annotations
 
-import os
-import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -13,11 +11,6 @@ from PySide6.QtCore import QObject, Qt, QTimer, Signal
 from vtk.util.numpy_support import numpy_to_vtk
 
 from workbench.core.mesh import Mesh
-
-if sys.platform.startswith("linux"):
-    # Off-screen plotters (the background scene builds' stand-ins, pictures) use EGL, not a second X connection:
-    # an X window left open when the display goes away (Xvfb at the end of a test run) exits the process with 1.
-    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 
 # Colours by landmark state: what the analyst must tell apart at a glance.
 STATE_COLOURS = {"placed": "#1f77ff", "predicted": "#ffb000", "mid-air": "#ff2d2d", "locked": "#7a00ff",
