@@ -202,8 +202,6 @@ def _inside(mesh, points) -> np.ndarray:
 
 
 def _assert_fibres_between_skin_and_bone(head):
-    import trimesh
-
     skin = head.skin.to_trimesh()
     bones = {b: head.part(b).to_trimesh() for b in ("skull", "mandible")}
     outside = [m.grid.positions(head.skin) + 2.0 * (m.grid.positions(head.skin) - m.fibres.reshape(-1, 3))

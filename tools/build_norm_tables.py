@@ -19,7 +19,6 @@ import io
 import re
 import sys
 import zipfile
-from collections import defaultdict
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -10,7 +10,6 @@ What it does, step by step, is in docs/reference-head.md.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 

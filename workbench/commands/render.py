@@ -47,7 +47,7 @@ def run(args) -> int:
         raise InputError(f"-o {out}: the picture is written as PNG; give a file name ending in .png.")
     if args.opacity is not None and not 0.0 <= args.opacity <= 1.0:
         raise InputError(f"--opacity {args.opacity} is outside 0..1.")
-    check_outputs([("-o", out, (".png",))])
+    check_outputs([("-o", out, None)])   # folder exists and is writable
     size = parse_size(args.size)
     head = load_head_or_reference(args.head)
     from workbench.render.pictures import render_head

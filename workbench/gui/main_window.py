@@ -193,7 +193,7 @@ class MainWindow(QMainWindow):
         if steps:
             steps[0]()
             if steps[1:]:
-                QTimer.singleShot(TURN_MS, lambda: self._in_turns(steps[1:]))
+                QTimer.singleShot(TURN_MS, self, lambda: self._in_turns(steps[1:]))
 
     def push(self, command) -> bool:
         """Apply a document command through the undo stack; a refused edit is shown, not raised."""

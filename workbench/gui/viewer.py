@@ -126,7 +126,7 @@ class HeadViewer(QObject):
         self.rendered.emit(self.last_render_s)
         then, self._after_render = self._after_render, []
         for fn in then:
-            QTimer.singleShot(TURN_MS, fn)
+            QTimer.singleShot(TURN_MS, self, fn)   # dropped if the viewer is gone by then
 
     def after_next_render(self, fn) -> None:
         """Run ``fn`` in a later event-loop turn once the next render is done (work spread over frames)."""
@@ -210,10 +210,13 @@ class HeadViewer(QObject):
         """Background thread: the HeadScene on an off-screen stand-in plotter (never rendered, no GL context)."""
         from workbench.render.scene import HeadScene
 
+        stage = None
         try:
             stage = pv.Plotter(off_screen=True)
             item = (serial, HeadScene(stage, head, shading=shading, visible=visible), head, None, done)
         except Exception as exc:  # shown in the window like a failed synchronous build
+            if stage is not None:
+                stage.close()
             item = (serial, None, head, exc, done)
         try:
             self._built.emit(item)
@@ -227,6 +230,7 @@ class HeadViewer(QObject):
                 scene.plotter.close()                      # its stand-in plotter's window is released now
             return
         if error is not None:
+            self._active_build = None
             done(error)
             return
         stage = scene.plotter

@@ -198,7 +198,7 @@ def align_scan(scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: floa
         for a in cands if not sized else []:
             a.face_evidence = 0.0         # no head at this unit: the caller may retry with a free scale
         cands = sized or cands
-    best = max(cands, key=lambda a: (round(a.face_evidence, 2), -a.profile_mm if np.isfinite(a.profile_mm) else 0))
+    best = max(cands, key=lambda a: (round(a.face_evidence, 2), -a.profile_mm if np.isfinite(a.profile_mm) else -np.inf))
     if reference_landmarks is not None:
         _score_at(scan, ref, face_mask, best, seed)
         if landmarks is not None and sized:   # the not-a-head threshold is calibrated on affine-refined evidence

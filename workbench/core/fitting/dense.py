@@ -162,7 +162,7 @@ def _scan_pulls(skin: Mesh, samples: np.ndarray, snormals: np.ndarray, bound: fl
 def _solve(reg: sp.csr_matrix, w: np.ndarray, rhs_v: np.ndarray, b: sp.csr_matrix, wb: np.ndarray,
            rhs_b: np.ndarray, x0: np.ndarray) -> np.ndarray:
     """argmin_X  ‖X − X0‖²_reg + Σ w ‖X − t‖² + Σ wb ‖B X − tb‖² (three coordinates, one LU)."""
-    a = reg + sp.diags(w) + (b.T @ sp.diags(wb) @ b)
+    a = reg + sp.diags(w + 1e-9) + (b.T @ sp.diags(wb) @ b)   # tiny diagonal: solvable even with no data
     rhs = reg @ x0 + w[:, None] * rhs_v + b.T @ (wb[:, None] * rhs_b)
     # symmetric positive definite: a symmetric ordering factorises 3-7× faster than the default
     return splu(sp.csc_matrix(a), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True}).solve(rhs)
@@ -287,7 +287,7 @@ def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, sampl
     bad = bad_faces(x, True)
     if bad.any():   # still folded: blend back to the fold-free TPS skin around it, over three rings
         seed = np.isin(np.arange(n), faces[bad].ravel())
-        hold = (_rings(faces, seed, 1, n) + _rings(faces, seed, 2, n) + _rings(faces, seed, 3, n)) / 3.0
+        hold = sum(_rings(faces, seed, r, n).astype(float) for r in (1, 2, 3)) / 3.0   # 1, 2/3, 1/3 by ring
         x = x0 + (1.0 - hold)[:, None] * (x - x0)
         off |= hold > 0
         if bad_faces(x, True).any():   # last resort: the stage is dropped rather than a folded skin returned

@@ -23,7 +23,7 @@ import scipy.sparse as sp
 
 from ..errors import InputError
 from ..mesh import closest_points
-from .jaw import hinge_axis
+from .jaw import hinge_axis, turn_vectors
 from .muscle_layer import MAX_ACTIVATION, MuscleLayer, build_muscle_layer
 from .parameters import TissueParameters
 
@@ -130,7 +130,6 @@ def umbrella_operator(faces: np.ndarray, n: int) -> sp.csr_matrix:
 def flap_pairs(skin, reach: float) -> np.ndarray:
     """(P, 2) skin vertex pairs across thin flaps (lips, nose wings, lids): each vertex to the nearest corner of
     the skin triangle its inward normal ray meets from behind within ``reach`` mm, the flap's other side."""
-    from ..mesh import Mesh  # noqa: F401  (skin is a Mesh)
     import open3d as o3d
 
     x, f = skin.vertices, skin.faces
@@ -234,7 +233,7 @@ def build_system(head, params: TissueParameters | None = None) -> SpringSystem:
     kin_mandible = np.concatenate([on_mandible, np.zeros(V, bool), org_jaw, layer.node_mandible])
     home_weight = jaw_weights(head, on_mandible, np.linalg.norm(skin - anchors, axis=1))
     K = len(kin_rest)
-    k_bone, k_home, k_drive = 0, V, 2 * V + O        # offsets of the blocks in Kin
+    _, k_home, k_drive = 0, V, 2 * V + O             # offsets of the blocks in Kin (bone block first)
     tether = np.arange(V)
 
     def dyn_or_origin(ref):
@@ -309,6 +308,5 @@ def build_system(head, params: TissueParameters | None = None) -> SpringSystem:
 
 def bending_targets(system: SpringSystem, jaw: float) -> np.ndarray:
     """(V, 3) rest umbrella vectors δ for a jaw angle, each turned by its vertex's jaw share."""
-    from .jaw import turn_vectors
 
     return turn_vectors(system.bend_delta, system.jaw_hinge, jaw, system.home_weight)
