@@ -136,3 +136,8 @@ def barycentric_of(corners: np.ndarray, points: np.ndarray) -> np.ndarray:
     bary = np.stack([1.0 - v - w, v, w], axis=1)
     bary = np.clip(bary, 0.0, 1.0)
     return bary / bary.sum(1, keepdims=True)
+
+
+def unique_edges(faces: np.ndarray) -> np.ndarray:
+    """(E, 2) undirected edges of a triangle mesh, each once, lower index first, in lexicographic order."""
+    return np.unique(np.sort(np.asarray(faces)[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)

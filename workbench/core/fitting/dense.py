@@ -18,7 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from ..mesh import Mesh, barycentric_of
+from ..mesh import Mesh, barycentric_of, unique_edges
 from . import metrics
 from .surface import Surface
 
@@ -51,14 +51,9 @@ class DenseResult:
     levels: list = field(default_factory=list)   # per outer step: accepted vertices, scan pulls, median pull
 
 
-def edges_of(faces: np.ndarray) -> np.ndarray:
-    """(E, 2) unique undirected edges."""
-    return np.unique(np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)
-
-
 def graph_laplacian(faces: np.ndarray, n: int) -> sp.csr_matrix:
     """Unnormalised graph Laplacian D − A of the mesh edges (symmetric, positive semi-definite)."""
-    e = edges_of(faces)
+    e = unique_edges(faces)
     a = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
     a = (a + a.T).tocsr()
     return (sp.diags(np.asarray(a.sum(1)).ravel()) - a).tocsr()
@@ -196,7 +191,7 @@ def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, sampl
     x0 = skin.vertices.copy()
     x0_normals = skin.face_normals()
     ref_normals = x0_normals if reference is None else reference.face_normals()
-    edges = edges_of(faces)
+    edges = unique_edges(faces)
     no_data = _rings(faces, border_vertices(faces, n), BORDER_RINGS, n)
     no_data |= _rings(faces, occluded(skin), OCCLUDED_RINGS, n)
     if keep is not None:

@@ -23,6 +23,7 @@ import scipy.sparse as sp
 
 from ..errors import InputError
 from ..mesh import closest_points
+from ..mesh import unique_edges as skin_edges   # the spring edges are the skin mesh's edges
 from .jaw import hinge_axis, turn_vectors
 from .muscle_layer import MAX_ACTIVATION, MuscleLayer, build_muscle_layer
 from .parameters import TissueParameters
@@ -112,11 +113,6 @@ def _incidence(n_rows: int, n_cols: int, entries) -> sp.csr_matrix:
     v = np.concatenate([np.broadcast_to(e[2], np.shape(e[0])).ravel() for e in entries]) if entries \
         else np.zeros(0)
     return sp.csr_matrix((v.astype(float), (r, c)), shape=(n_rows, n_cols))
-
-
-def skin_edges(faces: np.ndarray) -> np.ndarray:
-    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
-    return np.unique(e, axis=0)
 
 
 def umbrella_operator(faces: np.ndarray, n: int) -> sp.csr_matrix:
