@@ -52,13 +52,7 @@ class Mesh:
 
     def vertex_normals(self) -> np.ndarray:
         """Area-weighted vertex normals."""
-        v = self.vertices[self.faces]
-        n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
-        acc = np.zeros_like(self.vertices)
-        for k in range(3):
-            np.add.at(acc, self.faces[:, k], n)
-        length = np.linalg.norm(acc, axis=1, keepdims=True)
-        return acc / np.where(length > 0, length, 1.0)
+        return VertexNormals(self.faces, len(self.vertices))(self.vertices)
 
     def validate(self, what: str = "mesh") -> "Mesh":
         """Raise InputError for an empty mesh, NaN vertices or faces that index outside the vertices."""
@@ -141,3 +135,22 @@ def barycentric_of(corners: np.ndarray, points: np.ndarray) -> np.ndarray:
 def unique_edges(faces: np.ndarray) -> np.ndarray:
     """(E, 2) undirected edges of a triangle mesh, each once, lower index first, in lexicographic order."""
     return np.unique(np.sort(np.asarray(faces)[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)
+
+
+class VertexNormals:
+    """Area-weighted unit vertex normals of one topology: a sparse vertex-by-face sum, built once, reused per frame."""
+
+    def __init__(self, faces: np.ndarray, n_vertices: int):
+        from scipy.sparse import csr_matrix
+
+        faces = np.asarray(faces, dtype=np.int64)
+        rows = faces.ravel()
+        cols = np.repeat(np.arange(len(faces)), 3)
+        self.faces = faces
+        self.sum = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_vertices, len(faces)))
+
+    def __call__(self, vertices: np.ndarray) -> np.ndarray:
+        v = vertices[self.faces]
+        n = self.sum @ np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+        length = np.linalg.norm(n, axis=1, keepdims=True)
+        return n / np.where(length > 0, length, 1.0)

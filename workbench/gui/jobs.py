@@ -48,15 +48,15 @@ def run_job(target: str, kwargs: dict, queue, cancel_event) -> None:
         queue.put(("done", result))
 
 
-def view_frame(rest_skin, vertices, view=None):
-    """Skin ``vertices`` (topology of the Mesh ``rest_skin``) in the frame the window shows the head in
-    (``view``: 4x4 matrix or None) and their unit area-weighted normals, both float32: the window then only
-    copies them into the arrays VTK draws."""
+def view_frame(normals_of, vertices, view=None):
+    """Skin ``vertices`` in the frame the window shows the head in (``view``: 4x4 matrix or None) and their unit
+    area-weighted normals (``normals_of``: a core.mesh.VertexNormals of the skin), both float32: the window then
+    only copies them into the arrays VTK draws."""
     import numpy as np
 
     if view is not None:
         vertices = vertices @ view[:3, :3].T + view[:3, 3]
-    normals = rest_skin.with_vertices(vertices).vertex_normals()
+    normals = normals_of(vertices)
     return np.ascontiguousarray(vertices, dtype=np.float32), np.ascontiguousarray(normals, dtype=np.float32)
 
 
@@ -70,9 +70,11 @@ def run_simulation(head, frame_s: float, controls, frames, drawn, stop, view=Non
     import queue
     import time
 
+    from workbench.core.mesh import VertexNormals
     from workbench.document import operations
 
     try:
+        normals_of = VertexNormals(head.skin.faces, head.skin.n_vertices)
         sim = operations.make_simulator(head)
         frames.put(("ready", len(head.muscles)))
         sim_time = 0.0
@@ -89,7 +91,7 @@ def run_simulation(head, frame_s: float, controls, frames, drawn, stop, view=Non
             sim_time += operations.advance_simulation(sim, frame_s)
             if drawn.is_set():
                 drawn.clear()
-                frames.put(("frame", *view_frame(head.skin, sim.skin, view), sim_time))
+                frames.put(("frame", *view_frame(normals_of, sim.skin, view), sim_time))
             rest = frame_s - (time.perf_counter() - start)
             if rest > 0:
                 time.sleep(rest)

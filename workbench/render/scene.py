@@ -15,6 +15,7 @@ import vtk
 
 from workbench.core.errors import InputError
 from workbench.core.head import PARTS
+from workbench.core.mesh import VertexNormals
 
 from . import skin_shader
 from .eye_shader import apply_eye_shader
@@ -33,25 +34,6 @@ DEFAULT_VISIBLE = ("skin", "eyes", "upper_teeth", "lower_teeth", "tongue")
 def polydata(vertices: np.ndarray, faces: np.ndarray) -> pv.PolyData:
     cells = np.hstack([np.full((len(faces), 1), 3, dtype=np.int64), np.asarray(faces, dtype=np.int64)])
     return pv.PolyData(np.asarray(vertices, dtype=float), cells.ravel())
-
-
-class _Normals:
-    """Area-weighted vertex normals of one topology: a sparse vertex-by-face sum, built once, reused per frame."""
-
-    def __init__(self, faces: np.ndarray, n_vertices: int):
-        from scipy.sparse import csr_matrix
-
-        faces = np.asarray(faces, dtype=np.int64)
-        rows = faces.ravel()
-        cols = np.repeat(np.arange(len(faces)), 3)
-        self.faces = faces
-        self.sum = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_vertices, len(faces)))
-
-    def __call__(self, vertices: np.ndarray) -> np.ndarray:
-        v = vertices[self.faces]
-        n = self.sum @ np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
-        length = np.linalg.norm(n, axis=1, keepdims=True)
-        return n / np.where(length > 0, length, 1.0)
 
 
 def _set_normals(data, normals: np.ndarray) -> None:
@@ -154,7 +136,7 @@ class HeadScene:
             if mesh.n_vertices == 0 or mesh.n_faces == 0:
                 continue
             poly = polydata(mesh.vertices, mesh.faces)
-            self._normals[part] = _Normals(mesh.faces, mesh.n_vertices)
+            self._normals[part] = VertexNormals(mesh.faces, mesh.n_vertices)
             _set_normals(poly, self._normals[part](mesh.vertices))
             self._part_polys[part] = poly
             if part == "skin":
