@@ -109,7 +109,8 @@ def _icp(scan: Surface, ref: Surface, q, qn, p, pn, s, r, t, trim, steps: int, e
         x = sim.apply_batch(s, r, t, q)                                           # scan samples in the ref frame
         pos, face, dist = ref_closest(x.reshape(-1, 3))
         pos, dist = pos.reshape(b, n, 3), dist.reshape(b, n)
-        agree = (ref.normals[face].reshape(b, n, 3) * np.matmul(qn, np.transpose(r, (0, 2, 1)))).sum(-1) > _COS_NORMAL
+        agree = _dot3(np.take(ref.normals, face, axis=0).reshape(b, n, 3),
+                      np.matmul(qn, np.transpose(r, (0, 2, 1)))) > _COS_NORMAL
         dmask = np.where(agree & np.isfinite(dist), dist, _FAR)
         cut = _row_quantile(dmask, trim)
         w_f = (agree & (dmask <= cut) & (dmask < _FAR)).astype(float)
@@ -121,17 +122,21 @@ def _icp(scan: Surface, ref: Surface, q, qn, p, pn, s, r, t, trim, steps: int, e
         qpos, qface, _ = scan_closest(y.reshape(-1, 3))
         qpos = qpos.reshape(b, len(p), 3)
         back = sim.apply_batch(s, r, t, qpos)
-        d_b = np.linalg.norm(back - p[None], axis=-1)
-        agree_b = (np.matmul(scan.normals[qface].reshape(b, len(p), 3), inv_r) * pn[None]).sum(-1) > _COS_NORMAL
+        gap = back - p[None]
+        d_b = np.sqrt(_dot3(gap, gap))
+        agree_b = _dot3(np.matmul(np.take(scan.normals, qface, axis=0).reshape(b, len(p), 3), inv_r), pn[None]) > _COS_NORMAL
         w_b = (agree_b & (d_b < np.maximum(2.5 * med, _FLOOR_MM)[:, None])).astype(float)
         if k == steps:
             return s, r, t, trim, med, inlier, w_b.mean(1)
-        src = np.concatenate([np.broadcast_to(q, (b, n, 3)), qpos], axis=1)
-        dst = np.concatenate([pos, np.broadcast_to(p, (b, len(p), 3))], axis=1)
-        w = np.concatenate([w_f, w_b], axis=1)
-        s2, r2, t2 = sim.fit_batch(src, dst, w)
-        ok = (w.sum(1) >= 12) & np.isfinite(s2) & (s2 > 0.5 * s) & (s2 < 2.0 * s)   # a collapsing fit keeps its pose
+        s2, r2, t2 = sim.fit_batch_parts([(q, pos, w_f), (qpos, p, w_b)])   # pairs both ways, one fit
+        ok = ((w_f.sum(1) + w_b.sum(1)) >= 12) & np.isfinite(s2) & (s2 > 0.5 * s) & (s2 < 2.0 * s)   # a collapsing fit keeps its pose
         s, r, t = np.where(ok, s2, s), np.where(ok[:, None, None], r2, r), np.where(ok[:, None], t2, t)
+
+
+def _dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise dot product over a last axis of length 3, column by column (numpy's sum over so short an
+    axis is several times slower; same additions in the same order, so the same numbers)."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
 
 
 def _masked_median(values: np.ndarray, mask: np.ndarray) -> np.ndarray:

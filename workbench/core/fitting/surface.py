@@ -113,18 +113,30 @@ class NearestGrid:
         owner[tuple(cell.T)] = np.arange(len(samples))
         idx = ndimage.distance_transform_edt(occupied, return_distances=False, return_indices=True)
         self.nearest = owner[tuple(idx)]                 # sample index per voxel
+        self._flat = self.nearest.ravel()                # the same, by flat voxel index (one gather a query)
+        self._strides = np.array([self.shape[1] * self.shape[2], self.shape[2], 1], np.int64)
         self.samples, self.faces = samples, faces
 
     def _cell(self, pts):
         return np.floor((pts - self.origin) / self.step).astype(np.int64)
 
     def query(self, points: np.ndarray):
-        """(position, face, distance) of the nearest sample; distance inf for points outside the grid."""
+        """(position, face, distance) of the nearest sample; distance inf for points outside the grid (or NaN).
+
+        Column-wise arithmetic and ``np.take``: numpy's reductions over a length-3 axis and fancy row indexing
+        cost several times more here, and this runs on ~200k points per step of the coarse pose search."""
         pts = np.asarray(points, float).reshape(-1, 3)
-        c = self._cell(np.nan_to_num(pts, nan=-1e30, posinf=-1e30, neginf=-1e30))
-        inside = ((c >= 0) & (c < self.shape)).all(1)
-        c = np.where(inside[:, None], c, 0)
-        k = self.nearest[c[:, 0], c[:, 1], c[:, 2]]
-        pos = np.where(inside[:, None], self.samples[k], pts)
-        dist = np.where(inside, np.linalg.norm(self.samples[k] - pts, axis=1), np.inf)
-        return pos, self.faces[k], dist
+        u = (pts - self.origin) / self.step
+        m = (u >= 0) & (u < self.shape)        # floor(u) in [0, shape) ⟺ u in [0, shape); NaN, ±inf: False
+        inside = m[:, 0] & m[:, 1] & m[:, 2]
+        u[~inside] = 0.0
+        ui = u.astype(np.int64)                # u ≥ 0: truncation is the floor
+        k = np.take(self._flat, ui[:, 0] * self._strides[0] + ui[:, 1] * self._strides[1] + ui[:, 2])
+        near = np.take(self.samples, k, axis=0)
+        diff = near - pts
+        dist = np.sqrt(diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1] + diff[:, 2] * diff[:, 2])
+        if not inside.all():
+            out = ~inside
+            near[out] = pts[out]
+            dist[out] = np.inf
+        return near, np.take(self.faces, k), dist
