@@ -106,12 +106,18 @@ def fit_profile(scan_yz: np.ndarray, ref_yz: np.ndarray, tip_ref: np.ndarray) ->
             if near.any():
                 tip = moved[near][np.argmax(moved[near][:, 1])]
                 starts.append((scale, r, tip_ref - tip))
-    # coarse to fine: a few steps for every start, then the best three to convergence
-    rough = [_icp2d(*st, scan_yz, ref_yz, tree_ref, tree_scan, steps=5) for st in starts]
-    rough.sort(key=lambda f: f[3])
-    best = min((_icp2d(*f[:3], scan_yz, ref_yz, tree_ref, tree_scan, steps=_STEPS) for f in rough[:3]),
-               key=lambda f: f[3])
+    if not starts:
+        return None
+    # coarse to fine: a few steps for every start, then the best three to convergence (each batch in one go)
+    sc, rt, tr = (np.array(x) for x in zip(*starts))
+    rough = _icp2d_batch(sc, rt, tr, scan_yz, ref_yz, tree_ref, tree_scan, steps=5)
+    top = np.argsort(rough[3], kind="stable")[:3]
+    fine = _icp2d_batch(rough[0][top], rough[1][top], rough[2][top], scan_yz, ref_yz, tree_ref, tree_scan,
+                        steps=_STEPS)
+    k = int(np.argmin(fine[3]))
+    best = tuple(x[k] for x in fine)
     s, r, t, resid, covered = best
+    s, resid, covered = float(s), float(resid), float(covered)
     m = np.eye(4)
     m[0, 0] = s
     m[1:3, 1:3] = s * r
@@ -145,3 +151,55 @@ def _icp2d(s, r, t, scan_yz, ref_yz, tree_ref, tree_scan, steps: int = _STEPS):
     d_b = tree_scan.query(inv)[0] * s
     trimmed = np.sort(d_b)[: max(int(_TRIM * len(d_b)), 1)]
     return s, r, t, float(trimmed.mean()), float((d_b < 2.0).mean())
+
+
+def _icp2d_batch(s, r, t, scan_yz, ref_yz, tree_ref, tree_scan, steps: int = _STEPS):
+    """:func:`_icp2d` for H starts at once: s (H,), r (H, 2, 2), t (H, 2); one k-d tree query per direction and
+    step for all of them. A start stops on its own (a size out of range, or converged) exactly as in _icp2d."""
+    s, r, t = np.array(s, float), np.array(r, float), np.array(t, float)
+    active = np.ones(len(s), bool)
+    n_ref, n_scan = len(ref_yz), len(scan_yz)
+    for _ in range(steps):
+        h = np.flatnonzero(active)
+        if not len(h):
+            break
+        sh, rh, th = s[h], r[h], t[h]
+        inv = np.matmul(ref_yz[None] - th[:, None], rh) / sh[:, None, None]   # reference in each scan frame
+        d_b, i_b = tree_scan.query(inv.reshape(-1, 2))
+        d_b, i_b = d_b.reshape(len(h), n_ref) * sh[:, None], i_b.reshape(len(h), n_ref)
+        keep_b = d_b <= np.quantile(d_b, _TRIM, axis=1, keepdims=True)
+        far = np.maximum(np.where(keep_b, d_b, -np.inf).max(1), 3.0)       # scan points near the face profile
+        moved = sh[:, None, None] * np.matmul(scan_yz, np.transpose(rh, (0, 2, 1))) + th[:, None]
+        # only pairs within `far` count: the tree need not look farther (beyond: inf, index n_ref)
+        d_f, i_f = tree_ref.query(moved.reshape(-1, 2), distance_upper_bound=float(far.max()) * (1 + 1e-9))
+        d_f, i_f = d_f.reshape(len(h), n_scan), np.minimum(i_f, n_ref - 1).reshape(len(h), n_scan)
+        keep_f = d_f <= far[:, None]
+        src = np.concatenate([scan_yz[i_b], np.broadcast_to(scan_yz, (len(h), n_scan, 2))], axis=1)
+        dst = np.concatenate([np.broadcast_to(ref_yz, (len(h), n_ref, 2)), ref_yz[i_f]], axis=1)
+        s2, r2, t2 = _fit2d_batch(src, dst, np.concatenate([keep_b, keep_f], axis=1).astype(float))
+        ok = (0.75 < s2) & (s2 < 1.33)             # the rough pose's size may be refined, not reinvented
+        moved_by = np.abs(s2 / sh - 1.0) + np.abs(r2[:, 1, 0] - rh[:, 1, 0]) + np.linalg.norm(t2 - th, axis=1) * 1e-3
+        upd = h[ok]
+        s[upd], r[upd], t[upd] = s2[ok], r2[ok], t2[ok]
+        active[h[~ok]] = False
+        active[h[ok & (moved_by < 1e-4)]] = False
+    inv = np.matmul(ref_yz[None] - t[:, None], r) / s[:, None, None]
+    d_b = tree_scan.query(inv.reshape(-1, 2))[0].reshape(len(s), n_ref) * s[:, None]
+    trimmed = np.sort(d_b, axis=1)[:, : max(int(_TRIM * n_ref), 1)]
+    return s, r, t, trimmed.mean(1), (d_b < 2.0).mean(1)
+
+
+def _fit2d_batch(src: np.ndarray, dst: np.ndarray, w: np.ndarray):
+    """:func:`_fit2d` per row over the pairs with weight 1 (w is 0/1): src, dst (H, N, 2)."""
+    n = np.maximum(w.sum(1), 1e-12)
+    ms = (w[..., None] * src).sum(1) / n[:, None]
+    md = (w[..., None] * dst).sum(1) / n[:, None]
+    a, b = src - ms[:, None], dst - md[:, None]
+    cov = np.matmul(np.transpose(b * w[..., None], (0, 2, 1)), a) / n[:, None, None]
+    u, sig, vt = np.linalg.svd(cov)
+    sign = np.sign(np.linalg.det(u @ vt))
+    d = np.stack([np.ones_like(sign), np.where(sign == 0, 1.0, sign)], 1)
+    r = u @ (d[..., None] * vt)
+    var = (w * (a ** 2).sum(-1)).sum(1) / n
+    s = (sig * d).sum(1) / np.maximum(var, 1e-12)
+    return s, r, md - s[:, None] * np.matmul(r, ms[..., None])[..., 0]
