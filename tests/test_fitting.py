@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))   # helper beside the tests, package or not
 from fitting_synth import GIVEN, HELD_OUT, face_scan, random_pose, smooth_warp, truth_landmarks  # noqa: E402
@@ -15,7 +16,7 @@ from workbench.core.fitting import dense, featuremesh as fm
 from workbench.core.fitting.predict import (AFFINE_LANDMARKS, landmark_warp_from, patch_affine, patch_match,
                                            reference_landmarks)
 from workbench.core.fitting.surface import Surface
-from workbench.core.mesh import Mesh
+from workbench.core.mesh import Mesh, unique_edges
 
 
 @pytest.fixture(scope="module")
@@ -272,6 +273,35 @@ def test_dense_fit_backs_off_folds(ref, synthetic):
     assert metrics.self_intersections(out) <= metrics.self_intersections(start)
     assert r.vertices.shape == ref.skin.vertices.shape
     assert r.backed_off.any() and not r.backed_off.all()                # it did back off, and only locally
+    # the first rounds back off the offending triangles' own vertices, not whole rings around them: measured
+    # 504 of 4242 held (a ring around every fold from the first round on held 929)
+    assert r.backed_off.sum() < 700, r.backed_off.sum()
+
+
+def test_dense_solve_reuses_its_ordering(ref):
+    # every system of one skin has the regulariser's sparsity: the first factorisation's ordering serves the next
+    n = ref.skin.n_vertices
+    rng = np.random.default_rng(1)
+    reg = 0.03 * dense.regulariser(unique_edges(ref.skin.faces), n, np.ones(n))
+    x0 = ref.skin.vertices
+    b = sp.csr_matrix((0, n))
+    order = {}
+    for k in range(2):
+        w = rng.random(n) * (rng.random(n) < 0.7)
+        target = x0 + rng.normal(0, 2.0, x0.shape)
+        plain = dense._solve(reg, w, target, b, np.zeros(0), np.zeros((0, 3)), x0)
+        kept = dense._solve(reg, w, target, b, np.zeros(0), np.zeros((0, 3)), x0, order)
+        assert "perm" in order and np.allclose(kept, plain, atol=1e-8)
+        assert np.abs(plain - x0).max() > 0.5                           # a real solve, not the start back
+
+
+def test_dense_folds_count_a_failed_solve(ref):
+    x = ref.skin.vertices.copy()
+    normals = ref.skin.face_normals()
+    assert not dense._folds(normals, normals, ref.skin.faces, x).any()
+    x[7] = np.nan
+    bad = dense._folds(normals, normals, ref.skin.faces, x)
+    assert bad.sum() == (ref.skin.faces == 7).any(1).sum() > 0
 
 
 def test_skull_follows_the_dense_skin_at_the_paired_landmarks(ref, fitted):

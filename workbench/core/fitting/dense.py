@@ -6,8 +6,10 @@ counterpart (closest point or ±normal ray: near, normals agreeing, not at a hol
 towards scan samples that no vertex reaches (both directions, as in non-rigid ICP). A sparse regulariser on
 the displacement from the TPS result (membrane + bending, graph Laplacian) keeps the skin a smooth surface and
 carries vertices without counterparts (the back of the head, holes, the neck cut) smoothly, so nothing
-spikes. Stiffness is annealed from stiff to soft. Folds and self-intersections are checked afterwards and the
-stage backs off locally (data terms dropped around them, re-solved) until there are none.
+spikes. Stiffness is annealed from stiff to soft. Folds are checked after every solve and self-intersections
+after every step (so a crossing is caught where it starts, not only at the end); the stage backs off locally,
+first the offending triangles' own vertices only (data terms dropped, stiffened, held to the TPS skin), a ring
+wider every second round, and re-solves until there are none.
 """
 from __future__ import annotations
 
@@ -34,7 +36,8 @@ COS_FOLD = np.cos(np.radians(80.0))    # a triangle turned more than this from t
 OCCLUDED_MM = 8.0                      # a vertex facing its own skin this close has no scan counterpart
 OCCLUDED_RINGS = 1                     # … nor its neighbours this many edges away
 BORDER_RINGS = 0                       # the neck cut (0: its own vertices only) takes no data term
-BACKOFF_ROUNDS = 6                     # re-solves per step to undo folds (1, 1, 2, 2, 3, 3 rings)
+BACKOFF_ROUNDS = 6                     # re-solves per step to undo folds (0, 0, 1, 1, 2, 2 rings)
+BACKOFF_RING0 = 0                      # rings beyond a fold's own vertices backed off in the first rounds
 ANCHOR = 1.0                           # first weight holding a backed-off vertex at the TPS skin (×10 a round)
 PIN_WEIGHT = 10.0                      # weight of a placed landmark (a vertex's own pull weighs ≤ 1)
 FOLLOW_POINTS = 700                    # skin vertices that steer the TPS carrying the rest of the head
@@ -155,18 +158,33 @@ def _scan_pulls(skin: Mesh, samples: np.ndarray, snormals: np.ndarray, bound: fl
 
 
 def _solve(reg: sp.csr_matrix, w: np.ndarray, rhs_v: np.ndarray, b: sp.csr_matrix, wb: np.ndarray,
-           rhs_b: np.ndarray, x0: np.ndarray) -> np.ndarray:
-    """argmin_X  ‖X − X0‖²_reg + Σ w ‖X − t‖² + Σ wb ‖B X − tb‖² (three coordinates, one LU)."""
+           rhs_b: np.ndarray, x0: np.ndarray, order: dict | None = None) -> np.ndarray:
+    """argmin_X  ‖X − X0‖²_reg + Σ w ‖X − t‖² + Σ wb ‖B X − tb‖² (three coordinates, one LU).
+
+    ``order``: a dict that keeps the fill-reducing ordering of the first factorisation for the next ones (the
+    sparsity of every system of one skin lies within the regulariser's, so one ordering serves them all).
+    """
     a = reg + sp.diags(w + 1e-9) + (b.T @ sp.diags(wb) @ b)   # tiny diagonal: solvable even with no data
     rhs = reg @ x0 + w[:, None] * rhs_v + b.T @ (wb[:, None] * rhs_b)
     # symmetric positive definite: a symmetric ordering factorises 3-7× faster than the default
-    return splu(sp.csc_matrix(a), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True}).solve(rhs)
+    if order is None or "perm" not in order:
+        lu = splu(sp.csc_matrix(a), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
+        if order is not None:
+            order["perm"] = np.argsort(lu.perm_c)
+        return lu.solve(rhs)
+    p = order["perm"]                                  # the same ordering again, applied beforehand
+    lu = splu(sp.csc_matrix(a[p][:, p]), permc_spec="NATURAL", options={"SymmetricMode": True})
+    out = np.empty_like(rhs)
+    out[p] = lu.solve(rhs[p])
+    return out
 
 
 def _folds(x0_normals: np.ndarray, ref_normals: np.ndarray, faces: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """(F,) faces turned more than the fold angle away from the TPS skin, or over (> 90°) against the reference."""
+    """(F,) faces turned more than the fold angle away from the TPS skin, or over (> 90°) against the reference,
+    or with a vertex that is not finite."""
     nrm = Mesh(x, faces).face_normals()
-    return ((x0_normals * nrm).sum(1) < COS_FOLD) | ((ref_normals * nrm).sum(1) < 0)
+    bad = ((x0_normals * nrm).sum(1) < COS_FOLD) | ((ref_normals * nrm).sum(1) < 0)
+    return bad | ~np.isfinite(x[faces]).all((1, 2))     # a failed solve is no pass
 
 
 def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, samples: tuple | None = None,
@@ -199,7 +217,7 @@ def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, sampl
     if samples is None:
         pts, f = scan.sample(SCAN_SAMPLES, seed=3, mask=~scan.border)
         samples = (pts, scan.normals[f])
-    base_self = metrics.self_intersecting_faces(skin)
+    base_self = metrics.self_intersecting_faces(skin, edges)
     x = x0.copy()
     off = np.zeros(n, bool)
     stiff = np.ones(n)
@@ -209,6 +227,7 @@ def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, sampl
     timings = {"correspond_s": 0.0, "solve_s": 0.0, "check_s": 0.0}
 
     cache: dict = {}
+    order: dict = {}                                   # one fill-reducing ordering for every solve
     if pins is not None and len(pins[1]):
         tri = faces[pins[0].triangles]
         m = len(tri)
@@ -243,7 +262,7 @@ def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, sampl
         rhs_v = (w[:, None] * c["pull"] + anchor[:, None] * x0) / np.maximum(w_all, 1e-12)[:, None]
         rows = ~off[c["tri"]].any(1)
         new = _solve(alpha * reg_of(stiff), w_all, rhs_v, sp.vstack([c["b"][rows], pin_b]).tocsr(),
-                     np.r_[SCAN_WEIGHT * c["wb"][rows], pin_w], np.vstack([c["tb"][rows], pin_t]), x0)
+                     np.r_[SCAN_WEIGHT * c["wb"][rows], pin_w], np.vstack([c["tb"][rows], pin_t]), x0, order)
         timings["solve_s"] += time.perf_counter() - tb_
         accepted[:] = ok
         levels.append({"stiffness": alpha, "bound_mm": c["bound"], "vertices": int(ok.sum()),
@@ -251,41 +270,49 @@ def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, sampl
                        "median_pull_mm": float(np.nanmedian(c["dist"][ok])) if ok.any() else float("nan")})
         return new
 
-    def bad_faces(x, self_check: bool) -> np.ndarray:
+    def bad_faces(x, self_check: bool) -> tuple:
+        """Folded faces (and, with ``self_check``, faces newly crossing another); whether any crossed."""
         tc = time.perf_counter()
         bad = _folds(x0_normals, ref_normals, faces, x)
+        crossed = False
         if self_check:
-            bad[np.setdiff1d(metrics.self_intersecting_faces(Mesh(x, faces)), base_self)] = True
+            cross = np.setdiff1d(metrics.self_intersecting_faces(Mesh(x, faces), edges), base_self)
+            bad[cross] = True
+            crossed = len(cross) > 0
         timings["check_s"] += time.perf_counter() - tc
-        return bad
+        return bad, crossed
 
-    def back_off(bad, rings: int = 1) -> None:
+    def back_off(bad, rings: int) -> None:
         near = _rings(faces, np.isin(np.arange(n), faces[bad].ravel()), rings, n)
         off[near] = True
         stiff[near] *= 10.0
         anchor[near] = np.maximum(anchor[near] * 10.0, ANCHOR)
 
     per_level = list(iterations) if np.ndim(iterations) else [int(iterations)] * len(stiffness)
+    clean = False                                      # the last check covered crossings and found none
     for level, (alpha, bound, count) in enumerate(zip(stiffness, bounds, per_level)):
-        last = level == len(stiffness) - 1
         for it in range(count):
             c = correspond(bound, x)
             new = solve(alpha, c)
-            # undo folds before going softer; self-intersections are looked for after the last step only
-            for round_ in range(BACKOFF_ROUNDS):       # a fold that comes back takes a wider neighbourhood
-                bad = bad_faces(new, last and it == count - 1)
+            # undo folds and crossings before going softer: a fold that comes back takes a wider neighbourhood;
+            # crossings are looked for after the first solve of a step, and again while they persist
+            crossed, clean = True, False
+            for round_ in range(BACKOFF_ROUNDS):
+                self_check = crossed
+                bad, crossed = bad_faces(new, self_check)
                 if not bad.any():
+                    clean = self_check
                     break
-                back_off(bad, 1 + round_ // 2)
+                back_off(bad, BACKOFF_RING0 + round_ // 2)
                 new = solve(alpha, c)
             x = new
-    bad = bad_faces(x, True)
+    bad = np.zeros(len(faces), bool) if clean else bad_faces(x, True)[0]
     if bad.any():   # still folded: blend back to the fold-free TPS skin around it, over three rings
         seed = np.isin(np.arange(n), faces[bad].ravel())
         hold = sum(_rings(faces, seed, r, n).astype(float) for r in (1, 2, 3)) / 3.0   # 1, 2/3, 1/3 by ring
         x = x0 + (1.0 - hold)[:, None] * (x - x0)
         off |= hold > 0
-        if bad_faces(x, True).any():   # last resort: the stage is dropped rather than a folded skin returned
+        if bad_faces(x, True)[0].any():   # last resort: the stage is dropped rather than a folded skin returned
             x, off[:] = x0.copy(), True
             accepted[:] = False
     timings["total_s"] = time.perf_counter() - t0

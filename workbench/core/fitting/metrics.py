@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..mesh import Mesh
+from ..mesh import Mesh, unique_edges
 from .surface import Surface
 
 COUNTERPART_MM = 10.0                   # a scan point farther than this from the skin has no counterpart
@@ -50,16 +50,16 @@ def self_intersections(mesh: Mesh) -> int:
     return int(len(self_intersecting_faces(mesh)))
 
 
-def self_intersecting_faces(mesh: Mesh) -> np.ndarray:
+def self_intersecting_faces(mesh: Mesh, edges: np.ndarray | None = None) -> np.ndarray:
     """Indices of triangles crossed by an edge of a non-adjacent triangle (one vectorised ray batch).
 
     Every edge is cast as a ray of its own length; a hit on a triangle that shares no vertex with the edge is a
-    self-intersection.
+    self-intersection. ``edges``: the mesh's ``unique_edges``, when a caller checking one topology many times
+    has them already.
     """
     import open3d as o3d
 
-    e = np.sort(mesh.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    e = np.unique(e, axis=0)
+    e = unique_edges(mesh.faces) if edges is None else edges
     a, b = mesh.vertices[e[:, 0]], mesh.vertices[e[:, 1]]
     vec = b - a
     length = np.linalg.norm(vec, axis=1)
