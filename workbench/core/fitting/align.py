@@ -98,17 +98,18 @@ def _row_quantile(values: np.ndarray, q: np.ndarray) -> np.ndarray:
 def _icp(scan: Surface, ref: Surface, q, qn, p, pn, s, r, t, trim, steps: int, exact: bool = True):
     """Batched trimmed two-way ICP; returns refined (s, r, t) and per-hypothesis scores.
 
-    ``exact=False`` pairs with the nearest of many surface samples (k-d tree) instead of the exact surface.
+    ``exact=False`` pairs with the nearest of many surface samples (voxel table) instead of the exact surface.
+    Exact closest points are asked only for the points that can matter (:func:`_exact_forward`; backwards, the
+    pairs within the distance bound): the answer is the same as with every point queried.
     """
-    if exact:
-        ref_closest, scan_closest = ref.closest, scan.closest
-    else:
-        ref_closest, scan_closest = ref.nearest_sample, scan.nearest_sample
     b, n = len(s), len(q)
     for k in range(steps + 1):
         x = sim.apply_batch(s, r, t, q)                                           # scan samples in the ref frame
-        pos, face, dist = ref_closest(x.reshape(-1, 3))
-        pos, dist = pos.reshape(b, n, 3), dist.reshape(b, n)
+        if exact:
+            pos, face, dist = _exact_forward(ref, x, qn, r, trim)
+        else:
+            pos, face, dist = ref.nearest_sample(x.reshape(-1, 3))
+            pos, dist = pos.reshape(b, n, 3), dist.reshape(b, n)
         agree = _dot3(np.take(ref.normals, face, axis=0).reshape(b, n, 3),
                       np.matmul(qn, np.transpose(r, (0, 2, 1)))) > _COS_NORMAL
         dmask = np.where(agree & np.isfinite(dist), dist, _FAR)
@@ -119,18 +120,63 @@ def _icp(scan: Surface, ref: Surface, q, qn, p, pn, s, r, t, trim, steps: int, e
         # reference samples → scan (in the scan's coordinates), kept where the scan has data close by
         inv_r = np.transpose(r, (0, 2, 1))
         y = np.matmul(p[None] - t[:, None], r) / s[:, None, None]
-        qpos, qface, _ = scan_closest(y.reshape(-1, 3))
+        bound = np.maximum(2.5 * med, _FLOOR_MM)                 # ref mm: farther pairs do not count
+        if exact:   # a point surely beyond the bound (in scan units) is not asked: its pair is not used
+            limit = np.repeat(bound / s * (1.0 + 1e-6), len(p))
+            qpos, qface, qdist = scan.closest_beyond(y.reshape(-1, 3), limit)
+        else:
+            qpos, qface, qdist = scan.nearest_sample(y.reshape(-1, 3))
         qpos = qpos.reshape(b, len(p), 3)
         back = sim.apply_batch(s, r, t, qpos)
         gap = back - p[None]
-        d_b = np.sqrt(_dot3(gap, gap))
+        d_b = np.where(np.isfinite(qdist.reshape(b, len(p))), np.sqrt(_dot3(gap, gap)), np.inf)
         agree_b = _dot3(np.matmul(np.take(scan.normals, qface, axis=0).reshape(b, len(p), 3), inv_r), pn[None]) > _COS_NORMAL
-        w_b = (agree_b & (d_b < np.maximum(2.5 * med, _FLOOR_MM)[:, None])).astype(float)
+        w_b = (agree_b & (d_b < bound[:, None])).astype(float)
         if k == steps:
             return s, r, t, trim, med, inlier, w_b.mean(1)
         s2, r2, t2 = sim.fit_batch_parts([(q, pos, w_f), (qpos, p, w_b)])   # pairs both ways, one fit
         ok = ((w_f.sum(1) + w_b.sum(1)) >= 12) & np.isfinite(s2) & (s2 > 0.5 * s) & (s2 < 2.0 * s)   # a collapsing fit keeps its pose
         s, r, t = np.where(ok, s2, s), np.where(ok[:, None, None], r2, r), np.where(ok[:, None], t2, t)
+
+
+def _exact_forward(ref: Surface, x: np.ndarray, qn: np.ndarray, r: np.ndarray, trim: np.ndarray):
+    """Exact closest reference points for the scan samples x (B, n, 3) as far as _icp uses them.
+
+    _icp uses of these distances only order statistics (the median of all, the trim quantile of the agreeing
+    ones) and pairs below them. So per hypothesis a radius T is guessed from the lower bounds; points surely
+    beyond it are not asked (distance inf). If the statistics then all lie below T they are the same as with
+    every point known; where they do not, T is doubled (the ring between is asked), up to three times, then
+    every point is asked.
+    Returns positions (B, n, 3), faces (B·n,), distances (B, n)."""
+    b, n = x.shape[:2]
+    flat = x.reshape(-1, 3)
+    lb = ref.lower_bound(flat).reshape(b, n)
+    k_cut = np.clip((trim * (n - 1)).round().astype(int), 0, n - 1)
+    lb_sorted = np.sort(lb, axis=1)
+    guess = np.maximum(2.0 * lb_sorted[:, n // 2], lb_sorted[np.arange(b), k_cut])
+    radius = np.maximum(1.25 * guess, _FLOOR_MM) + 2.0 * ref.lower_bound_step()
+    pos, face, dist = ref.closest_beyond(flat, np.repeat(radius, n))
+    pos, dist = pos.reshape(b, n, 3), dist.reshape(b, n)
+    for round_ in range(4):
+        agree = _dot3(np.take(ref.normals, face, axis=0).reshape(b, n, 3),
+                      np.matmul(qn, np.transpose(r, (0, 2, 1)))) > _COS_NORMAL
+        below = dist < radius[:, None]                # known exactly and below the radius
+        with np.errstate(invalid="ignore"):
+            median = np.median(dist, axis=1)
+        known = ((below.sum(1) > n // 2) & (np.maximum(2.0 * median, _FLOOR_MM) <= radius)
+                 & ((agree & below).sum(1) > k_cut))
+        if known.all():
+            break
+        last = round_ == 3
+        radius = np.where(known, radius, np.inf if last else 2.0 * radius)   # widen where not yet known
+        ask = (~np.isfinite(dist) & (lb < radius[:, None])).ravel()
+        if ask.any():
+            idx = np.flatnonzero(ask)
+            p2, f2, d2 = ref.closest(flat[idx])
+            pos.reshape(-1, 3)[idx], face[idx], dist.reshape(-1)[idx] = p2, f2, d2
+        if last:
+            break
+    return pos, face, dist
 
 
 def _dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:

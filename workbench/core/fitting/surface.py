@@ -48,6 +48,29 @@ class Surface:
             self._grid = NearestGrid(pts, faces)
         return self._grid.query(points)
 
+    def lower_bound(self, points: np.ndarray) -> np.ndarray:
+        """(N,) a distance that the surface is certainly not closer than (:class:`DistanceBound`, O(1) each)."""
+        if getattr(self, "_bound", None) is None:
+            self._bound = DistanceBound(self.mesh)
+        return self._bound.query(points)
+
+    def lower_bound_step(self) -> float:
+        """Voxel size of :meth:`lower_bound` (its bound is loose by up to about twice this)."""
+        self.lower_bound(np.zeros((0, 3)))
+        return self._bound.step
+
+    def closest_beyond(self, points: np.ndarray, limit: np.ndarray):
+        """:meth:`closest` for the points that may lie closer than ``limit`` (N,); the others, certainly at
+        ``limit`` or farther (by :meth:`lower_bound`), are not queried: distance inf, position the point itself,
+        face 0. Far points are the slow ones for open3d, and a caller that only uses pairs within a bound does
+        not need them."""
+        pts = np.asarray(points, float).reshape(-1, 3)
+        ask = self.lower_bound(pts) < limit
+        pos, face, dist = pts.copy(), np.zeros(len(pts), np.int64), np.full(len(pts), np.inf)
+        if ask.any():
+            pos[ask], face[ask], dist[ask] = self.closest(pts[ask])
+        return pos, face, dist
+
     def cast(self, origins: np.ndarray, directions: np.ndarray):
         """Hit distance (N,) (inf where none) and face (N,) for unit rays, one open3d call."""
         import open3d as o3d
@@ -140,3 +163,51 @@ class NearestGrid:
             near[out] = pts[out]
             dist[out] = np.inf
         return near, np.take(self.faces, k), dist
+
+
+class DistanceBound:
+    """A certain lower bound of the distance from any point to a mesh, by table look-up: voxels touched by a
+    triangle's bounding box are occupied, and a point x in voxel v is at least |c_v − c_w| − |x − c_v| − √3/2
+    voxel from the surface (c_w: the centre of the nearest occupied voxel; a surface point lies within √3/2 voxel
+    of its voxel's centre); outside the grid, the distance to the mesh's bounding box. Lets exact closest-point queries skip the points
+    a caller would discard anyway."""
+
+    CELLS = 64                    # voxels along the longest side of the mesh's bounding box
+
+    def __init__(self, mesh: Mesh):
+        from scipy import ndimage
+
+        v = mesh.vertices[mesh.faces]
+        self.lo, self.hi = mesh.vertices.min(0), mesh.vertices.max(0)
+        self.step = float(max((self.hi - self.lo).max(), 1e-12) / self.CELLS)
+        self.origin = self.lo - self.step
+        self.shape = np.floor((self.hi - self.origin) / self.step).astype(int) + 2
+        lo = np.clip(np.floor((v.min(1) - self.origin) / self.step).astype(np.int64), 0, self.shape - 1)
+        hi = np.clip(np.floor((v.max(1) - self.origin) / self.step).astype(np.int64), 0, self.shape - 1)
+        span = hi - lo + 1
+        free = np.ones(self.shape, bool)
+        small = (span <= 3).all(1)
+        for d in np.ndindex(3, 3, 3):                      # boxes of up to 3 voxels a side, vectorised
+            sel = small & (np.array(d) < span).all(1)
+            c = lo[sel] + d
+            free[c[:, 0], c[:, 1], c[:, 2]] = False
+        for a, b in zip(lo[~small], hi[~small] + 1):       # the few larger triangles, one box each
+            free[a[0]:b[0], a[1]:b[1], a[2]:b[2]] = False
+        self.voxels = (ndimage.distance_transform_edt(free) - 0.5 * np.sqrt(3.0)) * self.step
+        # float32 closest points (open3d) are accurate to ~1e-7 of the size: keep a margin well above that
+        self.margin = 1e-5 * float(np.linalg.norm(self.hi - self.lo)) + 1e-12
+
+    def query(self, points: np.ndarray) -> np.ndarray:
+        pts = np.asarray(points, float).reshape(-1, 3)
+        gap = np.maximum(np.maximum(self.lo - pts, pts - self.hi), 0.0)
+        box = np.sqrt(gap[:, 0] ** 2 + gap[:, 1] ** 2 + gap[:, 2] ** 2)
+        u = (pts - self.origin) / self.step
+        m = (u >= 0) & (u < self.shape)
+        inside = m[:, 0] & m[:, 1] & m[:, 2]
+        u[~inside] = 0.0
+        c = u.astype(np.int64)
+        off = u - c - 0.5                                  # from the voxel centre, in voxels
+        off = np.sqrt(off[:, 0] ** 2 + off[:, 1] ** 2 + off[:, 2] ** 2) * self.step
+        grid = np.where(inside, self.voxels[c[:, 0], c[:, 1], c[:, 2]] - off, 0.0)
+        out = np.maximum(np.maximum(box, grid) - self.margin, 0.0)
+        return np.where(np.isfinite(pts).all(1), out, 0.0)   # NaN: no bound (it is queried and gives NaN)
