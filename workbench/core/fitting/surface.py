@@ -26,8 +26,9 @@ class Surface:
     def border(self) -> np.ndarray:
         """(F,) True for faces touching a hole or the scan's edge: samples there are unreliable."""
         if self._border is None:
-            edges = np.sort(self.mesh.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-            _, inv, cnt = np.unique(edges, axis=0, return_inverse=True, return_counts=True)
+            edges = np.sort(self.mesh.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1).astype(np.int64)
+            key = edges[:, 0] * (int(edges.max(initial=0)) + 1) + edges[:, 1]   # one integer per edge: a 1-D
+            _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)   # unique, not row-wise
             self._border = (cnt[inv.reshape(-1)] == 1).reshape(-1, 3).any(axis=1)
         return self._border
 
@@ -136,7 +137,7 @@ class NearestGrid:
         owner[tuple(cell.T)] = np.arange(len(samples))
         idx = ndimage.distance_transform_edt(occupied, return_distances=False, return_indices=True)
         self.nearest = owner[tuple(idx)]                 # sample index per voxel
-        self._flat = self.nearest.ravel()                # the same, by flat voxel index (one gather a query)
+        self._flat = self.nearest.ravel().astype(np.int32)   # the same, by flat voxel index (one gather a query)
         self._strides = np.array([self.shape[1] * self.shape[2], self.shape[2], 1], np.int64)
         self.samples, self.faces = samples, faces
 
