@@ -120,7 +120,8 @@ def run(ref, name, st, module=dense, label="", repeat=1) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--refresh", action="store_true", help="recompute the cached starts")
-    ap.add_argument("--only", nargs="*", default=None, help="case names (lps humface humface+7 dummyhead synthetic synth-auto)")
+    ap.add_argument("--only", nargs="*", default=None,
+                    help="case names (lps humface humface+7 dummyhead synthetic synth-auto)")
     ap.add_argument("--set", nargs="*", default=[], help="CONST=VALUE overrides of dense's module constants")
     ap.add_argument("--against", default=None, help="another dense.py, run after ours on each scan ('/old')")
     ap.add_argument("--repeat", type=int, default=1, help="runs per scan (times: the fastest)")

@@ -274,8 +274,30 @@ def test_dense_fit_backs_off_folds(ref, synthetic):
     assert r.vertices.shape == ref.skin.vertices.shape
     assert r.backed_off.any() and not r.backed_off.all()                # it did back off, and only locally
     # the first rounds back off the offending triangles' own vertices, not whole rings around them: measured
-    # 504 of 4242 held (a ring around every fold from the first round on held 929)
-    assert r.backed_off.sum() < 700, r.backed_off.sum()
+    # 245 of 4242 held (a ring around every fold from the first round on held 929)
+    assert r.backed_off.sum() < 600, r.backed_off.sum()
+
+
+def test_dense_softest_level_keeps_vertices_without_data_stiff(ref, fitted, monkeypatch):
+    # the last, softest level is for the skin the scan sees; where a vertex has no counterpart of its own it stays
+    # at the previous level's stiffness, so the skin there does not roughen
+    result, _ = fitted
+    r = result.dense
+    assert dense.STIFFNESS[-1] < dense.NODATA_STIFFNESS <= dense.STIFFNESS[-2]
+    lap = dense.graph_laplacian(ref.skin.faces, ref.skin.n_vertices)
+    scan = Surface(result.working_scan)
+
+    def rough(rr):
+        no_data = np.isnan(metrics.skin_scan_distance(ref.skin.with_vertices(rr.vertices), scan))
+        move = rr.vertices - rr.start
+        return (np.linalg.norm(lap @ move, axis=1) / np.asarray(lap.diagonal()))[no_data].max()
+
+    start = ref.skin.with_vertices(r.start)
+    kept = dense.dense_fit(start, scan, reference=ref.skin)
+    monkeypatch.setattr(dense, "NODATA_STIFFNESS", 0.0)
+    soft = dense.dense_fit(start, scan, reference=ref.skin)
+    # measured 0.45 (0.47 with the five levels before, which ended at 0.03 everywhere), 0.75 without the floor
+    assert rough(kept) < 0.5 and rough(soft) > rough(kept) + 0.15, (rough(kept), rough(soft))
 
 
 def test_dense_solve_reuses_its_ordering(ref):

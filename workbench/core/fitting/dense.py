@@ -24,10 +24,10 @@ from ..mesh import Mesh, barycentric_of, unique_edges
 from . import metrics
 from .surface import Surface
 
-STIFFNESS = (3.0, 1.0, 0.3, 0.1, 0.03)  # membrane weight per outer step (stiff → soft), × the data weight 1
+STIFFNESS = (3.0, 1.0, 0.3, 0.1, 0.03, 0.01)  # membrane weight per level (stiff → soft), × the data weight 1
 BENDING = 0.3                          # bending (Laplacian²) weight relative to the membrane weight
-ITERATIONS = (1, 1, 1, 1, 2)           # correspondence updates per stiffness level (an int: the same for all)
-BOUND_MM = (15.0, 12.0, 10.0, 8.0, 8.0)  # largest accepted vertex-to-scan distance per level (working mm)
+ITERATIONS = (1, 1, 1, 1, 1, 2)        # correspondence updates per stiffness level (an int: the same for all)
+BOUND_MM = (15.0, 12.0, 10.0, 8.0, 8.0, 8.0)  # largest accepted vertex-to-scan distance per level (working mm)
 COS_MIN = np.cos(np.radians(45.0))     # skin normal vs. scan normal at an accepted counterpart
 PLANE = 0.8                            # share of point-to-plane (sliding allowed) vs. point-to-point pull
 SCAN_WEIGHT = 2.0                      # weight of the scan → skin pulls relative to skin → scan
@@ -38,8 +38,10 @@ OCCLUDED_RINGS = 1                     # … nor its neighbours this many edges 
 BORDER_RINGS = 0                       # the neck cut (0: its own vertices only) takes no data term
 BACKOFF_ROUNDS = 6                     # re-solves per step to undo folds (0, 0, 1, 1, 2, 2 rings)
 BACKOFF_RING0 = 0                      # rings beyond a fold's own vertices backed off in the first rounds
+NODATA_STIFFNESS = 0.03                # the least stiffness of a vertex without a counterpart of its own
 ANCHOR = 1.0                           # first weight holding a backed-off vertex at the TPS skin (×10 a round)
 PIN_WEIGHT = 10.0                      # weight of a placed landmark (a vertex's own pull weighs ≤ 1)
+QUERY_MARGIN = 1e-3                    # mm: float32 closest points are exact to far less than this
 FOLLOW_POINTS = 700                    # skin vertices that steer the TPS carrying the rest of the head
 FOLLOW_SMOOTHING = 0.5                 # its λ (mm): the residual is small and goes to the skin alone
 
@@ -65,12 +67,23 @@ def graph_laplacian(faces: np.ndarray, n: int) -> sp.csr_matrix:
 def regulariser(edges: np.ndarray, n: int, stiff: np.ndarray) -> sp.csr_matrix:
     """Membrane + bending on the displacement: Bᵀ S B + BENDING · Kᵀ S K (B edge incidence, K = BᵀB the graph
     Laplacian, S the per-edge / per-vertex stiffness multipliers raised where a fold was undone)."""
-    m = len(edges)
-    b = sp.csr_matrix((np.r_[np.ones(m), -np.ones(m)], (np.r_[np.arange(m), np.arange(m)], edges.T.ravel())),
-                      shape=(m, n))
-    s_edge = np.maximum(stiff[edges[:, 0]], stiff[edges[:, 1]])
-    k = (b.T @ b).tocsr()
-    return (b.T @ sp.diags(s_edge) @ b + BENDING * (k.T @ sp.diags(stiff) @ k)).tocsr()
+    return _Regulariser(edges, n)(stiff)
+
+
+class _Regulariser:
+    """:func:`regulariser` for one topology and many stiffnesses (B and K built once)."""
+
+    def __init__(self, edges: np.ndarray, n: int):
+        m = len(edges)
+        self.edges = edges
+        self.b = sp.csr_matrix((np.r_[np.ones(m), -np.ones(m)], (np.r_[np.arange(m), np.arange(m)],
+                                                                  edges.T.ravel())), shape=(m, n))
+        self.bt = self.b.T.tocsr()
+        self.k = (self.bt @ self.b).tocsr()            # symmetric: Kᵀ = K
+
+    def __call__(self, stiff: np.ndarray) -> sp.csr_matrix:
+        s_edge = np.maximum(stiff[self.edges[:, 0]], stiff[self.edges[:, 1]])
+        return (self.bt @ sp.diags(s_edge) @ self.b + BENDING * (self.k @ sp.diags(stiff) @ self.k)).tocsr()
 
 
 def _rings(faces: np.ndarray, seed: np.ndarray, rings: int, n: int) -> np.ndarray:
@@ -99,6 +112,11 @@ def counterparts(points: np.ndarray, normals: np.ndarray, scan: Surface, bound: 
     Acceptable: within ``bound``, scan normal within the angle of the vertex normal, not on a hole-border
     face. Returns (target (N, 3), scan normal (N, 3), distance (N,), accepted (N,)).
     """
+    return _counterparts(points, normals, scan, bound, cos_min)[:4]
+
+
+def _counterparts(points, normals, scan: Surface, bound: float, cos_min: float = COS_MIN):
+    """:func:`counterparts`, plus each point's distance to the scan (N,)."""
     pos, face, dist = scan.closest(points)
     t, rface = scan.cast_both(points, normals)
     cands = [(pos, face, dist)]
@@ -116,7 +134,7 @@ def counterparts(points: np.ndarray, normals: np.ndarray, scan: Surface, bound: 
         target = np.where(better[:, None], p, target)
         tnormal = np.where(better[:, None], scan.normals[f], tnormal)
     accepted = np.isfinite(best)
-    return target, tnormal, np.where(accepted, best, np.nan), accepted
+    return target, tnormal, np.where(accepted, best, np.nan), accepted, dist
 
 
 def occluded(skin: Mesh, reach: float = OCCLUDED_MM) -> np.ndarray:
@@ -142,10 +160,12 @@ def _robust(dist: np.ndarray, bound: float) -> np.ndarray:
 def _scan_pulls(skin: Mesh, samples: np.ndarray, snormals: np.ndarray, bound: float, skin_border: np.ndarray):
     """Scan samples → their closest skin points (rows of barycentric weights), where acceptable.
 
-    Returns (B sparse (m, V), targets (m, 3), weights (m,), skin triangle (m, 3)) for the accepted samples.
+    Returns (B sparse (m, V), targets (m, 3), weights (m,), skin triangle (m, 3)) for the accepted samples, and
+    every sample's distance to the skin.
     """
     surf = Surface(skin)
     pos, face, dist = surf.closest(samples)
+    near = dist
     good = (dist <= bound) & ((surf.normals[face] * snormals).sum(1) >= COS_MIN)
     tri = skin.faces[face]
     good &= ~skin_border[tri].any(1)                      # the neck cut: scan below it has no counterpart
@@ -154,7 +174,7 @@ def _scan_pulls(skin: Mesh, samples: np.ndarray, snormals: np.ndarray, bound: fl
     m = len(tri)
     b = sp.csr_matrix((bary.ravel(), (np.repeat(np.arange(m), 3), tri.ravel())), shape=(m, skin.n_vertices))
     target = _pull(pos, samples[good], snormals[good])
-    return b, target, _robust(dist[good], bound), tri
+    return b, target, _robust(dist[good], bound), tri, near
 
 
 def _solve(reg: sp.csr_matrix, w: np.ndarray, rhs_v: np.ndarray, b: sp.csr_matrix, wb: np.ndarray,
@@ -209,6 +229,8 @@ def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, sampl
     x0 = skin.vertices.copy()
     x0_normals = skin.face_normals()
     ref_normals = x0_normals if reference is None else reference.face_normals()
+    # a triangle already over in the start cannot be undone here: only its turning from the start counts
+    ref_normals = np.where(((ref_normals * x0_normals).sum(1) < 0)[:, None], x0_normals, ref_normals)
     edges = unique_edges(faces)
     no_data = _rings(faces, border_vertices(faces, n), BORDER_RINGS, n)
     no_data |= _rings(faces, occluded(skin), OCCLUDED_RINGS, n)
@@ -227,6 +249,7 @@ def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, sampl
     timings = {"correspond_s": 0.0, "solve_s": 0.0, "check_s": 0.0}
 
     cache: dict = {}
+    make_reg = _Regulariser(edges, n)
     order: dict = {}                                   # one fill-reducing ordering for every solve
     if pins is not None and len(pins[1]):
         tri = faces[pins[0].triangles]
@@ -239,16 +262,29 @@ def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, sampl
     def reg_of(stiff):                                 # rebuilt only after a back-off changed the stiffness
         key = stiff.tobytes()
         if cache.get("key") != key:
-            cache["key"], cache["reg"] = key, regulariser(edges, n, stiff)
+            cache["key"], cache["reg"] = key, make_reg(stiff)
         return cache["reg"]
+
+    # Lower bounds of the distances between skin vertices and the scan, and between scan samples and the skin:
+    # a point of the skin moves no farther than its vertices, so a distance shrinks by at most that motion. What
+    # is certainly beyond a step's bound (shoulders, hair, the back of the head of a face scan) is not queried.
+    low = {"v": np.zeros(n), "v_at": x0.copy(), "s": np.zeros(len(samples[0])), "s_at": np.zeros(len(samples[0])),
+           "moved": 0.0, "x": x0.copy()}
 
     def correspond(bound, x) -> dict:
         """Counterparts both ways at the current skin (reused by back-off re-solves of the same step)."""
         ta = time.perf_counter()
         cur = Mesh(x, faces)
-        target, tn, dist, ok = counterparts(x, cur.vertex_normals(), scan, bound)
-        ok &= ~no_data
-        b, tb, wb, tri = _scan_pulls(cur, samples[0], samples[1], bound, no_data)
+        nrm = cur.vertex_normals()
+        ask = (low["v"] - np.linalg.norm(x - low["v_at"], axis=1) <= bound + QUERY_MARGIN) & ~no_data
+        target, tn, dist, ok = x.copy(), nrm.copy(), np.full(n, np.nan), np.zeros(n, bool)
+        target[ask], tn[ask], dist[ask], ok[ask], low["v"][ask] = _counterparts(x[ask], nrm[ask], scan, bound)
+        low["v_at"][ask] = x[ask]
+        low["moved"] += float(np.linalg.norm(x - low["x"], axis=1).max())
+        low["x"] = x.copy()
+        ask = low["s"] - (low["moved"] - low["s_at"]) <= bound + QUERY_MARGIN
+        b, tb, wb, tri, low["s"][ask] = _scan_pulls(cur, samples[0][ask], samples[1][ask], bound, no_data)
+        low["s_at"][ask] = low["moved"]
         timings["correspond_s"] += time.perf_counter() - ta
         return {"ok": ok, "w": np.where(ok, _robust(np.nan_to_num(dist), bound), 0.0),
                 "pull": np.where(ok[:, None], _pull(x, target, tn), x0), "dist": dist,
@@ -261,7 +297,9 @@ def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, sampl
         w_all = w + anchor                             # backed-off vertices are held at the TPS skin
         rhs_v = (w[:, None] * c["pull"] + anchor[:, None] * x0) / np.maximum(w_all, 1e-12)[:, None]
         rows = ~off[c["tri"]].any(1)
-        new = _solve(alpha * reg_of(stiff), w_all, rhs_v, sp.vstack([c["b"][rows], pin_b]).tocsr(),
+        # the softest levels are for the skin the scan sees: a vertex without a counterpart of its own stays stiffer
+        s_eff = stiff * np.where(ok, 1.0, NODATA_STIFFNESS / alpha) if NODATA_STIFFNESS > alpha else stiff
+        new = _solve(alpha * reg_of(s_eff), w_all, rhs_v, sp.vstack([c["b"][rows], pin_b]).tocsr(),
                      np.r_[SCAN_WEIGHT * c["wb"][rows], pin_w], np.vstack([c["tb"][rows], pin_t]), x0, order)
         timings["solve_s"] += time.perf_counter() - tb_
         accepted[:] = ok
@@ -289,24 +327,21 @@ def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, sampl
         anchor[near] = np.maximum(anchor[near] * 10.0, ANCHOR)
 
     per_level = list(iterations) if np.ndim(iterations) else [int(iterations)] * len(stiffness)
-    clean = False                                      # the last check covered crossings and found none
     for level, (alpha, bound, count) in enumerate(zip(stiffness, bounds, per_level)):
         for it in range(count):
             c = correspond(bound, x)
             new = solve(alpha, c)
             # undo folds and crossings before going softer: a fold that comes back takes a wider neighbourhood;
             # crossings are looked for after the first solve of a step, and again while they persist
-            crossed, clean = True, False
+            crossed = True
             for round_ in range(BACKOFF_ROUNDS):
-                self_check = crossed
-                bad, crossed = bad_faces(new, self_check)
+                bad, crossed = bad_faces(new, crossed)
                 if not bad.any():
-                    clean = self_check
                     break
                 back_off(bad, BACKOFF_RING0 + round_ // 2)
                 new = solve(alpha, c)
             x = new
-    bad = np.zeros(len(faces), bool) if clean else bad_faces(x, True)[0]
+    bad = bad_faces(x, True)[0]
     if bad.any():   # still folded: blend back to the fold-free TPS skin around it, over three rings
         seed = np.isin(np.arange(n), faces[bad].ravel())
         hold = sum(_rings(faces, seed, r, n).astype(float) for r in (1, 2, 3)) / 3.0   # 1, 2/3, 1/3 by ring
