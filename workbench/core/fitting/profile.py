@@ -174,9 +174,8 @@ def _icp2d_batch(s, r, t, scan_yz, ref_yz, tree_ref, tree_scan, steps: int = _ST
         d_f, i_f = tree_ref.query(moved.reshape(-1, 2), distance_upper_bound=float(far.max()) * (1 + 1e-9))
         d_f, i_f = d_f.reshape(len(h), n_scan), np.minimum(i_f, n_ref - 1).reshape(len(h), n_scan)
         keep_f = d_f <= far[:, None]
-        src = np.concatenate([scan_yz[i_b], np.broadcast_to(scan_yz, (len(h), n_scan, 2))], axis=1)
-        dst = np.concatenate([np.broadcast_to(ref_yz, (len(h), n_ref, 2)), ref_yz[i_f]], axis=1)
-        s2, r2, t2 = _fit2d_batch(src, dst, np.concatenate([keep_b, keep_f], axis=1).astype(float))
+        s2, r2, t2 = _fit2d_batch(scan_yz[i_b], ref_yz, keep_b.astype(float), scan_yz, ref_yz[i_f],
+                                  keep_f.astype(float))
         ok = (0.75 < s2) & (s2 < 1.33)             # the rough pose's size may be refined, not reinvented
         moved_by = np.abs(s2 / sh - 1.0) + np.abs(r2[:, 1, 0] - rh[:, 1, 0]) + np.linalg.norm(t2 - th, axis=1) * 1e-3
         upd = h[ok]
@@ -189,17 +188,24 @@ def _icp2d_batch(s, r, t, scan_yz, ref_yz, tree_ref, tree_scan, steps: int = _ST
     return s, r, t, trimmed.mean(1), (d_b < 2.0).mean(1)
 
 
-def _fit2d_batch(src: np.ndarray, dst: np.ndarray, w: np.ndarray):
-    """:func:`_fit2d` per row over the pairs with weight 1 (w is 0/1): src, dst (H, N, 2)."""
-    n = np.maximum(w.sum(1), 1e-12)
-    ms = (w[..., None] * src).sum(1) / n[:, None]
-    md = (w[..., None] * dst).sum(1) / n[:, None]
-    a, b = src - ms[:, None], dst - md[:, None]
-    cov = np.matmul(np.transpose(b * w[..., None], (0, 2, 1)), a) / n[:, None, None]
-    u, sig, vt = np.linalg.svd(cov)
-    sign = np.sign(np.linalg.det(u @ vt))
-    d = np.stack([np.ones_like(sign), np.where(sign == 0, 1.0, sign)], 1)
-    r = u @ (d[..., None] * vt)
-    var = (w * (a ** 2).sum(-1)).sum(1) / n
-    s = (sig * d).sum(1) / np.maximum(var, 1e-12)
+def _fit2d_batch(src_b, dst_b, w_b, src_f, dst_f, w_f):
+    """:func:`_fit2d` per row over the pairs with weight 1 (w is 0/1), from two pair sets without joining them:
+    reference → scan (src_b (H, R, 2) gathered, dst_b (R, 2) shared) and scan → reference (src_f (S, 2) shared,
+    dst_f (H, S, 2) gathered). Raw moments by matrix products; the 2D rotation in closed form (the angle of the
+    cross-covariance), which is what the SVD gives."""
+    n = np.maximum(w_b.sum(1) + w_f.sum(1), 1e-12)
+    wb, wf = w_b[:, None, :], w_f[:, None, :]
+    ms = (np.matmul(wb, src_b)[:, 0] + w_f @ src_f) / n[:, None]
+    md = (w_b @ dst_b + np.matmul(wf, dst_f)[:, 0]) / n[:, None]
+    # Σ w d sᵀ / n − md msᵀ
+    cov = (np.matmul(np.transpose(src_b * w_b[..., None], (0, 2, 1)), dst_b).transpose(0, 2, 1)
+           + np.matmul(np.transpose(dst_f * w_f[..., None], (0, 2, 1)), src_f)) / n[:, None, None]
+    cov -= md[:, :, None] * ms[:, None, :]
+    ss = (np.matmul(wb, (src_b ** 2).sum(-1)[..., None])[:, 0, 0] + w_f @ (src_f ** 2).sum(-1)) / n
+    var = ss - (ms ** 2).sum(1)
+    cs, sn = cov[:, 0, 0] + cov[:, 1, 1], cov[:, 1, 0] - cov[:, 0, 1]
+    norm = np.hypot(cs, sn)                         # σ1 ± σ2 of the SVD: the best rotation's trace
+    c, si = np.where(norm > 0, cs / np.where(norm > 0, norm, 1.0), 1.0), np.where(norm > 0, sn / np.where(norm > 0, norm, 1.0), 0.0)
+    r = np.stack([np.stack([c, -si], -1), np.stack([si, c], -1)], -2)
+    s = norm / np.maximum(var, 1e-12)
     return s, r, md - s[:, None] * np.matmul(r, ms[..., None])[..., 0]

@@ -94,8 +94,10 @@ class Surface:
 
     def sample(self, count: int, seed: int = 0, mask: np.ndarray | None = None):
         """Area-weighted random surface points (count, 3) and their faces, seeded for reproducibility."""
-        v = self.mesh.vertices[self.mesh.faces]
-        area = 0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1)
+        if getattr(self, "_area", None) is None:      # the same for every call: computed once
+            v = self.mesh.vertices[self.mesh.faces]
+            self._area = 0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1)
+        area = self._area
         if mask is not None:
             area = np.where(mask, area, 0.0)
         rng = np.random.default_rng(seed)
@@ -103,7 +105,8 @@ class Surface:
         r = rng.random((count, 2))
         flip = r.sum(1) > 1
         r[flip] = 1 - r[flip]
-        pts = v[face, 0] + r[:, :1] * (v[face, 1] - v[face, 0]) + r[:, 1:] * (v[face, 2] - v[face, 0])
+        v = self.mesh.vertices[self.mesh.faces[face]]
+        pts = v[:, 0] + r[:, :1] * (v[:, 1] - v[:, 0]) + r[:, 1:] * (v[:, 2] - v[:, 0])
         return pts, face
 
 
