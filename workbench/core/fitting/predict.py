@@ -4,10 +4,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ..errors import LandmarkError
 from ..mesh import Mesh
 from ..warp import SimilarityWarp, ThinPlateSpline
+from .landmark_fit import fit_landmarks
 from .surface import Surface
 
 SNAP_MM = 8.0                          # a prediction snaps to the scan only within this distance …
@@ -17,6 +19,7 @@ PATCH_SHIFT_MM = 6.0                   # a patch that would have to move farther
 PATCH_COVER = 0.4                      # … nor one whose points find the scan less often than this
 PATCH_ITERATIONS = 25
 AFFINE_RIDGE = 2.0                     # mm²: pull of an affine patch towards the identity
+ANCHOR_MM = 60.0                       # unplaced landmarks this far from all placed ones follow their similarity
 AFFINE_STRETCH = 1.4                   # an affine patch stretched or shrunk beyond this is not trusted
 # the mouth stretches (a wider or narrower mouth): there an affine patch beat a translation on 4 of 8 synthetic
 # seeds and lost on none by more than 0.1 mm; at the eyes it lost (en_l 1.8 → 2.5 mm on seed 0)
@@ -61,8 +64,6 @@ def snap(points: np.ndarray, normals: np.ndarray, scan: Surface, snap_mm: float 
 
 def _patches(reference_skin: Mesh, moved_vertices: np.ndarray, ref_points: np.ndarray, radius: float):
     """The warped reference skin vertices within ``radius`` of each landmark: (patch id, points, normals)."""
-    from scipy.spatial import cKDTree
-
     groups = cKDTree(reference_skin.vertices).query_ball_point(ref_points, radius)
     gid = np.repeat(np.arange(len(groups)), [len(g) for g in groups])
     vid = np.concatenate([np.asarray(g, int) for g in groups]) if len(gid) else np.zeros(0, int)
@@ -147,18 +148,44 @@ def patch_affine(reference_skin: Mesh, moved_vertices: np.ndarray, ref_points: n
     return np.where(trusted[:, None], shift, 0.0), trusted
 
 
-def landmark_warp_from(ref_pos: np.ndarray, target: np.ndarray, names: list, smoothing: float = 0.0):
-    """Similarity for 3 landmarks, thin-plate spline from 4 (similarity when the 4+ are coplanar)."""
+def match_landmarks(reference_head, start: np.ndarray, fixed: np.ndarray, surface: Surface) -> np.ndarray:
+    """Landmarks moved onto the scan's features: all unplaced ones together first, so the whole face's shape
+    moves them (`landmark_fit.fit_landmarks`), then each one by the shape around it (`patch_match`, and
+    `patch_affine` at the mouth). ``start``: (n, 3) first guesses; ``fixed``: (n,) bool, kept. Not snapped."""
+    names, ref_pos, _ = reference_landmarks(reference_head)
+    joint = fit_landmarks(reference_head.skin, ref_pos, start, surface, fixed)
+    pred, moved = joint.positions, joint.skin
+    shift, _ = patch_match(reference_head.skin, moved, ref_pos, surface)
+    mouth = np.flatnonzero(np.isin(names, AFFINE_LANDMARKS))
+    stretched, trusted = patch_affine(reference_head.skin, moved, ref_pos[mouth], pred[mouth], surface)
+    shift[mouth[trusted]] = stretched[trusted]              # translation where the affine is doubtful
+    return np.where(fixed[:, None], start, pred + shift)
+
+
+def landmark_warp_from(ref_pos: np.ndarray, target: np.ndarray, names: list, smoothing: float = 0.0,
+                       others: np.ndarray | None = None):
+    """Similarity for 3 landmarks, thin-plate spline from 4 (similarity when the 4+ are coplanar).
+
+    ``others``: the reference landmarks that were not placed. Those farther than ANCHOR_MM from every placed
+    one are tied to the similarity of the placed ones: a few landmarks all on the face (eye corners and a mouth
+    corner lie nearly in one plane) leave the spline's affine part free out of that plane, and it would throw
+    the nose tip 200-300 mm off; anchored, the spline bends the face and leaves the far head to the similarity.
+    """
     if len(names) < 3:
         raise LandmarkError(f"warp-assisted placement needs at least 3 placed landmarks; got {len(names)} "
                             f"({', '.join(names) or 'none'}). Place three well-spread ones first "
                             "(e.g. ex_r, ex_l, prn).")
+    similarity = SimilarityWarp(ref_pos, target, names=names)
     if len(names) == 3:
-        return SimilarityWarp(ref_pos, target, names=names)
+        return similarity
+    src, dst = ref_pos, target
+    if others is not None and len(others):
+        far = others[cKDTree(ref_pos).query(others)[0] > ANCHOR_MM]
+        src, dst = np.vstack([ref_pos, far]), np.vstack([target, similarity.transform(far)])
     try:
-        return ThinPlateSpline(ref_pos, target, smoothing=smoothing, names=names)
+        return ThinPlateSpline(src, dst, smoothing=smoothing)
     except Exception:
-        return SimilarityWarp(ref_pos, target, names=names)
+        return similarity
 
 
 def predict_landmarks(reference_head, placed: dict, scan: Mesh | Surface, snap_mm: float = SNAP_MM,
@@ -179,18 +206,15 @@ def predict_landmarks(reference_head, placed: dict, scan: Mesh | Surface, snap_m
     target = np.array([np.asarray(placed[n], float).reshape(3) for n in fixed]).reshape(-1, 3)
     if not np.isfinite(target).all():
         raise LandmarkError("placed landmarks contain NaN or infinite coordinates.")
-    warp = landmark_warp_from(ref_pos[idx], target, fixed, smoothing)
+    warp = landmark_warp_from(ref_pos[idx], target, fixed, smoothing, np.delete(ref_pos, idx, axis=0))
     pred = warp.transform(ref_pos)
     # Normals follow the warp: finite difference along the reference normal.
     moved_n = warp.transform(ref_pos + ref_n) - pred
     moved_n /= np.maximum(np.linalg.norm(moved_n, axis=1, keepdims=True), 1e-12)
     if len(fixed) > 3:   # with a TPS the shape around each landmark is trustworthy enough to be matched
-        moved = warp.transform(reference_head.skin.vertices)
-        shift, _ = patch_match(reference_head.skin, moved, ref_pos, surface)
-        mouth = np.flatnonzero(np.isin(names, AFFINE_LANDMARKS))
-        stretched, trusted = patch_affine(reference_head.skin, moved, ref_pos[mouth], pred[mouth], surface)
-        shift[mouth[trusted]] = stretched[trusted]              # translation where the affine is doubtful
-        pred = pred + shift
+        start = pred.copy()
+        start[idx] = target
+        pred = match_landmarks(reference_head, start, np.isin(np.arange(len(names)), idx), surface)
     pos, ok, dist, conf = snap(pred, moved_n, surface, snap_mm)
     status = np.where(ok, "predicted", "mid-air").astype(object)
     pos[idx] = target
