@@ -88,11 +88,18 @@ def _starts(scan_pts: np.ndarray, scales: np.ndarray, ref_centre: np.ndarray, ra
     return sc, rt, tr
 
 
-def _row_quantile(values: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """(B, 1) per-row quantile with a per-row fraction q (B,)."""
-    v = np.sort(values, axis=1)
-    k = np.clip((q * (v.shape[1] - 1)).round().astype(int), 0, v.shape[1] - 1)
-    return v[np.arange(len(v)), k][:, None]
+def _trim_stats(dmask: np.ndarray, trim: np.ndarray):
+    """Per row of ``dmask`` (B, n) (_FAR for pairs that do not count): the trim quantile ``cut`` (B, 1) (the
+    value at rank round(trim (n − 1))) and the median of the values ≤ cut and < _FAR (1e9 where none: a
+    hypothesis that lost the scan). One sort: the kept values are the first ones of the sorted row."""
+    v = np.sort(dmask, axis=1)
+    rows = np.arange(len(v))
+    k = np.clip((trim * (v.shape[1] - 1)).round().astype(int), 0, v.shape[1] - 1)
+    cut = v[rows, k][:, None]
+    c = ((v <= cut) & (v < _FAR)).sum(1)
+    lo = v[rows, np.maximum((c - 1) // 2, 0)]
+    hi = v[rows, np.maximum(c // 2, 0)]
+    return cut, np.where(c > 0, 0.5 * (lo + hi), 1e9)
 
 
 def _icp(scan: Surface, ref: Surface, q, qn, p, pn, s, r, t, trim, steps: int, exact: bool = True):
@@ -106,17 +113,15 @@ def _icp(scan: Surface, ref: Surface, q, qn, p, pn, s, r, t, trim, steps: int, e
     for k in range(steps + 1):
         x = sim.apply_batch(s, r, t, q)                                           # scan samples in the ref frame
         if exact:
-            pos, face, dist = _exact_forward(ref, x, qn, r, trim)
+            pos, face, dist = _exact_forward(ref, x, qn, r, trim, median=k == steps)
         else:
             pos, face, dist = ref.nearest_sample(x.reshape(-1, 3))
             pos, dist = pos.reshape(b, n, 3), dist.reshape(b, n)
         agree = _dot3(np.take(ref.normals, face, axis=0).reshape(b, n, 3),
                       np.matmul(qn, np.transpose(r, (0, 2, 1)))) > _COS_NORMAL
         dmask = np.where(agree & np.isfinite(dist), dist, _FAR)
-        cut = _row_quantile(dmask, trim)
+        cut, med = _trim_stats(dmask, trim)
         w_f = (agree & (dmask <= cut) & (dmask < _FAR)).astype(float)
-        inlier = (agree & (dist < np.maximum(2.0 * np.median(dist, axis=1), _FLOOR_MM)[:, None])).mean(1)
-        med = _masked_median(dist, w_f > 0)
         # reference samples → scan (in the scan's coordinates), kept where the scan has data close by
         inv_r = np.transpose(r, (0, 2, 1))
         y = np.matmul(p[None] - t[:, None], r) / s[:, None, None]
@@ -133,18 +138,20 @@ def _icp(scan: Surface, ref: Surface, q, qn, p, pn, s, r, t, trim, steps: int, e
         agree_b = _dot3(np.matmul(np.take(scan.normals, qface, axis=0).reshape(b, len(p), 3), inv_r), pn[None]) > _COS_NORMAL
         w_b = (agree_b & (d_b < bound[:, None])).astype(float)
         if k == steps:
+            inlier = (agree & (dist < np.maximum(2.0 * np.median(dist, axis=1), _FLOOR_MM)[:, None])).mean(1)
             return s, r, t, trim, med, inlier, w_b.mean(1)
         s2, r2, t2 = sim.fit_batch_parts([(q, pos, w_f), (qpos, p, w_b)])   # pairs both ways, one fit
         ok = ((w_f.sum(1) + w_b.sum(1)) >= 12) & np.isfinite(s2) & (s2 > 0.5 * s) & (s2 < 2.0 * s)   # a collapsing fit keeps its pose
         s, r, t = np.where(ok, s2, s), np.where(ok[:, None, None], r2, r), np.where(ok[:, None], t2, t)
 
 
-def _exact_forward(ref: Surface, x: np.ndarray, qn: np.ndarray, r: np.ndarray, trim: np.ndarray):
+def _exact_forward(ref: Surface, x: np.ndarray, qn: np.ndarray, r: np.ndarray, trim: np.ndarray,
+                   median: bool = True):
     """Exact closest reference points for the scan samples x (B, n, 3) as far as _icp uses them.
 
-    _icp uses of these distances only order statistics (the median of all, the trim quantile of the agreeing
-    ones) and pairs below them. So per hypothesis a radius T is guessed from the lower bounds; points surely
-    beyond it are not asked (distance inf). If the statistics then all lie below T they are the same as with
+    _icp uses of these distances only order statistics (the trim quantile of the agreeing ones, and at the last
+    step the median of all, ``median``) and pairs below them. So per hypothesis a radius T is guessed from the
+    lower bounds; points surely beyond it are not asked (distance inf). If the statistics then all lie below T they are the same as with
     every point known; where they do not, T is doubled (the ring between is asked), up to three times, then
     every point is asked.
     Returns positions (B, n, 3), faces (B·n,), distances (B, n)."""
@@ -153,7 +160,8 @@ def _exact_forward(ref: Surface, x: np.ndarray, qn: np.ndarray, r: np.ndarray, t
     lb = ref.lower_bound(flat).reshape(b, n)
     k_cut = np.clip((trim * (n - 1)).round().astype(int), 0, n - 1)
     lb_sorted = np.sort(lb, axis=1)
-    guess = np.maximum(2.0 * lb_sorted[:, n // 2], lb_sorted[np.arange(b), k_cut])
+    guess = np.maximum(2.0 * lb_sorted[:, n // 2], lb_sorted[np.arange(b), k_cut]) if median else \
+        lb_sorted[np.arange(b), k_cut]
     radius = np.maximum(1.25 * guess, _FLOOR_MM) + 2.0 * ref.lower_bound_step()
     pos, face, dist = ref.closest_beyond(flat, np.repeat(radius, n))
     pos, dist = pos.reshape(b, n, 3), dist.reshape(b, n)
@@ -161,10 +169,11 @@ def _exact_forward(ref: Surface, x: np.ndarray, qn: np.ndarray, r: np.ndarray, t
         agree = _dot3(np.take(ref.normals, face, axis=0).reshape(b, n, 3),
                       np.matmul(qn, np.transpose(r, (0, 2, 1)))) > _COS_NORMAL
         below = dist < radius[:, None]                # known exactly and below the radius
-        with np.errstate(invalid="ignore"):
-            median = np.median(dist, axis=1)
-        known = ((below.sum(1) > n // 2) & (np.maximum(2.0 * median, _FLOOR_MM) <= radius)
-                 & ((agree & below).sum(1) > k_cut))
+        known = (agree & below).sum(1) > k_cut
+        if median:
+            with np.errstate(invalid="ignore"):
+                mid = np.median(dist, axis=1)
+            known &= (below.sum(1) > n // 2) & (np.maximum(2.0 * mid, _FLOOR_MM) <= radius)
         if known.all():
             break
         last = round_ == 3
@@ -183,15 +192,6 @@ def _dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise dot product over a last axis of length 3, column by column (numpy's sum over so short an
     axis is several times slower; same additions in the same order, so the same numbers)."""
     return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
-
-
-def _masked_median(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """Row-wise median over the masked entries; 1e9 for a row with none (a hypothesis that lost the scan)."""
-    v = np.sort(np.where(mask, values, np.inf), axis=1)
-    n = mask.sum(1)
-    lo = v[np.arange(len(v)), np.maximum((n - 1) // 2, 0)]
-    hi = v[np.arange(len(v)), np.maximum(n // 2, 0)]
-    return np.where(n > 0, 0.5 * (lo + hi), 1e9)
 
 
 def _face_coverage(scan: Surface, p, pn, s, r, t) -> np.ndarray:

@@ -79,17 +79,6 @@ def outer(surface, yz: np.ndarray) -> np.ndarray:
     return ~np.isfinite(t)
 
 
-def _fit2d(src: np.ndarray, dst: np.ndarray):
-    """Least-squares 2D similarity src → dst (Umeyama): scale, 2×2 rotation, shift."""
-    ms, md = src.mean(0), dst.mean(0)
-    a, b = src - ms, dst - md
-    u, sig, vt = np.linalg.svd(b.T @ a / len(a))
-    d = np.array([1.0, np.sign(np.linalg.det(u @ vt)) or 1.0])
-    r = u @ np.diag(d) @ vt
-    s = float((sig * d).sum() / max((a ** 2).sum(1).mean(), 1e-12))
-    return s, r, md - s * r @ ms
-
-
 def fit_profile(scan_yz: np.ndarray, ref_yz: np.ndarray, tip_ref: np.ndarray) -> ProfileFit | None:
     """Best 2D similarity scan profile → reference face profile over pitch × scale hypotheses, each started
     with the nose tips together (the scan's tip: its most forward point after the hypothetical pitch)."""
@@ -128,34 +117,12 @@ def fit_profile(scan_yz: np.ndarray, ref_yz: np.ndarray, tip_ref: np.ndarray) ->
     return ProfileFit(m, resid, covered, tip)
 
 
-def _icp2d(s, r, t, scan_yz, ref_yz, tree_ref, tree_scan, steps: int = _STEPS):
-    """Two-way trimmed 2D similarity ICP; returns (s, r, t, trimmed mean ref→scan distance, coverage)."""
-    for _ in range(steps):
-        inv = (ref_yz - t) @ r / s                              # reference points in the scan's 2D frame
-        d_b, i_b = tree_scan.query(inv)
-        d_b = d_b * s
-        keep_b = d_b <= np.quantile(d_b, _TRIM)
-        moved = s * scan_yz @ r.T + t
-        d_f, i_f = tree_ref.query(moved)
-        keep_f = d_f <= max(np.quantile(d_b[keep_b], 1.0), 3.0)   # scan points near the face profile only
-        src = np.vstack([scan_yz[i_b[keep_b]], scan_yz[keep_f]])
-        dst = np.vstack([ref_yz[keep_b], ref_yz[i_f[keep_f]]])
-        s2, r2, t2 = _fit2d(src, dst)
-        if not (0.75 < s2 < 1.33):                  # the rough pose's size may be refined, not reinvented
-            break
-        moved_by = abs(s2 / s - 1.0) + abs(r2[1, 0] - r[1, 0]) + np.linalg.norm(t2 - t) * 1e-3
-        s, r, t = s2, r2, t2
-        if moved_by < 1e-4:
-            break
-    inv = (ref_yz - t) @ r / s
-    d_b = tree_scan.query(inv)[0] * s
-    trimmed = np.sort(d_b)[: max(int(_TRIM * len(d_b)), 1)]
-    return s, r, t, float(trimmed.mean()), float((d_b < 2.0).mean())
-
-
 def _icp2d_batch(s, r, t, scan_yz, ref_yz, tree_ref, tree_scan, steps: int = _STEPS):
-    """:func:`_icp2d` for H starts at once: s (H,), r (H, 2, 2), t (H, 2); one k-d tree query per direction and
-    step for all of them. A start stops on its own (a size out of range, or converged) exactly as in _icp2d."""
+    """Two-way trimmed 2D similarity ICP for H starts at once: s (H,), r (H, 2, 2), t (H, 2); one k-d tree query
+    per direction and step for all of them. Per step: reference profile points → nearest scan profile points (the
+    best _TRIM of them kept), scan points → nearest reference point (kept within the farthest kept distance, at
+    least 3 mm), one similarity fit. A start stops on its own: a size outside 0.75-1.33 keeps the last pose, or
+    converged. Returns (s, r, t, trimmed mean reference → scan distance, coverage within 2 mm) per start."""
     s, r, t = np.array(s, float), np.array(r, float), np.array(t, float)
     active = np.ones(len(s), bool)
     n_ref, n_scan = len(ref_yz), len(scan_yz)
@@ -189,7 +156,7 @@ def _icp2d_batch(s, r, t, scan_yz, ref_yz, tree_ref, tree_scan, steps: int = _ST
 
 
 def _fit2d_batch(src_b, dst_b, w_b, src_f, dst_f, w_f):
-    """:func:`_fit2d` per row over the pairs with weight 1 (w is 0/1), from two pair sets without joining them:
+    """Least-squares 2D similarity (Umeyama) per row over the pairs with weight 1 (w is 0/1), from two pair sets:
     reference → scan (src_b (H, R, 2) gathered, dst_b (R, 2) shared) and scan → reference (src_f (S, 2) shared,
     dst_f (H, S, 2) gathered). Raw moments by matrix products; the 2D rotation in closed form (the angle of the
     cross-covariance), which is what the SVD gives."""
