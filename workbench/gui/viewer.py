@@ -8,7 +8,6 @@ import numpy as np
 import pyvista as pv
 from pyvistaqt import QtInteractor
 from PySide6.QtCore import QObject, Qt, QTimer, Signal
-from vtk.util.numpy_support import numpy_to_vtk
 
 from workbench.core.mesh import Mesh
 
@@ -41,23 +40,10 @@ def polydata(mesh: Mesh) -> pv.PolyData:
     return render_polydata(mesh.vertices.copy(), mesh.faces)
 
 
-_SPHERE = None
-
-
 def _spheres(points: np.ndarray, radius: float) -> pv.PolyData:
-    """One small sphere per point, tiled with numpy (VTK's glyph filter takes 20-50 ms on the GUI thread)."""
-    global _SPHERE
-    if _SPHERE is None:
-        sphere = pv.Sphere(radius=1.0, theta_resolution=12, phi_resolution=12)
-        _SPHERE = (np.asarray(sphere.points, dtype=float), np.asarray(sphere.regular_faces))
-    verts, tris = _SPHERE
-    offsets = (np.arange(len(points)) * len(verts))[:, None, None]
-    out = polydata(Mesh((points[:, None, :] + radius * verts[None]).reshape(-1, 3),
-                        (tris[None] + offsets).reshape(-1, 3)))
-    normals = numpy_to_vtk(np.tile(verts, (len(points), 1)), deep=True)   # a unit sphere's points are its normals
-    normals.SetName("Normals")
-    out.GetPointData().SetNormals(normals)
-    return out
+    from workbench.render.scene import sphere_tiles
+
+    return sphere_tiles(points, radius, normals=True)
 
 
 class HeadViewer(QObject):

@@ -36,6 +36,35 @@ def polydata(vertices: np.ndarray, faces: np.ndarray) -> pv.PolyData:
     return pv.PolyData(np.asarray(vertices, dtype=float), cells.ravel())
 
 
+_UNIT_SPHERE: tuple | None = None
+
+
+def _unit_sphere() -> tuple:
+    """(points, triangles) of a unit sphere, 12 × 12, built once; its points are also its normals."""
+    global _UNIT_SPHERE
+    if _UNIT_SPHERE is None:
+        sphere = pv.Sphere(radius=1.0, theta_resolution=12, phi_resolution=12)
+        _UNIT_SPHERE = (np.asarray(sphere.points, dtype=float), np.asarray(sphere.regular_faces))
+    return _UNIT_SPHERE
+
+
+def sphere_points(points: np.ndarray, radius: float) -> np.ndarray:
+    """The vertices of `sphere_tiles` for ``points``: moves drawn spheres in place."""
+    verts = _unit_sphere()[0]
+    return (np.asarray(points, dtype=float).reshape(-1, 1, 3) + radius * verts[None]).reshape(-1, 3)
+
+
+def sphere_tiles(points: np.ndarray, radius: float, normals: bool = False) -> pv.PolyData:
+    """One small sphere per point, tiled with numpy (VTK's glyph filter takes 20-50 ms a call)."""
+    verts, tris = _unit_sphere()
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    offsets = (np.arange(len(pts)) * len(verts))[:, None, None]
+    out = polydata(sphere_points(pts, radius), (tris[None] + offsets).reshape(-1, 3))
+    if normals:
+        _set_normals(out, np.tile(verts, (len(pts), 1)))
+    return out
+
+
 def _set_normals(data, normals: np.ndarray) -> None:
     """Point normals of a vtkPolyData, set through VTK (a pyvista wrapper of a mapper's input may be a copy)."""
     from vtk.util.numpy_support import numpy_to_vtk
@@ -159,14 +188,8 @@ class HeadScene:
             self.actors[part] = actor
 
     def _landmark_glyphs(self, points: np.ndarray) -> pv.PolyData:
-        """One sphere per landmark, tiled with numpy (no VTK glyph filter: cheap enough for every frame)."""
-        if getattr(self, "_sphere", None) is None:
-            sphere = pv.Sphere(radius=self.landmark_radius, theta_resolution=12, phi_resolution=12)
-            self._sphere = (np.asarray(sphere.points), sphere.regular_faces)
-        verts, tris = self._sphere
-        pts = np.asarray(points, dtype=float).reshape(-1, 3)
-        offsets = (np.arange(len(pts)) * len(verts))[:, None, None]
-        return polydata((pts[:, None, :] + verts[None]).reshape(-1, 3), (tris[None] + offsets).reshape(-1, 3))
+        """One sphere per landmark (cheap enough for every frame)."""
+        return sphere_tiles(points, self.landmark_radius)
 
     def _add_landmarks(self):
         self._landmark_polys = {}
@@ -412,7 +435,7 @@ class HeadScene:
         lms = self.head.skin_landmarks if layer == "landmarks" else self.head.skull_landmarks
         poly = self._landmark_polys[layer]
         pts = np.asarray(lms.array(self.head), dtype=float).reshape(-1, 1, 3)
-        poly.points[:] = (pts + self._sphere[0][None]).reshape(-1, 3)   # same tiling as _landmark_glyphs
+        poly.points[:] = sphere_points(pts, self.landmark_radius)
         poly.Modified()
         self._stale_landmarks.discard(layer)
 
