@@ -342,3 +342,38 @@ def test_skull_follows_the_dense_skin_at_the_paired_landmarks(ref, fitted):
     # the skin of the head file is exactly the dense result (scaled to the scan's size), muscles rebuilt on it
     r = fitted[0]
     assert np.allclose(head.skin.vertices, r.dense.vertices * r.working_to_final)
+
+
+def test_dense_fit_keeps_going_past_a_triangle_already_over_in_its_start(ref, synthetic):
+    # a start with a triangle turned over (the TPS never gives one, but a caller may): the stage cannot undo it,
+    # and it must not take it for a fold it made, back off everything and drop itself
+    _, truth_skin, scan = synthetic
+    v = truth_skin.vertices.copy()
+    i = int(np.argmin(v[:, 2]))                                          # back of the head: no scan there
+    fan = ref.skin.faces[(ref.skin.faces == i).any(1)][0]
+    j = int(fan[fan != i][0])                                            # a neighbour of it
+    v[i] = v[j] + 0.5 * (v[j] - v[i])                                    # pushed across a neighbour
+    start = ref.skin.with_vertices(v)
+    over = metrics.flipped_triangles(ref.skin, start)
+    r = dense.dense_fit(start, Surface(scan), reference=ref.skin)
+    # measured: 2 over in the start, 2 after, none backed off (before: all 4242 backed off, the stage dropped)
+    assert over > 0 and not r.backed_off.all() and r.accepted.sum() > 1000
+    assert metrics.flipped_triangles(ref.skin, ref.skin.with_vertices(r.vertices)) <= over
+
+
+def test_dense_fit_skips_only_queries_beyond_the_bound(ref, fitted, monkeypatch):
+    # distances certainly beyond a step's bound are not queried again; that must change nothing
+    result, _ = fitted
+    start, scan = ref.skin.with_vertices(result.dense.start), Surface(result.working_scan)
+    asked = []
+    real = dense._counterparts
+    monkeypatch.setattr(dense, "_counterparts", lambda p, *a, **k: asked.append(len(p)) or real(p, *a, **k))
+    skipping = dense.dense_fit(start, scan, reference=ref.skin)
+    monkeypatch.setattr(dense, "QUERY_MARGIN", np.inf)                  # every vertex queried every step
+    everything = dense.dense_fit(start, scan, reference=ref.skin)
+    steps = len(asked) // 2
+    assert np.allclose(skipping.vertices, everything.vertices, atol=1e-9)
+    assert (skipping.accepted == everything.accepted).all()
+    # measured here 3609 of 3818 vertices queried after the first step (the crop is near the face); on the
+    # rvcg humface face scan 2.1k of 3.9k, and on Lee Perry-Smith 10.5k of the 20k scan samples (shoulders)
+    assert sum(asked[1:steps]) < sum(asked[steps + 1:]), asked

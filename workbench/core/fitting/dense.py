@@ -165,7 +165,6 @@ def _scan_pulls(skin: Mesh, samples: np.ndarray, snormals: np.ndarray, bound: fl
     """
     surf = Surface(skin)
     pos, face, dist = surf.closest(samples)
-    near = dist
     good = (dist <= bound) & ((surf.normals[face] * snormals).sum(1) >= COS_MIN)
     tri = skin.faces[face]
     good &= ~skin_border[tri].any(1)                      # the neck cut: scan below it has no counterpart
@@ -174,7 +173,7 @@ def _scan_pulls(skin: Mesh, samples: np.ndarray, snormals: np.ndarray, bound: fl
     m = len(tri)
     b = sp.csr_matrix((bary.ravel(), (np.repeat(np.arange(m), 3), tri.ravel())), shape=(m, skin.n_vertices))
     target = _pull(pos, samples[good], snormals[good])
-    return b, target, _robust(dist[good], bound), tri, near
+    return b, target, _robust(dist[good], bound), tri, dist
 
 
 def _solve(reg: sp.csr_matrix, w: np.ndarray, rhs_v: np.ndarray, b: sp.csr_matrix, wb: np.ndarray,
