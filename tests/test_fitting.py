@@ -73,8 +73,8 @@ def test_fit_with_landmarks_transfers_held_out_landmarks(ref, synthetic, fitted)
     truth, _, scan = synthetic
     result, seen = fitted
     err = _errors(result.head, truth, HELD_OUT)
-    # measured 0.49 / 1.58 mm with the joint landmark fit (before it 0.58 / 1.97; no patch matching 1.99 / 4.19).
-    # Over seeds 0-7 the worst is under 2 mm on 6 (2.60 and 3.42 mm on seeds 1 and 4), see fitting.md
+    # measured 0.47 / 1.35 mm with the joint landmark fit (before it 0.58 / 1.97; no patch matching 1.99 / 4.19).
+    # Over seeds 0-7 the worst is under 2 mm on 6 (2.82 and 2.18 mm on seeds 1 and 4), see fitting.md
     assert np.median(err) < 0.8 and err.max() < 2.0, dict(zip(HELD_OUT, err.round(2)))
     d = result.distances
     assert d[-1]["median_mm"] < 0.5 and d[-1]["median_mm"] < d[0]["median_mm"]

@@ -54,8 +54,8 @@ def test_joint_fit_moves_a_far_off_mouth_corner(ref):
     e0, e1 = (np.linalg.norm(p - true, axis=1) for p in (start, fit.positions))
     face = [names.index(n) for n in FACE]
     k = names.index("ch_l")
-    # measured: ch_l 7.62 → 3.93 mm, face mean 2.93 → 1.20 mm; the placed landmarks do not move
-    assert e0[k] > 6.0 and e1[k] < 0.6 * e0[k], (e0[k], e1[k])
+    # measured: ch_l 7.62 → 2.75 mm, face mean 2.93 → 1.02 mm; the placed landmarks do not move
+    assert e0[k] > 6.0 and e1[k] < 0.5 * e0[k], (e0[k], e1[k])
     assert e1[face].mean() < 0.5 * e0[face].mean()
     assert np.abs(fit.positions[fixed] - start[fixed]).max() < 1e-6
     assert fit.skin.shape == ref.skin.vertices.shape and fit.steps >= 3
@@ -68,6 +68,6 @@ def test_few_landmarks_on_the_face_keep_the_head_in_place(ref, placed):
     pred = predict_landmarks(ref, {n: truth[n] for n in placed}, surface).as_dict()
     err = {n: float(np.linalg.norm(pred[n] - truth[n])) for n in ("prn", "ch_l", "ch_r", "pg", "op", "v")
            if n not in placed}
-    # measured: prn 0.3, ch 0.2-0.9, pg 0.9-1.3, op 3.5-4.2, v 2.2-4.3 mm
+    # measured: prn 0.3, ch 0.2-0.8, pg 1.1-1.2, op 3.2-3.9, v 1.7-3.2 mm
     assert max(err.get("prn", 0), err["ch_l"], err["pg"]) < 2.0, err
     assert err["op"] < 10.0 and err["v"] < 10.0, err

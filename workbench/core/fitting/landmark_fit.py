@@ -19,7 +19,7 @@ from .surface import Surface
 
 COS_AGREE = np.cos(np.radians(45.0))   # a pair counts only where the normals agree this well
 # ICP levels: (pair distance bound mm, bending weight, steps); stiff and far-reaching first, then closer and softer
-LEVELS = ((8.0, 30.0, 5), (4.0, 8.0, 5), (2.5, 3.0, 5))
+LEVELS = ((8.0, 30.0, 5), (4.0, 8.0, 5), (2.5, 3.0, 5), (1.5, 1.0, 5))
 POINT_WEIGHT = 0.5                      # point-to-point share: the tangential pull where the surface is curved
 ANCHOR = 1e-3                           # pull of every landmark towards its start (keeps no-data ones in place)
 SCAN_SAMPLES = 3000
