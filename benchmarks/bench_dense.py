@@ -1,16 +1,18 @@
 """The dense correspondence stage alone, on the start the rest of the fit gives it (quick to iterate on).
 
     .venv/bin/python benchmarks/bench_dense.py [--refresh] [--only NAME ...] [--set CONST=VALUE ...]
+                                               [--against OTHER_dense.py] [--repeat N]
 
 The fit up to the dense stage (pose, landmarks, initial warp, refinement: ``fit_head(..., dense=False)``) is run
-once per scan and cached in ``$TMPDIR/headshop-dense-cache/``
-(``--refresh`` recomputes it). Then ``dense.dense_fit`` runs on that start exactly as ``fit_head`` calls it, and
-the same columns as ``bench_fit.py`` are printed (its ``evaluate``): median, p95, frac, dense wall/CPU s, flip,
-self-x, nodata, rough, plus the vertices backed off. ``--set`` overrides a module constant of ``dense`` (e.g.
-``--set STIFFNESS=3,1,0.3,0.1,0.03``) to compare variants in one process. Scans: Lee Perry-Smith (automatic,
+once per scan and cached in ``$TMPDIR/headshop-dense-cache/`` (``--refresh`` recomputes it: do so after a change
+before the dense stage). Then ``dense.dense_fit`` runs on that start exactly as ``fit_head`` calls it, and the
+same columns as ``bench_fit.py`` are printed (its ``evaluate``): median, p95, frac, dense-stage wall/CPU s,
+flip, self-x, nodata, rough, plus the vertices backed off. ``--set`` overrides a module constant of ``dense``
+(e.g. ``--set STIFFNESS=3,1,0.3,0.1,0.03``); ``--against`` runs another version of dense.py (e.g. from
+``git show REV:workbench/core/fitting/dense.py``) right after ours on each scan, so both are timed under the
+same load; ``--repeat`` keeps the fastest of N runs. Scans as in bench_fit.py: Lee Perry-Smith (automatic,
 unit unstated), rvcg humface (automatic and with its 7 landmarks), rvcg dummyhead (automatic), the synthetic
-scan with 14 landmarks and automatic in metres, posed (as in
-bench_fit.py).
+scan with 14 landmarks, and automatic in metres and a random pose.
 """
 from __future__ import annotations
 
