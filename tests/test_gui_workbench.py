@@ -162,7 +162,8 @@ def test_landmark_clicks_prediction_fit_age_undo_save_reopen(window, qtbot, tmp_
         placed = window.case.landmarks[name]
         assert placed.status == "placed"
         assert np.linalg.norm(placed.position - truth_mm[name]) < 6.0, f"{name} placed far from the click"
-    # From three placed landmarks the others are predicted by the warp.
+    # From three placed landmarks the others are predicted by the warp, in a job process (the window stays free).
+    qtbot.waitUntil(lambda: len(window.case.landmarks) >= 53 and not window.predicting(), timeout=60_000)
     predicted = [lm for lm in window.case.landmarks.values() if lm.status in ("predicted", "mid-air")]
     assert len(predicted) >= 50
     err = [np.linalg.norm(lm.position - truth_mm[lm.name]) for lm in predicted if lm.status == "predicted"]
@@ -282,6 +283,25 @@ def test_norm_table_editor_refuses_a_negative_sd_naming_the_row(window, qtbot):
     panel._load_selected()
     assert panel.validate()
     assert panel.measurements.rowCount() > 10, "the case's measurements with z-scores are missing"
+
+
+def test_prediction_runs_as_a_job_and_follows_the_last_placement(window, qtbot, synthetic_scan):
+    from workbench.document.operations import predict_case_landmarks
+
+    path, truth = synthetic_scan
+    assert window.open_path(path)
+    scale = window.scan_mesh.extent().max() / (np.ptp(np.array(list(truth.values())), axis=0).max())
+    for name in ("prn", "en_r", "en_l", "ch_r", "ch_l"):      # placed faster than the predictions run
+        assert window.place_landmark(name, truth[name] * scale)
+        if name == "en_l":
+            assert window.predicting()                          # the third placement started a job …
+    assert "pg" not in window.case.landmarks                    # … and the window did not wait for it
+    qtbot.waitUntil(lambda: "pg" in window.case.landmarks and not window.predicting(), timeout=60_000)
+    placed = {n: lm.position for n, lm in window.case.landmarks.items() if lm.status == "placed"}
+    assert sorted(placed) == ["ch_l", "ch_r", "en_l", "en_r", "prn"]
+    want = predict_case_landmarks(window.case, window.scan_mesh, placed)
+    for n in ("pg", "ex_r", "sn", "al_l"):                     # predicted from all five, not from the first three
+        np.testing.assert_allclose(window.case.landmarks[n].position, want[n].position, atol=1e-6)
 
 
 def test_landmark_undo_redo_and_lock(window, qtbot, synthetic_scan):

@@ -179,8 +179,10 @@ def _reference(case):
     return load_head_or_reference(case.reference)
 
 
-def predict_case_landmarks(case: Case, scan, placed: dict) -> dict:
-    """name -> PlacedLandmark (predicted or mid-air) for every other skin landmark, from ≥ 3 placed ones (§6.1)."""
+def predict_case_landmarks(case: Case, scan, placed: dict, progress=None, cancel=None) -> dict:
+    """name -> PlacedLandmark (predicted or mid-air) for every other skin landmark, from ≥ 3 placed ones (§6.1).
+
+    ``progress``/``cancel`` are accepted so that the workbench can run it as a job (it takes about a second)."""
     from workbench.core.fitting import predict_landmarks as predict
 
     if len(placed) < 3:

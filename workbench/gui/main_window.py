@@ -453,16 +453,42 @@ class MainWindow(QMainWindow):
                                    source="accept predicted"))
 
     def predict_landmarks(self) -> None:
-        from workbench.document.operations import predict_case_landmarks
+        """Predict the unplaced landmarks from the placed ones (§6.1) in a job process: with four or more placed
+        the joint landmark fit takes about a second, which the window must not wait for. A placement made while
+        a prediction runs makes that result stale: it is dropped and the prediction runs again."""
+        from .workers import ProcessWorkerHandle
 
         placed = {n: lm.position for n, lm in self.case.landmarks.items() if lm.status == "placed" or lm.locked}
         if self.scan_mesh is None:
             self.show_error("No scan", HeadShopError("open a scan first (File ▸ New case from scan)."))
             return
-        try:
-            predicted = predict_case_landmarks(self.case, self.scan_mesh, placed)
-        except Exception as exc:
-            self.show_error("The landmarks cannot be predicted", exc)
+        if len(placed) < 3:
+            self.show_error("The landmarks cannot be predicted",
+                            HeadShopError(f"{len(placed)} landmark(s) placed; place at least 3 to predict the others."))
+            return
+        if self.predicting():
+            self._predict_again = True
+            return
+        self._predict_again = False
+        self.status(f"Predicting the landmarks from {len(placed)} placed…")
+        handle = ProcessWorkerHandle("workbench.document.operations:predict_case_landmarks", self, case=self.case,
+                                     scan=self.scan_mesh, placed=placed)
+        handle.worker.finished.connect(lambda predicted, p=placed: self._predicted(predicted, p))
+        handle.worker.failed.connect(lambda text: (setattr(self, "_predict_handle", None),
+                                                   self.show_error("The landmarks cannot be predicted",
+                                                                   HeadShopError(text))))
+        self._predict_handle = handle.start()
+
+    def predicting(self) -> bool:
+        handle = getattr(self, "_predict_handle", None)
+        return handle is not None and handle.is_running()
+
+    def _predicted(self, predicted: dict, placed: dict) -> None:
+        self._predict_handle = None
+        now = {n: lm.position for n, lm in self.case.landmarks.items() if lm.status == "placed" or lm.locked}
+        same = now.keys() == placed.keys() and all(np.allclose(now[n], placed[n]) for n in now)
+        if self._predict_again or not same:          # placed landmarks changed meanwhile: predict from them
+            self.predict_landmarks()
             return
         new = [lm for n, lm in predicted.items() if n not in placed]
         if new:
