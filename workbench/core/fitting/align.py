@@ -135,13 +135,15 @@ def _icp(scan: Surface, ref: Surface, q, qn, p, pn, s, r, t, trim, steps: int, e
         back = sim.apply_batch(s, r, t, qpos)
         gap = back - p[None]
         d_b = np.where(np.isfinite(qdist.reshape(b, len(p))), np.sqrt(_dot3(gap, gap)), np.inf)
-        agree_b = _dot3(np.matmul(np.take(scan.normals, qface, axis=0).reshape(b, len(p), 3), inv_r), pn[None]) > _COS_NORMAL
+        agree_b = _dot3(np.matmul(np.take(scan.normals, qface, axis=0).reshape(b, len(p), 3), inv_r),
+                        pn[None]) > _COS_NORMAL
         w_b = (agree_b & (d_b < bound[:, None])).astype(float)
         if k == steps:
             inlier = (agree & (dist < np.maximum(2.0 * np.median(dist, axis=1), _FLOOR_MM)[:, None])).mean(1)
             return s, r, t, trim, med, inlier, w_b.mean(1)
         s2, r2, t2 = sim.fit_batch_parts([(q, pos, w_f), (qpos, p, w_b)])   # pairs both ways, one fit
-        ok = ((w_f.sum(1) + w_b.sum(1)) >= 12) & np.isfinite(s2) & (s2 > 0.5 * s) & (s2 < 2.0 * s)   # a collapsing fit keeps its pose
+        # a collapsing fit keeps its pose
+        ok = ((w_f.sum(1) + w_b.sum(1)) >= 12) & np.isfinite(s2) & (s2 > 0.5 * s) & (s2 < 2.0 * s)
         s, r, t = np.where(ok, s2, s), np.where(ok[:, None, None], r2, r), np.where(ok[:, None], t2, t)
 
 
@@ -151,9 +153,9 @@ def _exact_forward(ref: Surface, x: np.ndarray, qn: np.ndarray, r: np.ndarray, t
 
     _icp uses of these distances only order statistics (the trim quantile of the agreeing ones, and at the last
     step the median of all, ``median``) and pairs below them. So per hypothesis a radius T is guessed from the
-    lower bounds; points surely beyond it are not asked (distance inf). If the statistics then all lie below T they are the same as with
-    every point known; where they do not, T is doubled (the ring between is asked), up to three times, then
-    every point is asked.
+    lower bounds; points surely beyond it are not asked (distance inf). If the statistics then all lie below T,
+    they are the same as with every point known; where they do not, T is doubled (the ring between is asked),
+    up to three times, then every point is asked.
     Returns positions (B, n, 3), faces (B·n,), distances (B, n)."""
     b, n = x.shape[:2]
     flat = x.reshape(-1, 3)

@@ -172,7 +172,8 @@ def _fit2d_batch(src_b, dst_b, w_b, src_f, dst_f, w_f):
     var = ss - (ms ** 2).sum(1)
     cs, sn = cov[:, 0, 0] + cov[:, 1, 1], cov[:, 1, 0] - cov[:, 0, 1]
     norm = np.hypot(cs, sn)                         # σ1 ± σ2 of the SVD: the best rotation's trace
-    c, si = np.where(norm > 0, cs / np.where(norm > 0, norm, 1.0), 1.0), np.where(norm > 0, sn / np.where(norm > 0, norm, 1.0), 0.0)
+    safe = np.where(norm > 0, norm, 1.0)
+    c, si = np.where(norm > 0, cs / safe, 1.0), np.where(norm > 0, sn / safe, 0.0)
     r = np.stack([np.stack([c, -si], -1), np.stack([si, c], -1)], -2)
     s = norm / np.maximum(var, 1e-12)
     return s, r, md - s[:, None] * np.matmul(r, ms[..., None])[..., 0]

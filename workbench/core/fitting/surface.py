@@ -191,8 +191,8 @@ class DistanceBound:
     """A certain lower bound of the distance from any point to a mesh, by table look-up: voxels touched by a
     triangle's bounding box are occupied, and a point x in voxel v is at least |c_v − c_w| − |x − c_v| − √3/2
     voxel from the surface (c_w: the centre of the nearest occupied voxel; a surface point lies within √3/2 voxel
-    of its voxel's centre); outside the grid, the distance to the mesh's bounding box. Lets exact closest-point queries skip the points
-    a caller would discard anyway."""
+    of its voxel's centre); outside the grid, the distance to the mesh's bounding box. Lets exact closest-point
+    queries skip the points a caller would discard anyway."""
 
     CELLS = 64                    # voxels along the longest side of the mesh's bounding box
 
