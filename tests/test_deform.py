@@ -42,9 +42,11 @@ def test_identity_warp_returns_the_head_unchanged(head, identity_warped):
     assert np.abs(w.eye_centres - head.eye_centres).max() < 1e-9
     a, b = w.landmark_positions(), head.landmark_positions()
     assert max(np.abs(a[k] - b[k]).max() for k in b) < 1e-9
+    # muscles are rebuilt by open3d ray casts in float32, a few ulps at 50 mm (4e-6 mm each): 1e-4 mm
+    # (measured 3.8e-6 mm with open3d 0.20 / numpy 2.4, exact with the versions the asset was built with)
     for m0, m1 in zip(head.muscles, w.muscles):
-        assert np.abs(m0.fibres - m1.fibres).max() < 1e-9, m0.name
-        assert np.abs(np.asarray(m0.origin) - np.asarray(m1.origin)).max() < 1e-9, m0.name
+        assert np.abs(m0.fibres - m1.fibres).max() < 1e-4, m0.name
+        assert np.abs(np.asarray(m0.origin) - np.asarray(m1.origin)).max() < 1e-4, m0.name
 
 
 def test_warp_leaves_the_input_head_alone(head):

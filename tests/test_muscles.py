@@ -96,9 +96,10 @@ def test_reference_asset_carries_the_painted_muscles(ref, painted):
     for a, b in zip(ref.muscles, painted.muscles):
         assert (a.kind, a.bone, a.rows, a.cols, a.depth, a.merged_with) == \
             (b.kind, b.bone, b.rows, b.cols, b.depth, b.merged_with), (a.name, stale)
-        assert np.allclose(a.grid.positions(ref.skin), b.grid.positions(painted.skin), atol=1e-6), (a.name, stale)
+        # 1e-4 mm: painting casts rays in float32 (a few ulps at 50 mm; 2e-5 mm between open3d versions)
+        assert np.allclose(a.grid.positions(ref.skin), b.grid.positions(painted.skin), atol=1e-4), (a.name, stale)
         assert np.array_equal(a.insertion, b.insertion), (a.name, stale)
-        assert np.allclose(a.fibres, b.fibres, atol=1e-6), (a.name, stale)
+        assert np.allclose(a.fibres, b.fibres, atol=1e-4), (a.name, stale)
 
 
 def test_bilateral_muscles_are_mirror_images(painted):
