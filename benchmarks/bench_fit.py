@@ -135,6 +135,10 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="skip the dense remesh and nricp on synthetic scans")
     args = ap.parse_args()
     ref = load_reference()
+    # warm-up, untimed: open3d's and trimesh's imports and first calls would otherwise land in the first case
+    import trimesh.registration  # noqa: F401
+
+    Surface(ref.skin).closest(ref.skin.vertices[:10])
     print(f"reference skin: {ref.skin.n_vertices} vertices, {ref.skin.n_faces} triangles")
     print(f"{'scan':24s} {'method':8s} {'median':>7s} {'p95':>7s} {'frac':>6s} {'wall s':>7s} {'cpu s':>7s} "
           f"{'flip':>5s} {'self-x':>6s} {'nodata':>8s} {'rough':>7s}")
