@@ -304,6 +304,24 @@ def test_prediction_runs_as_a_job_and_follows_the_last_placement(window, qtbot, 
         np.testing.assert_allclose(window.case.landmarks[n].position, want[n].position, atol=1e-6)
 
 
+def test_prediction_of_a_case_replaced_meanwhile_is_dropped(window, qtbot, synthetic_scan):
+    # the result of a prediction that was running when another case was opened belongs to the old case: it must
+    # neither land in the new one nor ask for a prediction there (which would report "0 landmark(s) placed")
+    path, truth = synthetic_scan
+    assert window.open_path(path)
+    scale = window.scan_mesh.extent().max() / (np.ptp(np.array(list(truth.values())), axis=0).max())
+    for name in ("prn", "en_r", "en_l"):
+        assert window.place_landmark(name, truth[name] * scale)
+    assert window.predicting()
+    old, window.last_error = window.case, None
+    assert window.open_path(path) and window.case is not old
+    qtbot.waitUntil(lambda: window._predict_handle is None, timeout=60_000)
+    qtbot.wait(200)
+    assert len(window.case.landmarks) == 0, dict(window.case.landmarks)
+    assert window.last_error is None, window.last_error
+    assert not any(lm.status == "predicted" for lm in old.landmarks.values())
+
+
 def test_landmark_undo_redo_and_lock(window, qtbot, synthetic_scan):
     path, _truth = synthetic_scan
     assert window.open_path(path)

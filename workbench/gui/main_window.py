@@ -471,24 +471,42 @@ class MainWindow(QMainWindow):
             return
         self._predict_again = False
         self.status(f"Predicting the landmarks from {len(placed)} placed…")
-        handle = ProcessWorkerHandle("workbench.document.operations:predict_case_landmarks", self, case=self.case,
+        case = self.case
+        handle = ProcessWorkerHandle("workbench.document.operations:predict_case_landmarks", self, case=case,
                                      scan=self.scan_mesh, placed=placed)
-        handle.worker.finished.connect(lambda predicted, p=placed: self._predicted(predicted, p))
-        handle.worker.failed.connect(lambda text: (setattr(self, "_predict_handle", None),
-                                                   self.show_error("The landmarks cannot be predicted",
-                                                                   HeadShopError(text))))
+        handle.worker.finished.connect(lambda predicted, h=handle, p=placed: self._predicted(h, case, predicted, p))
+        handle.worker.failed.connect(lambda text, h=handle: self._predict_failed(h, case, text))
         self._predict_handle = handle.start()
 
     def predicting(self) -> bool:
         handle = getattr(self, "_predict_handle", None)
         return handle is not None and handle.is_running()
 
-    def _predicted(self, predicted: dict, placed: dict) -> None:
+    def _predict_done(self, handle, case) -> bool:
+        """Whether a finished prediction job's outcome is for the window as it is now. A job whose thread ended
+        before its signal arrived may already have been followed by a newer one (that one reports instead); a
+        job for a case that has been replaced meanwhile is dropped, and a request made in the new case runs."""
+        if handle is not self._predict_handle:
+            return False
         self._predict_handle = None
+        if case is not self.case:
+            if self._predict_again:
+                self.predict_landmarks()
+            return False
+        return True
+
+    def _predict_failed(self, handle, case, text: str) -> None:
+        if self._predict_done(handle, case):
+            self.show_error("The landmarks cannot be predicted", HeadShopError(text))
+
+    def _predicted(self, handle, case, predicted: dict, placed: dict) -> None:
+        if not self._predict_done(handle, case):
+            return
         now = {n: lm.position for n, lm in self.case.landmarks.items() if lm.status == "placed" or lm.locked}
         same = now.keys() == placed.keys() and all(np.allclose(now[n], placed[n]) for n in now)
         if self._predict_again or not same:          # placed landmarks changed meanwhile: predict from them
-            self.predict_landmarks()
+            if len(now) >= 3:                        # (fewer after an undo: nothing to predict from, nor asked)
+                self.predict_landmarks()
             return
         new = [lm for n, lm in predicted.items() if n not in placed]
         if new:
