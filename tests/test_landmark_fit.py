@@ -71,3 +71,17 @@ def test_few_landmarks_on_the_face_keep_the_head_in_place(ref, placed):
     # measured: prn 0.3, ch 0.2-0.8, pg 1.1-1.2, op 3.2-3.9, v 1.7-3.2 mm
     assert max(err.get("prn", 0), err["ch_l"], err["pg"]) < 2.0, err
     assert err["op"] < 10.0 and err["v"] < 10.0, err
+
+
+def test_all_landmarks_placed_keeps_them_and_fits_nothing(ref, monkeypatch):
+    # nothing is free: the joint fit and the patches (about 0.7 s) would only be thrown away
+    import workbench.core.fitting.predict as predict
+
+    truth, surface = _synthetic(ref, 0)
+    names = reference_landmarks(ref)[0]
+    called = []
+    monkeypatch.setattr(predict, "match_landmarks", lambda *a, **k: called.append(1))
+    pred = predict_landmarks(ref, {n: truth[n] for n in names}, surface)
+    assert not called and set(pred.status) == {"placed"}
+    assert np.array_equal(pred.positions, np.array([truth[n] for n in names], float))
+    assert (pred.confidence == 1.0).all() and np.isfinite(pred.distance).all()

@@ -211,7 +211,8 @@ def predict_landmarks(reference_head, placed: dict, scan: Mesh | Surface, snap_m
     # Normals follow the warp: finite difference along the reference normal.
     moved_n = warp.transform(ref_pos + ref_n) - pred
     moved_n /= np.maximum(np.linalg.norm(moved_n, axis=1, keepdims=True), 1e-12)
-    if len(fixed) > 3:   # with a TPS the shape around each landmark is trustworthy enough to be matched
+    # with a TPS the shape around each landmark is trustworthy enough to be matched (when any is left to match)
+    if 3 < len(fixed) < len(names):
         start = pred.copy()
         start[idx] = target
         pred = match_landmarks(reference_head, start, np.isin(np.arange(len(names)), idx), surface)
