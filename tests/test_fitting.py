@@ -317,6 +317,16 @@ def test_dense_solve_reuses_its_ordering(ref):
         assert np.abs(plain - x0).max() > 0.5                           # a real solve, not the start back
 
 
+def test_dense_fit_without_any_data_returns_its_start(ref, synthetic):
+    # a scan far from the skin gives no data term at all: the regulariser alone must leave the skin where it is
+    # (its tiny diagonal pulled towards the origin and moved the whole skin by minus its mean, ~39 mm)
+    _, _, scan = synthetic
+    far = Surface(scan.with_vertices(scan.vertices + 500.0))
+    r = dense.dense_fit(ref.skin, far, reference=ref.skin)
+    assert not r.accepted.any() and np.abs(ref.skin.vertices.mean(0)).max() > 5.0
+    assert np.abs(r.vertices - ref.skin.vertices).max() < 1e-6, np.abs(r.vertices - ref.skin.vertices).max()
+
+
 def test_dense_folds_count_a_failed_solve(ref):
     x = ref.skin.vertices.copy()
     normals = ref.skin.face_normals()

@@ -183,8 +183,10 @@ def _solve(reg: sp.csr_matrix, w: np.ndarray, rhs_v: np.ndarray, b: sp.csr_matri
     ``order``: a dict that keeps the fill-reducing ordering of the first factorisation for the next ones (the
     sparsity of every system of one skin lies within the regulariser's, so one ordering serves them all).
     """
-    a = reg + sp.diags(w + 1e-9) + (b.T @ sp.diags(wb) @ b)   # tiny diagonal: solvable even with no data
-    rhs = reg @ x0 + w[:, None] * rhs_v + b.T @ (wb[:, None] * rhs_b)
+    # tiny diagonal: solvable even with no data; it pulls towards X0 (towards the origin, it moved a skin without
+    # any data term by minus its mean: the regulariser does not see a translation)
+    a = reg + sp.diags(w + 1e-9) + (b.T @ sp.diags(wb) @ b)
+    rhs = reg @ x0 + w[:, None] * rhs_v + 1e-9 * x0 + b.T @ (wb[:, None] * rhs_b)
     # symmetric positive definite: a symmetric ordering factorises 3-7× faster than the default
     if order is None or "perm" not in order:
         lu = splu(sp.csc_matrix(a), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
