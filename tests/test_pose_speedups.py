@@ -1,0 +1,130 @@
+"""The pose search's shortcuts give the answers of the plain computations: distance lower bounds, skipped exact
+queries, the batched similarity fits (3D from moments, 2D profile starts in one batch)."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from fitting_synth import face_scan, smooth_warp, truth_landmarks  # noqa: E402
+from workbench.core.fitting import align, profile, similarity as sim  # noqa: E402
+from workbench.core.fitting.surface import DistanceBound, Surface  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def ref():
+    from workbench.core.resources import load_reference
+
+    return load_reference()
+
+
+@pytest.fixture(scope="module")
+def scan(ref):
+    _, skin = truth_landmarks(ref, smooth_warp(ref, seed=0))
+    return Surface(face_scan(skin, seed=0), orient=True)
+
+
+def test_distance_bound_is_certain_and_close(scan):
+    rng = np.random.default_rng(0)
+    lo, hi = scan.mesh.vertices.min(0), scan.mesh.vertices.max(0)
+    span = hi - lo
+    pts = np.vstack([rng.uniform(lo - 0.3 * span, hi + 0.3 * span, (4000, 3)),   # in and around the grid
+                     rng.uniform(lo - 3 * span, hi + 3 * span, (500, 3)),         # mostly outside it
+                     scan.sample(500, seed=1)[0]])                                # on the surface
+    bound = DistanceBound(scan.mesh)
+    lb, exact = bound.query(pts), scan.closest(pts)[2]
+    assert (lb <= exact).all(), (exact - lb).min()
+    # not a bound by name only: inside the grid mostly within a voxel or two of the distance (occupied voxels are
+    # those of triangles' boxes, so near a large triangle it is looser; outside the grid, the distance to the
+    # bounding box), and far from zero away from the surface
+    inside = ((pts > bound.lo) & (pts < bound.hi)).all(1)
+    gap = (exact - lb)[inside]
+    assert inside.sum() > 1000 and np.median(gap) < 1.5 * bound.step, np.median(gap) / bound.step
+    assert (lb > 0.5 * exact)[inside & (exact > 10 * bound.step)].mean() > 0.9
+    assert (lb[~inside] > 0).mean() > 0.5
+    assert bound.query(np.array([[np.nan, 0.0, 0.0]]))[0] == 0.0
+
+
+def test_closest_beyond_answers_every_point_that_may_lie_within_the_limit(scan):
+    rng = np.random.default_rng(1)
+    lo, hi = scan.mesh.vertices.min(0), scan.mesh.vertices.max(0)
+    pts = rng.uniform(lo - 40.0, hi + 40.0, (3000, 3))
+    limit = rng.uniform(2.0, 30.0, len(pts))
+    pos, face, dist = scan.closest_beyond(pts, limit)
+    p0, f0, d0 = scan.closest(pts)
+    asked = np.isfinite(dist)
+    assert (d0[~asked] >= limit[~asked]).all()                       # a skipped point is beyond its limit …
+    assert asked.sum() < 0.8 * len(pts) and (d0 < limit).sum() > 100  # … and skipping happens, not everywhere
+    assert np.array_equal(dist[asked], d0[asked]) and np.array_equal(face[asked], f0[asked])
+    assert np.array_equal(pos[~asked], pts[~asked])
+
+
+def test_fit_batch_parts_is_the_fit_of_the_joined_pairs():
+    rng = np.random.default_rng(2)
+    b, n, m = 5, 300, 200
+    shared_src = rng.normal(0, 50, (n, 3)) + 1e4                    # far from the origin: precision is kept
+    rot = Rotation.random(b, random_state=3).as_matrix()
+    dst_a = 1.1 * np.matmul(shared_src, rot.transpose(0, 2, 1)) + rng.normal(0, 1, (b, n, 3))
+    src_b = rng.normal(0, 50, (b, m, 3)) + 1e4
+    shared_dst = rng.normal(0, 50, (m, 3))
+    w_a, w_b = (rng.random((b, n)) < 0.7).astype(float), (rng.random((b, m)) < 0.5).astype(float)
+    got = sim.fit_batch_parts([(shared_src, dst_a, w_a), (src_b, shared_dst, w_b)])
+    want = sim.fit_batch(np.concatenate([np.broadcast_to(shared_src, (b, n, 3)), src_b], 1),
+                         np.concatenate([dst_a, np.broadcast_to(shared_dst, (b, m, 3))], 1),
+                         np.concatenate([w_a, w_b], 1))
+    for g, w in zip(got, want):
+        np.testing.assert_allclose(g, w, rtol=1e-9, atol=1e-9)
+    s1, r1, _ = sim.fit_batch_parts([(shared_src, dst_a, w_a)])        # part a alone: its similarity back
+    assert np.abs(s1 - 1.1).max() < 1e-3 and np.abs(r1 - rot).max() < 5e-3
+
+
+def test_exact_icp_skips_queries_without_changing_the_pose(ref, scan, monkeypatch):
+    refs = Surface(ref.skin)
+    q, qf = scan.sample(1500, seed=4)
+    p, pf = refs.sample(1500, seed=5)
+    b = 6
+    rng = np.random.default_rng(6)
+    s = rng.uniform(0.9, 1.1, b)
+    r = Rotation.from_rotvec(rng.normal(0, 0.15, (b, 3))).as_matrix()
+    t = rng.normal(0, 8.0, (b, 3))
+    trim = np.array([0.6, 0.3] * (b // 2))
+    asked = []
+    real = Surface.closest
+    monkeypatch.setattr(Surface, "closest", lambda self, x: asked.append(len(x)) or real(self, x))
+    args = (scan, refs, q, scan.normals[qf], p, refs.normals[pf], s, r, t, trim)
+    skipping = align._icp(*args, steps=4)
+    n_skipping = sum(asked)
+    asked.clear()
+    monkeypatch.setattr(Surface, "lower_bound", lambda self, x: np.zeros(len(np.reshape(x, (-1, 3)))))
+    monkeypatch.setattr(Surface, "lower_bound_step", lambda self: 1.0)
+    everything = align._icp(*args, steps=4)                           # no bound: every point is queried
+    for a, e in zip(skipping, everything):
+        np.testing.assert_allclose(a, e, rtol=0, atol=1e-9)
+    assert n_skipping < sum(asked), (n_skipping, sum(asked))
+
+
+def test_profile_starts_in_one_batch_run_as_each_alone():
+    rng = np.random.default_rng(7)
+    u = np.linspace(-1.0, 1.0, 400)
+    ref_yz = np.c_[120.0 * u, 25.0 * np.exp(-12 * u ** 2) + 10 * np.sin(3 * u)]   # a nose-like bump
+    ang = 0.1
+    rot = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
+    scan_yz = (ref_yz[50:380] - [5.0, 3.0]) @ rot / 1.05 + rng.normal(0, 0.3, (330, 2))
+    tree_ref, tree_scan = cKDTree(ref_yz), cKDTree(scan_yz)
+    h = 5
+    s0 = rng.uniform(0.85, 1.15, h)
+    a0 = rng.normal(0, 0.1, h)
+    r0 = np.stack([np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]) for a in a0])
+    t0 = rng.normal(0, 4.0, (h, 2))
+    batch = profile._icp2d_batch(s0, r0, t0, scan_yz, ref_yz, tree_ref, tree_scan, steps=30)
+    for i in range(h):
+        alone = profile._icp2d_batch(s0[i:i + 1], r0[i:i + 1], t0[i:i + 1], scan_yz, ref_yz, tree_ref, tree_scan,
+                                     steps=30)
+        for x, y in zip(batch, alone):
+            np.testing.assert_allclose(x[i], y[0], rtol=0, atol=1e-9)
+    assert batch[3].min() < 1.0                                      # a start did find the profile
