@@ -322,6 +322,19 @@ def test_prediction_of_a_case_replaced_meanwhile_is_dropped(window, qtbot, synth
     assert not any(lm.status == "predicted" for lm in old.landmarks.values())
 
 
+def test_closing_the_window_waits_for_a_running_prediction(window, qtbot, synthetic_scan):
+    path, truth = synthetic_scan
+    assert window.open_path(path)
+    scale = window.scan_mesh.extent().max() / (np.ptp(np.array(list(truth.values())), axis=0).max())
+    for name in ("prn", "en_r", "en_l"):
+        assert window.place_landmark(name, truth[name] * scale)
+    handle = window._predict_handle
+    assert handle is not None and handle.is_running()
+    window._force_close = True
+    window.close()
+    assert not handle.is_running()          # its thread ended with the window, not after it
+
+
 def test_landmark_undo_redo_and_lock(window, qtbot, synthetic_scan):
     path, _truth = synthetic_scan
     assert window.open_path(path)

@@ -341,6 +341,10 @@ class MainWindow(QMainWindow):
             for panel in (self.refinement_panel, self.aging_panel, self.simulation_panel):
                 if hasattr(panel, "shutdown"):
                     panel.shutdown()
+            for handle in (getattr(self, "_predict_handle", None), getattr(self, "_auto_handle", None)):
+                if handle is not None and handle.is_running():   # a QThread must not outlive its window
+                    handle.cancel()
+                    handle.wait(20000)
             self._autosave_timer.stop()
             with warnings.catch_warnings():   # nothing connected is fine: the window is going away
                 warnings.simplefilter("ignore", RuntimeWarning)
