@@ -304,14 +304,20 @@ def test_prediction_runs_as_a_job_and_follows_the_last_placement(window, qtbot, 
         np.testing.assert_allclose(window.case.landmarks[n].position, want[n].position, atol=1e-6)
 
 
-def test_prediction_of_a_case_replaced_meanwhile_is_dropped(window, qtbot, synthetic_scan):
-    # the result of a prediction that was running when another case was opened belongs to the old case: it must
-    # neither land in the new one nor ask for a prediction there (which would report "0 landmark(s) placed")
+def _place_three(window, synthetic_scan):
+    """Open the synthetic scan and place prn, en_r and en_l (the third starts a prediction job); its path."""
     path, truth = synthetic_scan
     assert window.open_path(path)
     scale = window.scan_mesh.extent().max() / (np.ptp(np.array(list(truth.values())), axis=0).max())
     for name in ("prn", "en_r", "en_l"):
         assert window.place_landmark(name, truth[name] * scale)
+    return path
+
+
+def test_prediction_of_a_case_replaced_meanwhile_is_dropped(window, qtbot, synthetic_scan):
+    # the result of a prediction that was running when another case was opened belongs to the old case: it must
+    # neither land in the new one nor ask for a prediction there (which would report "0 landmark(s) placed")
+    path = _place_three(window, synthetic_scan)
     assert window.predicting()
     old, window.last_error = window.case, None
     assert window.open_path(path) and window.case is not old
@@ -323,11 +329,7 @@ def test_prediction_of_a_case_replaced_meanwhile_is_dropped(window, qtbot, synth
 
 
 def test_closing_the_window_waits_for_a_running_prediction(window, qtbot, synthetic_scan):
-    path, truth = synthetic_scan
-    assert window.open_path(path)
-    scale = window.scan_mesh.extent().max() / (np.ptp(np.array(list(truth.values())), axis=0).max())
-    for name in ("prn", "en_r", "en_l"):
-        assert window.place_landmark(name, truth[name] * scale)
+    _place_three(window, synthetic_scan)
     handle = window._predict_handle
     assert handle is not None and handle.is_running()
     window._force_close = True
