@@ -304,21 +304,27 @@ def test_prediction_runs_as_a_job_and_follows_the_last_placement(window, qtbot, 
         np.testing.assert_allclose(window.case.landmarks[n].position, want[n].position, atol=1e-6)
 
 
-def _place_three(window, synthetic_scan):
-    """Open the synthetic scan and place prn, en_r and en_l (the third starts a prediction job); its path."""
+def _open_and_place_three(window, synthetic_scan):
+    """Open the synthetic scan and place prn, en_r and en_l (the third starts a prediction job).
+    Returns the scan's path and a function that places one more landmark at its true position."""
     path, truth = synthetic_scan
     assert window.open_path(path)
     scale = window.scan_mesh.extent().max() / (np.ptp(np.array(list(truth.values())), axis=0).max())
+
+    def place(name):
+        return window.place_landmark(name, truth[name] * scale)
+
     for name in ("prn", "en_r", "en_l"):
-        assert window.place_landmark(name, truth[name] * scale)
-    return path
+        assert place(name)
+    return path, place
 
 
 def test_prediction_of_a_case_replaced_meanwhile_is_dropped(window, qtbot, synthetic_scan):
     # the result of a prediction that was running when another case was opened belongs to the old case: it must
     # neither land in the new one nor ask for a prediction there (which would report "0 landmark(s) placed")
-    path = _place_three(window, synthetic_scan)
-    assert window.predicting()
+    path, place = _open_and_place_three(window, synthetic_scan)
+    assert window.predicting() and place("ch_r")
+    assert window._predict_again                             # the old case asked again meanwhile
     old, window.last_error = window.case, None
     assert window.open_path(path) and window.case is not old
     qtbot.waitUntil(lambda: window._predict_handle is None, timeout=60_000)
@@ -329,7 +335,7 @@ def test_prediction_of_a_case_replaced_meanwhile_is_dropped(window, qtbot, synth
 
 
 def test_closing_the_window_waits_for_a_running_prediction(window, qtbot, synthetic_scan):
-    _place_three(window, synthetic_scan)
+    _open_and_place_three(window, synthetic_scan)
     handle = window._predict_handle
     assert handle is not None and handle.is_running()
     window._force_close = True

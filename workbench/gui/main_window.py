@@ -160,6 +160,7 @@ class MainWindow(QMainWindow):
             self.case.events.disconnect(self._on_case_event)
         self.case = case
         case.events.connect(self._on_case_event)
+        self._predict_again = False                   # a prediction asked for in the old case is not for this one
         self.undo_stack.clear()
         self.viewer.clear()
         self.scan_mesh = None
