@@ -206,15 +206,14 @@ class DistanceBound:
         self.shape = np.floor((self.hi - self.origin) / self.step).astype(int) + 2
         lo = np.clip(np.floor((v.min(1) - self.origin) / self.step).astype(np.int64), 0, self.shape - 1)
         hi = np.clip(np.floor((v.max(1) - self.origin) / self.step).astype(np.int64), 0, self.shape - 1)
-        span = hi - lo + 1
-        free = np.ones(self.shape, bool)
-        small = (span <= 3).all(1)
-        for d in np.ndindex(3, 3, 3):                      # boxes of up to 3 voxels a side, vectorised
-            sel = small & (np.array(d) < span).all(1)
-            c = lo[sel] + d
-            free[c[:, 0], c[:, 1], c[:, 2]] = False
-        for a, b in zip(lo[~small], hi[~small] + 1):       # the few larger triangles, one box each
-            free[a[0]:b[0], a[1]:b[1], a[2]:b[2]] = False
+        # every triangle's box at once: ±1 at its 8 corners of a difference grid, summed along the 3 axes
+        # (inclusion-exclusion), counts how many boxes cover each voxel
+        diff = np.zeros(tuple(self.shape + 1), np.int32)
+        hi = hi + 1
+        for corner in np.ndindex(2, 2, 2):
+            idx = np.where(np.array(corner, bool), hi, lo)
+            np.add.at(diff, (idx[:, 0], idx[:, 1], idx[:, 2]), (-1) ** sum(corner))
+        free = diff.cumsum(0).cumsum(1).cumsum(2)[:-1, :-1, :-1] == 0
         self.voxels = (ndimage.distance_transform_edt(free) - 0.5 * np.sqrt(3.0)) * self.step
         # float32 closest points (open3d) are accurate to ~1e-7 of the size: keep a margin well above that
         self.margin = 1e-5 * float(np.linalg.norm(self.hi - self.lo)) + 1e-12
