@@ -387,3 +387,10 @@ def test_dense_fit_skips_only_queries_beyond_the_bound(ref, fitted, monkeypatch)
     # measured here 3609 of 3818 vertices queried after the first step (the crop is near the face); on the
     # rvcg humface face scan 2.1k of 3.9k, and on Lee Perry-Smith 10.5k of the 20k scan samples (shoulders)
     assert sum(asked[1:steps]) < sum(asked[steps + 1:]), asked
+
+
+def test_dense_fit_on_a_scan_of_only_edges_says_so(ref):
+    # five triangles are all hole border: nothing to sample; a clear message, not numpy's NaN-probability error
+    tiny = Mesh(ref.skin.vertices, ref.skin.faces[:5], "tiny scan")
+    with pytest.raises(InputError, match="no triangle area to sample"):
+        dense.dense_fit(ref.skin, Surface(tiny), reference=ref.skin)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import InputError
 from ..mesh import Mesh, barycentric_of
 
 
@@ -103,6 +104,10 @@ class Surface:
         area = self._area
         if mask is not None:
             area = np.where(mask, area, 0.0)
+        if not area.sum() > 0:
+            raise InputError(f"{self.mesh.name or 'the surface'} has no triangle area to sample"
+                             + (" away from its holes and edges" if mask is not None else "")
+                             + "; a scan needs a connected surface of many triangles.")
         rng = np.random.default_rng(seed)
         face = rng.choice(len(area), size=count, p=area / area.sum())
         r = rng.random((count, 2))
