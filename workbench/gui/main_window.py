@@ -503,6 +503,8 @@ class MainWindow(QMainWindow):
     def _predict_failed(self, handle, case, text: str) -> None:
         if self._predict_done(handle, case):
             self.show_error("The landmarks cannot be predicted", HeadShopError(text))
+            if self._predict_again:                  # asked again meanwhile: the new placed set may predict
+                self.predict_landmarks()
 
     def _predicted(self, handle, case, predicted: dict, placed: dict) -> None:
         if not self._predict_done(handle, case):

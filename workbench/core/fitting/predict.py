@@ -22,7 +22,8 @@ AFFINE_RIDGE = 2.0                     # mm²: pull of an affine patch towards t
 ANCHOR_MM = 60.0                       # unplaced landmarks this far from all placed ones follow their similarity
 AFFINE_STRETCH = 1.4                   # an affine patch stretched or shrunk beyond this is not trusted
 # the mouth stretches (a wider or narrower mouth): there an affine patch beat a translation on 4 of 8 synthetic
-# seeds and lost on none by more than 0.1 mm; at the eyes it lost (en_l 1.8 → 2.5 mm on seed 0)
+# seeds and lost on none by more than 0.1 mm; at the eyes it lost (en_l 1.8 → 2.5 mm on seed 0); measured before
+# the joint landmark fit (landmark_fit.py) ran first
 AFFINE_LANDMARKS = ("ch_r", "ch_l", "ls", "li", "sto", "cph_r", "cph_l", "sl")
 
 
