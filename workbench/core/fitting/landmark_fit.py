@@ -62,13 +62,11 @@ def _robust(d: np.ndarray, bound: float) -> np.ndarray:
 
 
 def fit_landmarks(reference_skin: Mesh, ref_pos: np.ndarray, start: np.ndarray, scan: Surface,
-                  fixed: np.ndarray | None = None, samples: tuple | None = None, levels=LEVELS,
-                  anchor: np.ndarray | None = None) -> LandmarkFit:
+                  fixed: np.ndarray | None = None, samples: tuple | None = None, levels=LEVELS) -> LandmarkFit:
     """Move the unplaced landmark targets so that the TPS image of the reference skin fits ``scan``.
 
     ``start``: (n, 3) targets to begin from (placed landmarks included); ``fixed``: (n,) bool, targets kept.
     ``samples``: (points, normals) of the scan for the scan → skin pulls (drawn here when None).
-    ``anchor``: (n,) extra pull of each landmark towards its start (a confident proposal moves less).
     """
     n = len(ref_pos)
     fixed = np.zeros(n, bool) if fixed is None else np.asarray(fixed, bool)
@@ -80,14 +78,13 @@ def fit_landmarks(reference_skin: Mesh, ref_pos: np.ndarray, start: np.ndarray, 
     spts, snrm = samples
     keep = ~scan.border[scan.closest(spts)[1]]
     spts, snrm = spts[keep], snrm[keep]
-    skin_border = Surface(reference_skin).border          # the topology never changes: one border mask
     every = max(1, len(reference_skin.vertices) // SKIN_ROWS)   # a subset of skin vertices pulls (speed)
     rows = np.arange(0, len(reference_skin.vertices), every)
-    free = np.flatnonzero(~fixed)
-    cols = np.concatenate([free + d * n for d in range(3)])          # unknowns in vec(Y)
+    m_rows = m_skin[rows]
+    cols = np.concatenate([np.flatnonzero(~fixed) + d * n for d in range(3)])   # unknowns in vec(Y)
+    kept = np.setdiff1d(np.arange(3 * n), cols)                                 # placed: known
     y = start.astype(float).copy()
-    pull = ANCHOR + (np.zeros(n) if anchor is None else np.asarray(anchor, float))
-    reg = np.kron(np.eye(3), bend) + np.diag(np.tile(pull, 3))
+    reg = np.kron(np.eye(3), bend) + ANCHOR * np.eye(3 * n)
     steps = 0
     for bound, alpha, count in levels:
         for _ in range(count):
@@ -97,9 +94,7 @@ def fit_landmarks(reference_skin: Mesh, ref_pos: np.ndarray, start: np.ndarray, 
             q, face, d = scan.closest(x[rows])
             nq = scan.normals[face]
             ok = (d <= bound) & ((nq * vn).sum(1) >= COS_AGREE) & ~scan.border[face]
-            m_rows = m_skin[rows]
             surf = Surface(skin)
-            surf._border = skin_border
             cp, sface, d2 = surf.closest(spts)
             ok2 = (d2 <= bound) & ((surf.normals[sface] * snrm).sum(1) >= COS_AGREE) & ~surf.border[sface]
             tri = reference_skin.faces[sface[ok2]]
@@ -120,7 +115,7 @@ def fit_landmarks(reference_skin: Mesh, ref_pos: np.ndarray, start: np.ndarray, 
             h += alpha * REG_SCALE * reg                # the correction to the start is smooth and small
             g += alpha * REG_SCALE * reg @ start.T.reshape(-1)
             vec = y.T.reshape(-1).copy()
-            rhs = g[cols] - h[np.ix_(cols, np.setdiff1d(np.arange(3 * n), cols))] @ np.delete(vec, cols)
+            rhs = g[cols] - h[np.ix_(cols, kept)] @ vec[kept]
             vec[cols] = np.linalg.solve(h[np.ix_(cols, cols)], rhs)
             y_new = vec.reshape(3, n).T
             steps += 1
