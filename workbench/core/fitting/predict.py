@@ -179,12 +179,13 @@ def landmark_warp_from(ref_pos: np.ndarray, target: np.ndarray, names: list, smo
     similarity = SimilarityWarp(ref_pos, target, names=names)
     if len(names) == 3:
         return similarity
-    src, dst = ref_pos, target
+    src, dst, labels = ref_pos, target, list(names)
     if others is not None and len(others):
         far = others[cKDTree(ref_pos).query(others)[0] > ANCHOR_MM]
         src, dst = np.vstack([ref_pos, far]), np.vstack([target, similarity.transform(far)])
+        labels += [f"anchor {k + 1}" for k in range(len(far))]
     try:
-        return ThinPlateSpline(src, dst, smoothing=smoothing)
+        return ThinPlateSpline(src, dst, smoothing=smoothing, names=labels)
     except Exception:
         return similarity
 
