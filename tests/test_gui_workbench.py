@@ -71,7 +71,9 @@ WALL_LIMIT_S = {"fit running": 0.10, "fit result shown": 0.25, "fit accepted": 0
 
 def _assert_responsive(gap, what: str) -> None:
     """The window's own work never holds the event loop for 100 ms (GUI-thread CPU in any gap), and no gap lasts
-    longer than its wall bound unless other work oversubscribes the machine (then the figure is printed only)."""
+    longer than its wall bound unless other work oversubscribes the machine (then the figure is printed only).
+    The wall bound counts the gap less the time the GUI thread was runnable but waited for a CPU that another
+    process (the job, the test runner, Xvfb) had: on 2 cores that wait alone once made a 44 ms-CPU gap 143 ms."""
     from workbench.gui.heartbeat import machine_overloaded
 
     print("\n" + gap.describe(what))
@@ -79,7 +81,8 @@ def _assert_responsive(gap, what: str) -> None:
     assert gap.max_cpu_s < 0.1, f"{what}: the GUI thread worked {gap.max_cpu_s * 1000:.0f} ms in one go"
     if not machine_overloaded():
         limit = WALL_LIMIT_S[what]
-        assert gap.wall_s < limit, f"{what}: the event loop blocked for {gap.wall_s * 1000:.0f} ms (> {limit:.2f} s)"
+        assert gap.max_held_s < limit, (f"{what}: the window held the event loop for {gap.max_held_s * 1000:.0f} ms "
+                                        f"(> {limit:.2f} s; largest gap {gap.wall_s * 1000:.0f} ms)")
 
 
 def _display_point(window, world) -> QPoint:
