@@ -4,6 +4,7 @@ f(p) = Σ cᵢ ‖p − pᵢ‖ + R p + t with Σ cᵢ = 0 and Σ cᵢ pᵢᵀ =
 """
 from __future__ import annotations
 
+import contextlib
 import os
 from concurrent.futures import ThreadPoolExecutor
 
@@ -14,6 +15,11 @@ from scipy.spatial import cKDTree
 from threadpoolctl import ThreadpoolController
 
 from .errors import WarpError
+
+# Landmarks below which a TPS is solved on one BLAS thread. The fit's pair sets (up to ~1300) lost 0.1-0.5 s an
+# iteration to two threads' hand-offs on two shared cores; a quiet machine gains little from them below ~1500
+# (1200: 28 vs 37 ms) and clearly above (2000: 86 vs 137 ms).
+SMALL_SYSTEM = 1500
 
 # Bytes of one worker's kernel block (rows × n doubles): sized to stay in the 2 MB per-core L2 cache.
 _BLOCK_BYTES = 1024 * 1024
@@ -94,9 +100,13 @@ class ThinPlateSpline:
         a[n:, :n] = a[:n, n:].T
         b = np.zeros((n + 4, 3))
         b[:n] = target
+        # A small LU is many small BLAS calls: with two threads on two shared cores their hand-offs made a
+        # 150-pair fit take 0.2 s instead of 5 ms; a large one (thousands of landmarks) gains from the threads.
+        threads = _one_blas_thread() if n < SMALL_SYSTEM else contextlib.nullcontext()
         try:
-            lu = scipy.linalg.lu_factor(a, overwrite_a=True, check_finite=False)  # a is ours: no copy
-            x = scipy.linalg.lu_solve(lu, b, check_finite=False)
+            with threads:
+                lu = scipy.linalg.lu_factor(a, overwrite_a=True, check_finite=False)  # a is ours: no copy
+                x = scipy.linalg.lu_solve(lu, b, check_finite=False)
         except (np.linalg.LinAlgError, ValueError) as exc:  # pragma: no cover - guarded by checks above
             raise WarpError(f"the landmark system is singular: {exc}") from exc
         if not np.isfinite(x).all():

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import Cancelled, InputError, LandmarkError
 from ..mesh import Mesh
-from ..warp import SimilarityWarp, ThinPlateSpline, _one_blas_thread
+from ..warp import SimilarityWarp, ThinPlateSpline
 from . import dense as dense_stage, metrics, similarity as sim
 from .align import Alignment, align_scan
 from .predict import SNAP_MM, LandmarkPrediction, predict_landmarks, reference_landmarks, snap
@@ -159,18 +159,14 @@ def _auto_pose(reference, scan: Surface, scale_known: bool) -> Alignment:
 
 
 def _warp_without_flips(ref_skin: Mesh, src, dst, smoothing: float):
-    """TPS through the pairs; where it would fold a skin triangle over, relax it (λ × 4, up to 3 times).
-
-    One BLAS thread: the (n+4)² LU is many small BLAS calls, and with two threads on two shared cores their
-    hand-offs made a 150-pair fit take 0.2 s instead of 5 ms (0.1-0.5 s per iteration, measured)."""
+    """TPS through the pairs; where it would fold a skin triangle over, relax it (λ × 4, up to 3 times)."""
     lam = smoothing
-    with _one_blas_thread():
-        for _ in range(4):
-            warp = ThinPlateSpline(src, dst, smoothing=lam)
-            skin = ref_skin.with_vertices(warp.transform(ref_skin.vertices))
-            if metrics.flipped_triangles(ref_skin, skin) == 0:
-                break
-            lam = max(4 * lam, 0.5)
+    for _ in range(4):
+        warp = ThinPlateSpline(src, dst, smoothing=lam)
+        skin = ref_skin.with_vertices(warp.transform(ref_skin.vertices))
+        if metrics.flipped_triangles(ref_skin, skin) == 0:
+            break
+        lam = max(4 * lam, 0.5)
     return warp, skin, lam
 
 
@@ -195,10 +191,9 @@ def _head_following(reference, skin_vertices: np.ndarray, unit: float):
     from ..muscles import rebuild_muscles
 
     lm = reference.skin_landmarks.points
-    with _one_blas_thread():                # TPS fits: see _warp_without_flips
-        follow = dense_stage.follow_warp(reference.skin, skin_vertices, lm.positions(reference.skin),
-                                         lm.positions(reference.skin.with_vertices(skin_vertices)))
-        head = reference.warped(ScaledWarp(follow, unit))
+    follow = dense_stage.follow_warp(reference.skin, skin_vertices, lm.positions(reference.skin),
+                                     lm.positions(reference.skin.with_vertices(skin_vertices)))
+    head = reference.warped(ScaledWarp(follow, unit))
     head.skin = reference.skin.with_vertices(skin_vertices * unit)
     rebuild_muscles(head)
     return head
@@ -257,8 +252,7 @@ def fit_head(scan: Mesh, reference, landmarks: dict | None = None, iterations: i
     steps("landmarks", f"{sum(s != 'mid-air' for s in pred.status)} of {len(names)} landmarks on the scan")
     pts, pfaces = surface.sample(min(sample_points, max(2000, len(scan.faces))), seed=1)
     pnorm = surface.normals[pfaces]
-    with _one_blas_thread():                # TPS fits: see _warp_without_flips
-        warp = ThinPlateSpline(ref_pos, pred.positions, smoothing=smoothing, names=names)
+    warp = ThinPlateSpline(ref_pos, pred.positions, smoothing=smoothing, names=names)
     skin = reference.skin.with_vertices(warp.transform(reference.skin.vertices))
     initial_skin = skin.vertices.copy()
     dist_summary, prev = _distances(surface, pts, pnorm, skin, unit)
@@ -300,8 +294,7 @@ def fit_head(scan: Mesh, reference, landmarks: dict | None = None, iterations: i
         steps("dense", f"dense correspondence: median {dist_summary['median_mm']:.2f} mm")
         head = _head_following(reference, skin.vertices, unit)
     else:
-        with _one_blas_thread():
-            head = reference.warped(ScaledWarp(warp, unit))
+        head = reference.warped(ScaledWarp(warp, unit))
     head.standard_to_scan = np.linalg.inv(to_final)
     scan_final = Mesh(sim.apply(to_final, scan.vertices), surface_raw.mesh.faces, scan.name)
     surface = Surface(scan_final)
