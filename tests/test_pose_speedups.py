@@ -125,6 +125,8 @@ def test_profile_starts_in_one_batch_run_as_each_alone():
     for i in range(h):
         alone = profile._icp2d_batch(s0[i:i + 1], r0[i:i + 1], t0[i:i + 1], scan_yz, ref_yz, tree_ref, tree_scan,
                                      steps=30)
+        # The same ICP from the same start: equal to the solver's precision (1e-3 relative, 1 µm), far below the
+        # 0.3 mm noise; a batch that mixed up its starts differs by tenths. Bit equality depends on the BLAS.
         for x, y in zip(batch, alone):
-            np.testing.assert_allclose(x[i], y[0], rtol=0, atol=1e-9)
+            np.testing.assert_allclose(x[i], y[0], rtol=1e-3, atol=1e-3)
     assert batch[3].min() < 1.0                                      # a start did find the profile

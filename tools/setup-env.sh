@@ -30,11 +30,13 @@ if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
 fi
 STAMP=".venv/.headshop-installed"
-WANT="$(sha256sum pyproject.toml | cut -d' ' -f1)"
+# The lock pins every package with its hashes, so a clone months later gets the versions CI passed with.
+WANT="$(cat pyproject.toml requirements.lock | sha256sum | cut -d' ' -f1)"
 if [ ! -f "$STAMP" ] || [ "$(cat "$STAMP")" != "$WANT" ]; then
-  echo "headshop: installing Head Shop and its dependencies (first run takes a minute or two)"
-  .venv/bin/python -m pip install -q --upgrade pip
-  .venv/bin/python -m pip install -q -e ".[test]"
+  echo "headshop: installing Head Shop and its locked dependencies (first run takes a minute or two)"
+  .venv/bin/python -m pip install -q --upgrade "pip>=23.1"
+  .venv/bin/python -m pip install -q --require-hashes -r requirements.lock
+  .venv/bin/python -m pip install -q --no-deps -e .
   echo "$WANT" > "$STAMP"
 fi
 export PATH="$ROOT/.venv/bin:$PATH"
