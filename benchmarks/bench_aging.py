@@ -36,18 +36,19 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args(argv)
     from workbench.core.aging import age as A
+    from workbench.core.aging import growth as G
     from workbench.core.aging import solver as S
-    from workbench.core.aging.targets import puff_factor, repair_triangles
+    from workbench.core.aging.targets import build_targets, puff_factor, repair_triangles
     from workbench.core.anthropometry.norms import load_norms
-    from workbench.core.resources import load_reference
+    from workbench.core.reference.heads import load_reference
 
     ref = load_reference("f")
     norms = load_norms()
-    prep = A.prepare(ref, norms)
+    prep = G.prepare(ref, norms)
     index = {n: i for i, n in enumerate(prep.names)}
     anchor = [index["t_r"], index["t_l"]]
     midline = [i for i, n in enumerate(prep.names) if not n.endswith(("_r", "_l"))]
-    pairs = A.reference_pairs(prep.names, anchor)
+    pairs = G.reference_pairs(prep.names, anchor)
     print(f"reference: {ref.skin.n_vertices} skin vertices, {len(prep.names)} skin landmarks, "
           f"{len(pairs)} soft pairs\n")
     print("times in seconds, CPU (wall in brackets); lstsq and explicit λ are the baselines for the solve")
@@ -55,21 +56,21 @@ def main(argv=None) -> int:
           f"{'dense lstsq':>14} {'explicit λ':>14} {'passes':>6}")
     for to in (1, 5, 12, 20):
         def targets():
-            t, _ = A.build_targets(norms, prep.values, "f", 25, to)
+            t, _ = build_targets(norms, prep.values, "f", 25, to)
             repair_triangles(t, prep.values)
             return t
 
         def solve(**kw):
             t = targets()
-            cons = A._constraints(t, prep)
-            sol = S.solve_landmarks(prep.points, cons, A.global_scale(t, prep.rest_values), anchor=anchor,
+            cons = G._constraints(t, prep)
+            sol = S.solve_landmarks(prep.points, cons, G.global_scale(t, prep.rest_values), anchor=anchor,
                                     midline=midline, pairs=pairs, **kw)
             return t, sol
 
         w_solve, c_solve, (tg, sol) = best(solve, args.repeat)
         w_lstsq, c_lstsq, _ = best(lambda: solve(dense_lstsq=True), args.repeat)
         w_expl, c_expl, _ = best(lambda: solve(explicit_lambda=True), args.repeat)
-        warp = A.final_warp(prep, tg, sol.positions, puff_factor(0.05, 25, to))
+        warp = G.final_warp(prep, tg, sol.positions, puff_factor(0.05, 25, to))
         w_warp, c_warp, _ = best(lambda: ref.warped(warp), args.repeat)
         result = A.age_head(ref, to)
         hard = [t for t in result.targets if t.hard]

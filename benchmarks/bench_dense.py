@@ -35,9 +35,9 @@ from fitting_synth import GIVEN, face_scan, random_pose, smooth_warp, truth_land
 from workbench.core.fitting import dense, fit_head  # noqa: E402
 from workbench.core.fitting.predict import reference_landmarks  # noqa: E402
 from workbench.core.fitting.surface import Surface  # noqa: E402
-from workbench.core.mesh import Mesh  # noqa: E402
-from workbench.core.meshio import read_mesh  # noqa: E402
-from workbench.core.resources import load_reference  # noqa: E402
+from workbench.core.geometry.mesh import Mesh  # noqa: E402
+from workbench.core.io.meshio import read_mesh  # noqa: E402
+from workbench.core.reference.heads import load_reference  # noqa: E402
 
 CACHE = Path(tempfile.gettempdir()) / "headshop-dense-cache"
 

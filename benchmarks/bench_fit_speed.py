@@ -24,8 +24,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_fit import SCANS, evaluate, nricp, rvcg_error, timed  # noqa: E402
 from workbench.core.fitting import fit_head  # noqa: E402
 from workbench.core.fitting.surface import Surface  # noqa: E402
-from workbench.core.meshio import read_mesh  # noqa: E402
-from workbench.core.resources import load_reference  # noqa: E402
+from workbench.core.io.meshio import read_mesh  # noqa: E402
+from workbench.core.reference.heads import load_reference  # noqa: E402
 
 CASES = ("lee-perry-smith/LeePerrySmith_decoded.obj", "rvcg/humface.obj", "rvcg/dummyhead.obj")
 

@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from workbench.core.muscles import paint_muscles, rebuild_muscles
+from workbench.core.model.muscles import paint_muscles, rebuild_muscles
 
 
 def best_of(fn, repeats: int) -> float:
@@ -27,7 +27,7 @@ def best_of(fn, repeats: int) -> float:
 
 def denser(head):
     """The same head with each skin triangle split in four (midpoints), grids moved to the matching sub-triangle."""
-    from workbench.core.mesh import Mesh, SurfacePoints
+    from workbench.core.geometry.mesh import Mesh, SurfacePoints
 
     skin = head.skin
     f = skin.faces
@@ -49,14 +49,14 @@ def main(argv=None):
     ap.add_argument("--head", default="reference")
     ap.add_argument("--repeats", type=int, default=20)
     args = ap.parse_args(argv)
-    from workbench.core.resources import load_head_or_reference
+    from workbench.core.reference.heads import load_head_or_reference
 
     head = load_head_or_reference(args.head)
     t = time.perf_counter()
     head.muscles = paint_muscles(head)
     paint = time.perf_counter() - t
     dense = denser(head)
-    from workbench.core.warp import SimilarityWarp
+    from workbench.core.geometry.warp import SimilarityWarp
 
     src = head.skin.vertices[:: max(1, len(head.skin.vertices) // 50)]
     warp = SimilarityWarp(src, 1.01 * src)

@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 
-from workbench.core.resources import load_reference
+from workbench.core.reference.heads import load_reference
 from workbench.render.pictures import build_scene, offscreen_plotter, render_head, snapshot
 
 

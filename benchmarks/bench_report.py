@@ -64,7 +64,7 @@ def main() -> int:
              timed(lambda: render_views(case.head, views=("front", "right"), size=(640, 640)), args.repeat)),
         ]
         size = (tmp / "r.pdf").stat().st_size
-        from workbench.document.casefile import save_case
+        from workbench.document.saving import save_case
 
         case_file = Path(args.case) if args.case else save_case(case, tmp / "case.hcase")
         cmd = [sys.executable, "-m", "workbench.cli", "report", str(case_file), "-o", str(tmp / "c.pdf"), "--quiet"]

@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from workbench.core.warp import ThinPlateSpline
+from workbench.core.geometry.warp import ThinPlateSpline
 
 
 def head_case(n: int, m: int, seed: int = 0):

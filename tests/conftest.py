@@ -28,7 +28,7 @@ def norms_dir(shared_dir) -> Path:
 @pytest.fixture()
 def reference_head():
     """A fresh copy of the bundled reference head (female, age 25)."""
-    from workbench.core.resources import load_reference
+    from workbench.core.reference.heads import load_reference
 
     return load_reference("f")
 

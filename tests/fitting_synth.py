@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from workbench.core.mesh import Mesh
-from workbench.core.warp import ThinPlateSpline
+from workbench.core.geometry.mesh import Mesh
+from workbench.core.geometry.warp import ThinPlateSpline
 
 HELD_OUT = ("ex_r", "ex_l", "en_r", "en_l", "ch_r", "ch_l", "sn", "pg", "al_r", "al_l", "ls", "li")
 GIVEN = ("g", "n", "prn", "sto", "gn", "go_r", "go_l", "zy_r", "zy_l", "ft_r", "ft_l", "t_r", "t_l", "v")

@@ -29,7 +29,7 @@ def digests() -> dict:
 
     from workbench.core.aging import age_head
     from workbench.core.fitting import fit_head
-    from workbench.core.resources import load_reference
+    from workbench.core.reference.heads import load_reference
     from workbench.document.case import Case
     from workbench.report.content import gather
 

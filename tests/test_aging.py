@@ -17,7 +17,7 @@ AGES = (1, 5, 12)
 
 @pytest.fixture(scope="module")
 def ref():
-    from workbench.core.resources import load_reference
+    from workbench.core.reference.heads import load_reference
 
     return load_reference("f")
 
@@ -169,7 +169,7 @@ def test_age_series_steps():
 
 def test_age_command_writes_head_skin_landmarks_and_metrics(tmp_path, capsys):
     from workbench.cli import main
-    from workbench.core.headfile import load_head
+    from workbench.core.io.headfile import load_head
 
     out, lm, metrics, skin = (tmp_path / n for n in ("aged.head", "lm.csv", "m.json", "skin.obj"))
     assert main(["age", "reference", "--sex", "f", "--age", "25", "--to", "12", "-o", str(out),

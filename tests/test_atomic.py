@@ -3,7 +3,7 @@ import os
 
 import pytest
 
-from workbench.core.atomic import atomic_open, check_outputs
+from workbench.core.io.atomic import atomic_open, check_outputs
 from workbench.core.errors import InputError
 
 

@@ -14,20 +14,21 @@ from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))   # helper beside the tests, package or not
 from fitting_synth import face_scan, random_pose, smooth_warp, truth_landmarks  # noqa: E402
-from workbench.core.fitting import fit as fitmod, profile, similarity as sim  # noqa: E402
+from workbench.core.fitting import fit as fitmod, profile
+from workbench.core.geometry import similarity as sim  # noqa: E402
 from workbench.core.fitting.align import Alignment, align_scan, face_pose  # noqa: E402
 from workbench.core.fitting.predict import SNAP_MM, reference_landmarks, snap  # noqa: E402
 from workbench.core.fitting.regions import propose_landmarks  # noqa: E402
 from workbench.core.fitting.surface import Surface  # noqa: E402
 from workbench.core.fitting.symmetry import face_samples, find_symmetry  # noqa: E402
-from workbench.core.mesh import Mesh  # noqa: E402
+from workbench.core.geometry.mesh import Mesh  # noqa: E402
 
 RVCG7 = ["ex_r", "en_r", "en_l", "ex_l", "prn", "ch_r", "ch_l"]
 
 
 @pytest.fixture(scope="module")
 def ref():
-    from workbench.core.resources import load_reference
+    from workbench.core.reference.heads import load_reference
 
     return load_reference()
 
@@ -140,7 +141,7 @@ def test_confidence_drops_where_the_scan_has_no_surface(setup, synthetic):
 
 @pytest.fixture(scope="module")
 def rvcg(scans_dir):
-    from workbench.core.meshio import read_mesh
+    from workbench.core.io.meshio import read_mesh
 
     out = {}
     for stem in ("humface", "dummyhead"):

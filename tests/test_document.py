@@ -7,10 +7,23 @@ import numpy as np
 import pytest
 
 from workbench.core.errors import HeadFileError, InputError, LandmarkError
-from workbench.core.headfile import load_head, save_head
-from workbench.document import (ApplyOutcome, Case, CommandStack, DeleteLandmark, LockLandmark, MoveLandmark,
-                                Outcome, PlaceLandmark, SetLandmarks, SetParameter, PlacedLandmark, head_sha256,
-                                open_case, save_case)
+from workbench.core.io.headfile import load_head, save_head
+from workbench.document import (
+    ApplyOutcome,
+    Case,
+    CommandStack,
+    DeleteLandmark,
+    LockLandmark,
+    MoveLandmark,
+    Outcome,
+    PlaceLandmark,
+    SetLandmarks,
+    SetParameter,
+    PlacedLandmark,
+    head_sha256,
+    open_case,
+    save_case,
+)
 from workbench.document import autosave as autosave_mod
 from workbench.document.recent import add_recent, recent_files
 
@@ -245,7 +258,7 @@ def test_recent_files_most_recent_first_without_duplicates(tmp_path):
 
 
 def test_case_from_a_scan_round_trips_before_any_head(reference_head, tmp_path):
-    from workbench.core.meshio import write_mesh
+    from workbench.core.io.meshio import write_mesh
     from workbench.document.audit import file_sha256
 
     scan = write_mesh(reference_head.skin, tmp_path / "scan.ply")
@@ -259,7 +272,7 @@ def test_case_from_a_scan_round_trips_before_any_head(reference_head, tmp_path):
 
 
 def test_head_file_from_headshop_fit_opens_with_its_fit_and_scan(reference_head, tmp_path):
-    from workbench.core.meshio import write_mesh
+    from workbench.core.io.meshio import write_mesh
     from workbench.document.audit import file_sha256
 
     write_mesh(reference_head.skin, tmp_path / "scan.ply")

@@ -8,8 +8,16 @@ import numpy as np
 import pytest
 
 from workbench.cli import main
-from workbench.document import (ApplyOutcome, Case, CommandStack, Outcome, SetParameter, head_sha256, open_case,
-                                save_case)
+from workbench.document import (
+    ApplyOutcome,
+    Case,
+    CommandStack,
+    Outcome,
+    SetParameter,
+    head_sha256,
+    open_case,
+    save_case,
+)
 from workbench.document.operations import run_age
 from workbench.document.replay import replay
 
@@ -17,7 +25,7 @@ from workbench.document.replay import replay
 @pytest.fixture(scope="module")
 def chain_case(tmp_path_factory):
     """Reference (25 y) aged to 12, then that head aged on to 5: a two-step chain, saved."""
-    from workbench.core.resources import load_reference
+    from workbench.core.reference.heads import load_reference
 
     case = Case.from_head(load_reference("f"), "reference")
     stack = CommandStack(case)

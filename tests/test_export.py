@@ -13,7 +13,7 @@ import trimesh
 
 from workbench.cli import main
 from workbench.core.errors import InputError
-from workbench.core.head import PARTS
+from workbench.core.model.head import PARTS
 from workbench.document import ApplyOutcome, Case, PlaceLandmark, SetParameter, save_case
 from workbench.document.operations import run_age
 from workbench.report import export_meshes, export_tables
@@ -22,7 +22,7 @@ from workbench.report import export_meshes, export_tables
 @pytest.fixture(scope="module")
 def aged_case(tmp_path_factory):
     """The reference head (25 y) aged to 12 with the real aging code, saved as a case file."""
-    from workbench.core.resources import load_reference
+    from workbench.core.reference.heads import load_reference
 
     case = Case.from_head(load_reference("f"), "reference")
     PlaceLandmark("prn", [1.5, 2.5, 3.5]).do(case)
@@ -261,7 +261,7 @@ def test_age_video_gif_morphs_between_the_ages(aged_case, tmp_path):
 
 
 def test_scan_frame_export_applies_standard_to_scan(aged_case, tmp_path):
-    from workbench.core.headfile import save_head
+    from workbench.core.io.headfile import save_head
 
     case, _ = aged_case
     head = case.head.copy()

@@ -13,15 +13,20 @@ from fitting_synth import GIVEN, HELD_OUT, face_scan, random_pose, smooth_warp, 
 from workbench.core.errors import Cancelled, InputError, LandmarkError
 from workbench.core.fitting import fit_head, metrics, predict_landmarks
 from workbench.core.fitting import dense, featuremesh as fm
-from workbench.core.fitting.predict import (AFFINE_LANDMARKS, landmark_warp_from, patch_affine, patch_match,
-                                           reference_landmarks)
+from workbench.core.fitting.predict import (
+    AFFINE_LANDMARKS,
+    landmark_warp_from,
+    patch_affine,
+    patch_match,
+    reference_landmarks,
+)
 from workbench.core.fitting.surface import Surface
-from workbench.core.mesh import Mesh, unique_edges
+from workbench.core.geometry.mesh import Mesh, unique_edges
 
 
 @pytest.fixture(scope="module")
 def ref():
-    from workbench.core.resources import load_reference
+    from workbench.core.reference.heads import load_reference
 
     return load_reference()
 

@@ -17,9 +17,9 @@ from workbench.cli import main
 
 @pytest.fixture(scope="module")
 def scan_files(tmp_path_factory):
-    from workbench.core.landmark_io import LandmarkFile, write_landmarks
-    from workbench.core.meshio import write_mesh
-    from workbench.core.resources import load_reference
+    from workbench.core.io.landmark_io import LandmarkFile, write_landmarks
+    from workbench.core.io.meshio import write_mesh
+    from workbench.core.reference.heads import load_reference
 
     ref = load_reference()
     truth, skin = truth_landmarks(ref, smooth_warp(ref, seed=1))
@@ -34,8 +34,8 @@ def scan_files(tmp_path_factory):
 
 
 def test_cli_fit_writes_head_and_exports_in_scan_units(scan_files):
-    from workbench.core.headfile import load_head
-    from workbench.core.meshio import read_mesh
+    from workbench.core.io.headfile import load_head
+    from workbench.core.io.meshio import read_mesh
 
     d, truth = scan_files
     rc = main(["fit", str(d / "scan.ply"), "--landmarks", str(d / "lm.csv"), "--units", "cm", "-o", str(d / "h.head"),
@@ -74,8 +74,8 @@ def test_cli_refuses_bad_output_before_work(scan_files, capsys):
 
 def test_real_dummyhead_fits_automatically(scans_dir):
     from workbench.core.fitting import fit_head
-    from workbench.core.meshio import read_mesh
-    from workbench.core.resources import load_reference
+    from workbench.core.io.meshio import read_mesh
+    from workbench.core.reference.heads import load_reference
 
     scan, report = read_mesh(scans_dir / "rvcg" / "dummyhead.obj")
     result = fit_head(scan, load_reference(), scale_known=not report.arbitrary)

@@ -123,10 +123,10 @@ def test_views_and_toggles_change_the_picture(window, qtbot):
 @pytest.fixture(scope="module")
 def synthetic_scan(tmp_path_factory):
     """A scan with known truth: the reference skin warped smoothly, cropped to the face, in centimetres."""
-    from workbench.core.meshio import write_mesh
-    from workbench.core.mesh import Mesh
-    from workbench.core.resources import load_reference
-    from workbench.core.warp import ThinPlateSpline
+    from workbench.core.io.meshio import write_mesh
+    from workbench.core.geometry.mesh import Mesh
+    from workbench.core.reference.heads import load_reference
+    from workbench.core.geometry.warp import ThinPlateSpline
 
     head = load_reference("f")
     rng = np.random.default_rng(7)

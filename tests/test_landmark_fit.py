@@ -12,14 +12,14 @@ from fitting_synth import GIVEN, face_scan, smooth_warp, truth_landmarks  # noqa
 from workbench.core.fitting import landmark_fit as lf
 from workbench.core.fitting.predict import landmark_warp_from, predict_landmarks, reference_landmarks
 from workbench.core.fitting.surface import Surface
-from workbench.core.warp import ThinPlateSpline
+from workbench.core.geometry.warp import ThinPlateSpline
 
 FACE = ("ex_r", "ex_l", "en_r", "en_l", "ch_r", "ch_l", "sn", "pg", "al_r", "al_l", "ls", "li")
 
 
 @pytest.fixture(scope="module")
 def ref():
-    from workbench.core.resources import load_reference
+    from workbench.core.reference.heads import load_reference
 
     return load_reference()
 

@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 
 from workbench.core.errors import LandmarkError
-from workbench.core.landmark_io import LandmarkFile, read_landmarks, write_landmarks
-from workbench.core.landmarks import catalogue
+from workbench.core.io.landmark_io import LandmarkFile, read_landmarks, write_landmarks
+from workbench.core.model.landmarks import catalogue
 
 
 @pytest.fixture(scope="module")
 def sample():
     """The reference head's 60 skin and 22 skull landmarks plus one foreign name, with statuses."""
-    from workbench.core.resources import load_reference
+    from workbench.core.reference.heads import load_reference
 
     head = load_reference()
     skin, skull = head.skin_landmarks, head.skull_landmarks

@@ -6,8 +6,8 @@ import csv
 import pytest
 
 from workbench.core.errors import LandmarkError
-from workbench.core.landmarks import catalogue, read_catalogue
-from workbench.core.resources import resource_path
+from workbench.core.model.landmarks import catalogue, read_catalogue
+from workbench.core.paths import resource_path
 
 SKIN_MID = "v g n se prn c' sn ls sto li sl pg gn op".split()
 SKIN_BI = "eu ft sci os en ex ps pi or pu zy go al ac sbal cph ch t sa sba pra pa mf".split()

@@ -9,12 +9,12 @@ import pytest
 from workbench.core.anthropometry.measure import measure, measure_head, measure_value
 from workbench.core.anthropometry.norms import Measurement, load_norms
 from workbench.core.anthropometry.surface import arc_path, circumference_path
-from workbench.core.mesh import closest_points
+from workbench.core.geometry.mesh import closest_points
 
 
 @pytest.fixture(scope="module")
 def ref():
-    from workbench.core.resources import load_reference
+    from workbench.core.reference.heads import load_reference
 
     return load_reference("f")
 

@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 
 from workbench.core.errors import InputError, MeshReadError
-from workbench.core.mesh import Mesh
-from workbench.core.meshio import read_mesh, write_mesh
-from workbench.core.units import judge_units, parse_units
+from workbench.core.geometry.mesh import Mesh
+from workbench.core.io.meshio import read_mesh, write_mesh
+from workbench.core.io.units import judge_units, parse_units
 
 
 @pytest.fixture(scope="module")
 def head() -> Mesh:
     """The reference head's skin and eyes as one mesh of three components (skin, right eye, left eye)."""
-    from workbench.core.resources import load_reference
+    from workbench.core.reference.heads import load_reference
 
     ref = load_reference()
     skin, eyes = ref.part("skin"), ref.part("eyes")
@@ -89,7 +89,7 @@ def test_write_read_round_trip(tmp_path, head, suffix, tol):
 
 
 def test_failed_write_leaves_nothing(tmp_path, head, monkeypatch):
-    from workbench.plugins import registry
+    from workbench.core.io.registry import registry
 
     target = tmp_path / "head.obj"
     target.write_text("old content")

@@ -7,13 +7,23 @@ import numpy as np
 import pytest
 
 from workbench.core.errors import HeadShopError, InputError, LandmarkError
-from workbench.core.muscles import (ATTACH_RADIUS_MM, MUSCLE_NAMES, MUSCLES, SETTINGS, load_table, mirror_name,
-                                    muscle_by_name, paint_muscles, rebuild_muscles, sphincter_centre_line)
+from workbench.core.model.muscles import (
+    ATTACH_RADIUS_MM,
+    MUSCLE_NAMES,
+    MUSCLES,
+    SETTINGS,
+    load_table,
+    mirror_name,
+    muscle_by_name,
+    paint_muscles,
+    rebuild_muscles,
+    sphincter_centre_line,
+)
 
 
 @pytest.fixture(scope="module")
 def ref():
-    from workbench.core.resources import load_reference, reference_head_path
+    from workbench.core.reference.heads import load_reference, reference_head_path
 
     try:
         reference_head_path("f")
@@ -59,8 +69,8 @@ def test_docs_describe_every_muscle():
 
 
 def test_table_rejects_weights_that_do_not_sum_to_one(tmp_path):
-    from workbench.core.muscles import TABLE
-    from workbench.core.resources import resource_path
+    from workbench.core.model.muscles import TABLE
+    from workbench.core.paths import resource_path
 
     raw = json.loads(resource_path(*TABLE).read_text(encoding="utf-8"))
     raw["muscles"][0]["origin"] = {"ft_r": 0.5, "v": 0.2}
@@ -129,7 +139,7 @@ def test_paint_is_deterministic(ref, painted):
 def test_paint_needs_the_layout_landmarks(ref):
     head = ref.copy()
     keep = [i for i, n in enumerate(head.skin_landmarks.names) if n != "zy_r"]
-    from workbench.core.head import LandmarkSet
+    from workbench.core.model.head import LandmarkSet
 
     ls = head.skin_landmarks
     head.skin_landmarks = LandmarkSet([ls.names[i] for i in keep], ls.points.subset(keep), [ls.meshes[i] for i in keep])
@@ -228,7 +238,7 @@ def test_fibres_lie_under_the_skin_and_not_inside_the_bone(painted):
 
 def test_fibres_follow_a_landmark_warp(painted):
     """A TPS warp (wider, shorter face, fuller cheeks): rebuilt fibres stay between the new skin and bone."""
-    from workbench.core.warp import ThinPlateSpline
+    from workbench.core.geometry.warp import ThinPlateSpline
 
     src = painted.skin_landmarks.array(painted)
     tgt = src * [1.08, 0.95, 1.0] + [0.0, 0.0, 3.0] * np.exp(-((src[:, 1] + 30.0) / 30.0) ** 2)[:, None]
@@ -274,7 +284,7 @@ def test_rebuild_is_deterministic_and_idempotent(painted):
 
 def _scale_warp(factor, centre):
     """An exact uniform scale about ``centre`` as the project's similarity warp."""
-    from workbench.core.warp import SimilarityWarp
+    from workbench.core.geometry.warp import SimilarityWarp
 
     src = centre + np.eye(4, 3) * 50.0
     return SimilarityWarp(src, centre + factor * (src - centre))
@@ -294,7 +304,7 @@ def test_identity_warp_keeps_and_uniform_scale_scales_the_fibres(painted):
 
 def test_rebuild_follows_a_thicker_tissue(painted):
     """Bones moved 2 mm back (thicker tissue in front): muscles over the forehead and maxilla sink by depth × 2 mm × n_z."""
-    from workbench.core.muscles import skin_normals
+    from workbench.core.model.muscles import skin_normals
 
     thick = painted.copy()
     for bone in ("skull", "mandible"):
@@ -314,7 +324,7 @@ def test_rebuild_follows_a_thicker_tissue(painted):
 
 
 def test_rebuild_refuses_inconsistent_muscle_data(painted):
-    from workbench.core.mesh import SurfacePoints
+    from workbench.core.geometry.mesh import SurfacePoints
 
     head = painted.copy()
     head.muscles[0].rows += 1

@@ -6,8 +6,7 @@ import csv
 import numpy as np
 import pytest
 
-from workbench.core.anthropometry.norms import (COLUMNS, bundled_dir, load_norms, load_table, parse_table,
-                                                read_table)
+from workbench.core.anthropometry.norms import COLUMNS, bundled_dir, load_norms, load_table, parse_table, read_table
 from workbench.core.errors import NormTableError
 
 HEADER = "# headshop-norms: 1\n# name: user\n" + ",".join(COLUMNS) + "\n"

@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workbench import plugins
+from workbench.core.io import registry as plugins
 from workbench.core.errors import MeshReadError
-from workbench.core.mesh import Mesh
-from workbench.core.meshio import read_mesh, write_mesh
+from workbench.core.geometry.mesh import Mesh
+from workbench.core.io.meshio import read_mesh, write_mesh
 
 ROOT = Path(__file__).resolve().parents[1]
 PLUGIN = ROOT / "plugins" / "headshop-example-plugin"
@@ -31,7 +31,7 @@ def fresh_registry():
 
 @pytest.fixture(scope="module")
 def mesh() -> Mesh:
-    from workbench.core.resources import load_reference
+    from workbench.core.reference.heads import load_reference
 
     return load_reference().skin
 
@@ -114,7 +114,7 @@ def test_cli_lists_plugins_and_failures(tmp_path, monkeypatch, capsys):
     plugins.reload([EP("half", "bad_plugin:half", "headshop.readers")])
     assert main(["plugins"]) == 0
     out = capsys.readouterr().out
-    assert "headshop.readers  builtin = workbench.core.meshio:register_readers  [headshop]  ok" in out
+    assert "headshop.readers  builtin = workbench.core.io.meshio:register_readers  [headshop]  ok" in out
     assert "provides reader gltf (.glb .gltf)" in out
     assert "half = bad_plugin:half" in out and "FAILED, skipped" in out and "configuration file missing" in out
     assert f"{len(plugins.BUILTIN) + 1} entry points, 1 failed" in out

@@ -7,13 +7,13 @@ import csv
 import numpy as np
 import pytest
 
-from workbench.core.feature_mesh import triangle_min_angles
-from workbench.core.head import PARTS
-from workbench.core.jaw import open_mouth
-from workbench.core.landmarks import catalogue
-from workbench.core.mesh import Mesh, closest_points
-from workbench.core.resources import load_reference
-from workbench.core.surface_probe import Probe, capped, exposed, signed_offsets
+from workbench.core.reference.feature_mesh_rules import triangle_min_angles
+from workbench.core.model.head import PARTS
+from workbench.core.reference.jaw_skinning import open_mouth
+from workbench.core.model.landmarks import catalogue
+from workbench.core.geometry.mesh import Mesh, closest_points
+from workbench.core.reference.heads import load_reference
+from workbench.core.reference.surface_probe import Probe, capped, exposed, signed_offsets
 from scipy.spatial import cKDTree
 
 MIRROR = np.array([-1.0, 1.0, 1.0])
@@ -142,7 +142,7 @@ def test_no_bone_shows_through_or_crosses_the_skin(head, occluders):
 
 def test_teeth_show_only_through_the_lips(head, occluders):
     """A tooth may be seen only forwards, through the slit between the lips (between the mouth corners)."""
-    from workbench.core.surface_probe import sphere_directions
+    from workbench.core.reference.surface_probe import sphere_directions
 
     probe = Probe(occluders)
     lm = head.skin_landmark_positions()

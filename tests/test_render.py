@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from workbench.core.errors import InputError
-from workbench.core.resources import load_reference
+from workbench.core.reference.heads import load_reference
 from workbench.render.pictures import build_scene, offscreen_plotter, snapshot, render_head, render_views
 from workbench.render.scene import COLOURS
 from workbench.render.views import project, view_vectors

@@ -11,7 +11,7 @@ from PIL import Image
 
 from workbench.cli import main
 from workbench.core.errors import InputError
-from workbench.core.resources import load_reference
+from workbench.core.reference.heads import load_reference
 from workbench.render.pictures import render_age_series, render_turntable
 
 

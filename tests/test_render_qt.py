@@ -6,7 +6,7 @@ import pytest
 
 pytest.importorskip("pyvistaqt")
 
-from workbench.core.resources import load_reference  # noqa: E402
+from workbench.core.reference.heads import load_reference  # noqa: E402
 from workbench.render.scene import HeadScene  # noqa: E402
 
 pytestmark = pytest.mark.gui

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import vtk
 
-from workbench.core.resources import load_reference
+from workbench.core.reference.heads import load_reference
 from workbench.render import skin_shader
 from workbench.render.pictures import build_scene, offscreen_plotter, snapshot
 from workbench.render.skin_maps import WRINKLES, compute_skin_maps, wrinkle_contraction
@@ -88,7 +88,7 @@ def test_micro_structure_shows_in_a_close_up_and_follows_its_depth(head):
     """Close to the cheek (about 0.1 mm a pixel) the procedural relief adds fine-scale contrast."""
     from dataclasses import replace
 
-    from workbench.core.mesh import closest_points
+    from workbench.core.geometry.mesh import closest_points
     from workbench.render.views import frame_camera
 
     lm = head.skin_landmark_positions()

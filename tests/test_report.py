@@ -25,10 +25,10 @@ SECTIONS = ("Case identification", "Inputs and their SHA-256", "Method", "Refere
 def build_fitted_case(folder, iterations: int = 3, samples: int = 4) -> Case:
     """A typical case: a synthetic face scan made from the reference head (smooth warp, cropped to the face),
     eight landmarks placed at their true positions, the reference fitted to it, aged 25 → 12 with samples."""
-    from workbench.core.mesh import Mesh
-    from workbench.core.meshio import write_mesh
-    from workbench.core.resources import load_reference
-    from workbench.core.warp import ThinPlateSpline
+    from workbench.core.geometry.mesh import Mesh
+    from workbench.core.io.meshio import write_mesh
+    from workbench.core.reference.heads import load_reference
+    from workbench.core.geometry.warp import ThinPlateSpline
     from workbench.document import ApplyOutcome
     from workbench.document.operations import run_age, run_fit
 
@@ -65,7 +65,7 @@ def pdf_pages(path, folder, dpi: int = 50) -> list:
 @pytest.fixture(scope="module")
 def reference_report(tmp_path_factory):
     """The report of a case holding only the reference head (no scan, no fit, no aging)."""
-    from workbench.core.resources import load_reference
+    from workbench.core.reference.heads import load_reference
 
     folder = tmp_path_factory.mktemp("report")
     case = Case.from_head(load_reference("f"), "reference")
@@ -86,7 +86,7 @@ def test_reference_only_report_has_every_section_and_says_what_is_missing(refere
     assert "No fit" in text and "No aging" in text and "No scan" in text
     squashed = "".join(text.split())
     assert head_sha256(case.head) in squashed
-    from workbench.core.resources import reference_head_path
+    from workbench.core.reference.heads import reference_head_path
     from workbench.document.audit import file_sha256
 
     assert file_sha256(reference_head_path("f")) in squashed            # the bundled files used, hashed
@@ -185,7 +185,7 @@ def test_templates_choose_sections(reference_head, tmp_path):
 
 
 def test_template_from_a_plugin_entry_point(reference_head, tmp_path, monkeypatch):
-    from workbench import plugins
+    from workbench.core.io import registry as plugins
 
     (tmp_path / "hs_court_plugin.py").write_text(
         "from workbench.report.templates import Template\n"

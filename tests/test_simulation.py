@@ -6,15 +6,24 @@ import numpy as np
 import pytest
 
 from workbench.core.errors import InputError
-from workbench.core.simulation import (Pose, Simulator, Timeline, TissueParameters, build_system, list_expressions,
-                                       load_expression, parameters_for_head, simulate)
+from workbench.core.simulation import (
+    Pose,
+    Simulator,
+    Timeline,
+    TissueParameters,
+    build_system,
+    list_expressions,
+    load_expression,
+    parameters_for_head,
+    simulate,
+)
 from workbench.core.simulation.jaw import MAX_OPENING
-from workbench.core.warp import SimilarityWarp, ThinPlateSpline
+from workbench.core.geometry.warp import SimilarityWarp, ThinPlateSpline
 
 
 @pytest.fixture(scope="module")
 def head():
-    from workbench.core.resources import load_reference
+    from workbench.core.reference.heads import load_reference
 
     return load_reference("f")
 

@@ -13,7 +13,7 @@ from workbench.core.simulation.gltf import read_glb, write_glb
 
 @pytest.fixture(scope="module")
 def head():
-    from workbench.core.resources import load_reference
+    from workbench.core.reference.heads import load_reference
 
     return load_reference("f")
 
@@ -42,7 +42,7 @@ def test_exported_skin_keeps_the_vertex_order(head, exported):
 
 
 def test_exported_landmarks_show_the_smile(head, exported):
-    from workbench.core.landmark_io import read_csv
+    from workbench.core.io.landmark_io import read_csv
 
     lm = read_csv(exported / "smile.csv")
     skin = lm.as_dict("skin")
@@ -99,7 +99,7 @@ def test_jaw_and_muscle_options(tmp_path, head):
     out = tmp_path / "jaw.csv"
     assert main(["simulate", "reference", "--expression", "neutral", "--jaw", "15", "--seconds", "0.5",
                  "--muscle", "frontalis_r=0.8", "--export-landmarks", str(out)]) == 0
-    from workbench.core.landmark_io import read_csv
+    from workbench.core.io.landmark_io import read_csv
 
     lm = read_csv(out)
     skin, rest = lm.as_dict("skin"), head.skin_landmark_positions()
@@ -141,7 +141,7 @@ def test_bad_output_names_refused_before_work(tmp_path, capsys):
 
 
 def test_missing_muscles_in_a_head_file(tmp_path, capsys, head):
-    from workbench.core.headfile import save_head
+    from workbench.core.io.headfile import save_head
 
     bare = head.copy()
     bare.muscles = []

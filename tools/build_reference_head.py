@@ -24,13 +24,13 @@ from reference_skin import (NECK_BELOW_GN, apply_frame, head_skin, helper_meshes
                             region_masks, rotation_x)
 from reference_sources import (ANNY, JAW_STL, M_TO_MM, MPFB_LICENCE, POSE2SIM, POSE2SIM_LICENCE,  # noqa: E402
                                SKULL_STL, Source, fetch_wheels, read_stl)
-from workbench.core.head import HeadModel, LandmarkSet  # noqa: E402
-from workbench.core.headfile import save_head  # noqa: E402
-from workbench.core.warp import SimilarityWarp  # noqa: E402
-from workbench.core.mesh import Mesh, SurfacePoints  # noqa: E402
-from workbench.core.reference_landmarks import SKIN_NAMES, place_skin_landmarks  # noqa: E402
-from workbench.core.reference_skull import SKULL_NAMES, mesh_of, place_skull_landmarks  # noqa: E402
-from workbench.core.feature_mesh import feature_triangulation  # noqa: E402
+from workbench.core.model.head import HeadModel, LandmarkSet  # noqa: E402
+from workbench.core.io.headfile import save_head  # noqa: E402
+from workbench.core.geometry.warp import SimilarityWarp  # noqa: E402
+from workbench.core.geometry.mesh import Mesh, SurfacePoints  # noqa: E402
+from workbench.core.reference.landmark_rules import SKIN_NAMES, place_skin_landmarks  # noqa: E402
+from workbench.core.reference.skull_rules import SKULL_NAMES, mesh_of, place_skull_landmarks  # noqa: E402
+from workbench.core.reference.feature_mesh_rules import feature_triangulation  # noqa: E402
 
 BUILD_VERSION = "1.0"
 PAIRS = {"vertex": "v", "glabella": "g", "nasion": "n", "subspinale": "sn", "prosthion": "ls",
@@ -116,8 +116,8 @@ def skin_gonion(skin: Mesh, mandible: Mesh, bone_lm: dict, targets: dict) -> dic
     other pairs): the first skin point along the bone's outward normal. The skin alone shows no jaw angle."""
     names = [n for n in PAIRS if not n.startswith("gonion")]
     sim = SimilarityWarp(np.array([bone_lm[n] for n in names]), np.array([targets[n] for n in names]))
-    from workbench.core.mesh import closest_points
-    from workbench.core.surface_probe import Probe
+    from workbench.core.geometry.mesh import closest_points
+    from workbench.core.reference.surface_probe import Probe
 
     tri, bary, _ = closest_points(mandible, bone_lm["gonion_r"][None])
     normal = np.einsum("k,kd->d", bary[0], mandible.vertex_normals()[mandible.faces[tri[0]]])
@@ -203,9 +203,9 @@ def build(sex: str, cache: Path, out_dir: Path) -> Path:
 
 
 def paint(head) -> list:
-    """The 24 muscles from workbench.core.muscles when that module provides paint_muscles; else none yet."""
+    """The 24 muscles from workbench.core.model.muscles when that module provides paint_muscles; else none yet."""
     try:
-        from workbench.core.muscles import paint_muscles
+        from workbench.core.model.muscles import paint_muscles
     except ImportError as exc:
         log(f"muscles not painted ({exc}); the asset has no muscles yet")
         return []

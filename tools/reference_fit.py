@@ -8,10 +8,10 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from workbench.core.jaw import jaw_rotation, opened_skin
-from workbench.core.mesh import Mesh, closest_points
-from workbench.core.surface_probe import signed_offsets
-from workbench.core.warp import ThinPlateSpline
+from workbench.core.reference.jaw_skinning import hinge_rotation, opened_skin
+from workbench.core.geometry.mesh import Mesh, closest_points
+from workbench.core.reference.surface_probe import signed_offsets
+from workbench.core.geometry.warp import ThinPlateSpline
 
 # Soft-tissue depth (mm) at each pair, adult female. Figures from ../shared/data/norms/soft_tissue_thickness.csv
 # (Rhine 1983 normal-build female via Taylor 2001; Lebanese cephalometric subnasale), judgement where none.
@@ -130,7 +130,7 @@ def fit_bones(bones: dict, bone_lm: dict, targets: dict, helpers: dict, skin: Me
         goal = p - (CLEARANCE + 1.0) * n
         hinge = warp.transform(condyles)
         for deg in OPENINGS:
-            rot, c = jaw_rotation(hinge, deg)
+            rot, c = hinge_rotation(hinge, deg)
             opened = rot.apply(moved - c) + c
             o_off, o_p, o_n = signed_offsets(opened_skin(skin, jaw_weight, hinge, deg), opened)
             miss = on_mandible & (o_off > -OPEN_CLEARANCE) & (o_off + OPEN_CLEARANCE > need)
@@ -173,7 +173,7 @@ def crown_masks(bones: dict, bone_lm: dict) -> dict:
     """The OpenSim tooth crowns, on the unfitted bones: cranium vertices below prosthion's height, mandible
     vertices above the lower alveolar crest (lower incisal edge − LOWER_INCISOR_CROWN), both within the
     dental arch (ARCH_HALF_WIDTH to each side, ARCH_DEPTH behind the front teeth)."""
-    from workbench.core.reference_skull import LOWER_INCISOR_CROWN
+    from workbench.core.reference.skull_rules import LOWER_INCISOR_CROWN
 
     out = {}
     v = bones["skull"].vertices

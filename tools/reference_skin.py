@@ -7,7 +7,7 @@ import numpy as np
 
 from reference_sources import (DM_TO_MM, FACEUNITS, MPFB, BaseMesh, Source, read_base_mesh, read_bone_weights,
                                read_mirror, read_target, target_vertices)
-from workbench.core.mesh import Mesh
+from workbench.core.geometry.mesh import Mesh
 
 MACRO = MPFB + "targets/macrodetails/"
 RACES = ("african", "asian", "caucasian")

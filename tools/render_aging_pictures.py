@@ -52,7 +52,7 @@ def main(argv=None) -> int:
     import pyvista as pv
 
     from workbench.core.aging import age_head
-    from workbench.core.resources import load_reference
+    from workbench.core.reference.heads import load_reference
 
     reference = load_reference("f")
     heads = [(a, age_head(reference, a, puffiness=args.puffiness).head) for a in args.ages]

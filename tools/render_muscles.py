@@ -99,7 +99,7 @@ def main(argv=None):
     ap.add_argument("head", nargs="?", default="reference")
     ap.add_argument("-o", "--out", default=str(Path(__file__).resolve().parents[1] / "docs" / "images"))
     args = ap.parse_args(argv)
-    from workbench.core.resources import load_head_or_reference
+    from workbench.core.reference.heads import load_head_or_reference
 
     for path in render_muscles(load_head_or_reference(args.head), args.out):
         print(path)

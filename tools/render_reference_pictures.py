@@ -61,8 +61,8 @@ def draw(head, view: str, path: Path, skin_opacity: float = 1.0, skull: bool = F
 
 def _labels(p, positions: dict, occluders: list, camera: np.ndarray, colour: str, text: str) -> None:
     """Points and names of the landmarks that the camera sees (no occluder between them and the camera)."""
-    from workbench.core.mesh import Mesh
-    from workbench.core.surface_probe import Probe
+    from workbench.core.geometry.mesh import Mesh
+    from workbench.core.reference.surface_probe import Probe
 
     offsets = np.cumsum([0] + [m.n_vertices for m in occluders[:-1]])
     probe = Probe(Mesh(np.vstack([m.vertices for m in occluders]),
@@ -99,7 +99,7 @@ def main(argv=None):
     ap.add_argument("--prefix", default="reference")
     ap.add_argument("--inspect", action="store_true", help="also write close-ups (eyes, nose, ear, mouth) to --out")
     args = ap.parse_args(argv)
-    from workbench.core.headfile import load_head
+    from workbench.core.io.headfile import load_head
 
     head = load_head(args.head)
     out = Path(args.out)

@@ -11,7 +11,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from workbench.core.resources import load_reference  # noqa: E402
+from workbench.core.reference.heads import load_reference  # noqa: E402
 from workbench.core.simulation import Timeline, load_expression, simulate  # noqa: E402
 from workbench.render.animation import render_frames  # noqa: E402
 

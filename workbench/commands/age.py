@@ -39,7 +39,7 @@ def run(args) -> int:
     from workbench.core.aging import age_head, series_ages
     from workbench.core.anthropometry.norms import load_norms
     from workbench.core.errors import InputError
-    from workbench.core.resources import load_head_or_reference
+    from workbench.core.reference.heads import load_head_or_reference
 
     if args.samples < 0:
         raise InputError(f"--samples must be 0 or more; got {args.samples}.")
@@ -57,12 +57,12 @@ def run(args) -> int:
 
 
 def _write(result, args, name) -> None:
-    from workbench.core.atomic import atomic_open
-    from workbench.core.headfile import save_head
+    from workbench.core.io.atomic import atomic_open
+    from workbench.core.io.headfile import save_head
 
     save_head(result.head, name(args.output))
     if args.export_skin:
-        from workbench.core.meshio import write_mesh
+        from workbench.core.io.meshio import write_mesh
 
         write_mesh(result.head.skin, name(args.export_skin))
     if args.export_landmarks:

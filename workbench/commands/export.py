@@ -56,21 +56,6 @@ def choose_head(case, which: str):
     return head
 
 
-def in_scan_frame(head):
-    """A copy of ``head`` with every part and landmark moved by its standard_to_scan similarity."""
-    import numpy as np
-
-    from workbench.core.head import PARTS
-
-    m = np.asarray(head.standard_to_scan, dtype=float)
-    out = head.copy()
-    for part in PARTS:
-        mesh = head.part(part)
-        setattr(out, part, mesh.with_vertices(mesh.vertices @ m[:3, :3].T + m[:3, 3]))
-    out.standard_to_scan = np.eye(4)
-    return out
-
-
 def age_heads(case) -> list:
     """[(age, head)]: the current head at the case's age, then each aged head by age."""
     base = case.fitted if case.fitted is not None else case.head
@@ -97,7 +82,7 @@ def _animation(case, head, args):
 
 
 def run(args) -> int:
-    from workbench.core.atomic import check_outputs
+    from workbench.core.io.atomic import check_outputs
     from workbench.core.errors import InputError
     from workbench.report import export_media, export_meshes, export_tables
 
@@ -111,6 +96,8 @@ def run(args) -> int:
     case = load_case(args.case)
     head = choose_head(case, args.head)
     if args.frame == "scan":
+        from workbench.core.model.frames import in_scan_frame
+
         head = in_scan_frame(head)
     written = []
     if args.meshes:

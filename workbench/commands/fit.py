@@ -34,7 +34,7 @@ def _check_outputs(args) -> None:
     """Refuse bad output paths before minutes of work: folders exist and are writable, suffixes are known."""
     from workbench.core.errors import InputError
 
-    from workbench.core.atomic import check_outputs
+    from workbench.core.io.atomic import check_outputs
 
     meshes = (".ply", ".obj", ".stl", ".glb")
     check_outputs([("-o", args.output, (".head",)), ("--export-skin", args.export_skin, meshes),
@@ -56,9 +56,9 @@ def _progress(quiet: bool):
 
 def run(args) -> int:
     from workbench.core.fitting import fit_head
-    from workbench.core.landmark_io import read_landmarks
-    from workbench.core.meshio import read_mesh
-    from workbench.core.resources import load_head_or_reference
+    from workbench.core.io.landmark_io import read_landmarks
+    from workbench.core.io.meshio import read_mesh
+    from workbench.core.reference.heads import load_head_or_reference
 
     _check_outputs(args)
     scan, report = read_mesh(args.scan, units=args.units)
@@ -92,10 +92,10 @@ def _to_export(points: np.ndarray, head, frame: str, scale_to_mm: float) -> np.n
 
 def _write_all(result, args, report) -> None:
     """Build every output first, then write each atomically."""
-    from workbench.core.headfile import save_head
-    from workbench.core.landmark_io import LandmarkFile, write_landmarks
-    from workbench.core.mesh import Mesh
-    from workbench.core.meshio import write_mesh
+    from workbench.core.io.headfile import save_head
+    from workbench.core.io.landmark_io import LandmarkFile, write_landmarks
+    from workbench.core.geometry.mesh import Mesh
+    from workbench.core.io.meshio import write_mesh
 
     head = result.head
     head.metadata["scan"] = {"file": str(args.scan), "unit": report.unit, "scale_to_mm": report.scale_to_mm,
@@ -125,7 +125,7 @@ def _write_all(result, args, report) -> None:
         elif kind == "landmarks":
             write_landmarks(obj, path)
         else:
-            from workbench.core.atomic import atomic_open
+            from workbench.core.io.atomic import atomic_open
 
             with atomic_open(path, "w", encoding="utf-8") as fh:
                 json.dump(obj, fh, indent=2)

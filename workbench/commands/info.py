@@ -34,7 +34,7 @@ def components(faces: np.ndarray, n_vertices: int) -> int:
 
 
 def mesh_facts(path, units="auto") -> dict:
-    from workbench.core.meshio import read_mesh
+    from workbench.core.io.meshio import read_mesh
 
     mesh, report = read_mesh(path, units=units)
     return {
@@ -48,7 +48,7 @@ def mesh_facts(path, units="auto") -> dict:
 
 
 def landmark_facts(path) -> dict:
-    from workbench.core.landmark_io import read_landmarks
+    from workbench.core.io.landmark_io import read_landmarks
 
     lm = read_landmarks(path)
     return {"file": str(path), "landmarks": len(lm), "skin": lm.layers.count("skin"),

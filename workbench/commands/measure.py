@@ -19,8 +19,8 @@ def register(sub) -> None:
 def run(args) -> int:
     from workbench.core.anthropometry.measure import measure_head
     from workbench.core.anthropometry.norms import load_norms
-    from workbench.core.atomic import atomic_open
-    from workbench.core.resources import load_head_or_reference
+    from workbench.core.io.atomic import atomic_open
+    from workbench.core.reference.heads import load_head_or_reference
 
     head = load_head_or_reference(args.head)
     norms = load_norms(args.table, only=args.only_table)

@@ -11,7 +11,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from workbench.plugins import KINDS, registry
+    from workbench.core.io.registry import KINDS, registry
 
     reg = registry()
     if args.json:

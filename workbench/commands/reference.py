@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.core.atomic import atomic_open
+from workbench.core.io.atomic import atomic_open
 from workbench.core.errors import InputError
-from workbench.core.mesh import Mesh
+from workbench.core.geometry.mesh import Mesh
 
 FILES = ("skin.ply", "skull.ply", "mandible.ply", "eyes.ply", "teeth.ply", "tongue.ply", "muscles.json",
          "landmarks.csv")
@@ -32,7 +32,7 @@ def register(sub) -> None:
 
 
 def run_export(args) -> int:
-    from workbench.core.resources import load_head_or_reference
+    from workbench.core.reference.heads import load_head_or_reference
 
     head = load_head_or_reference(args.head or f"reference:{args.sex}")
     written = export_parts(head, Path(args.dir))

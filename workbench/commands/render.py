@@ -6,7 +6,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from workbench.core.atomic import check_outputs
+from workbench.core.io.atomic import check_outputs
 from workbench.core.errors import InputError
 
 VIEW_CHOICES = ("front", "profile", "left", "right", "three-quarter", "three-quarter-left", "top", "back")
@@ -40,7 +40,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from workbench.core.resources import load_head_or_reference
+    from workbench.core.reference.heads import load_head_or_reference
 
     out = Path(args.output)
     if out.suffix.lower() != ".png":

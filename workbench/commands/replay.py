@@ -16,7 +16,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from workbench.core.atomic import atomic_open
+    from workbench.core.io.atomic import atomic_open
     from workbench.document.casefile import load_case
     from workbench.document.replay import replay
 

@@ -55,15 +55,14 @@ def register(sub) -> None:
 
 def _check_outputs(args) -> None:
     """Refuse bad output names before any work, so a failed run writes nothing."""
-    from workbench.core.atomic import check_outputs
+    from workbench.core.io.atomic import check_outputs
 
     check_outputs([("--" + key.replace("_", "-"), getattr(args, key), suffixes) for key, suffixes in EXPORTS.items()])
 
 
 def run(args) -> int:
-    from workbench.core.resources import load_head_or_reference
-    from workbench.core.simulation import (Timeline, load_expression, load_keyframes, parameters_for_head,
-                                           simulate)
+    from workbench.core.reference.heads import load_head_or_reference
+    from workbench.core.simulation import Timeline, load_expression, load_keyframes, parameters_for_head, simulate
     from workbench.core.simulation.export import write_animation, write_landmarks, write_skin
 
     _check_outputs(args)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.core.head import PARTS, HeadModel
+from workbench.core.model.head import PARTS, HeadModel
 
 # Operations whose result is recomputed from the logged inputs by workbench.document.replay.
 REPLAYABLE = ("fit", "age", "simulate")

@@ -9,8 +9,10 @@ import contextlib
 import os
 from pathlib import Path
 
-from .case import Case
-from .recent import config_dir
+from workbench.core.errors import HeadFileError
+from workbench.document.case import Case
+from workbench.document.casefile import open_case, write_case
+from workbench.document.recent import config_dir
 
 SIDE = ".autosave"
 
@@ -26,8 +28,6 @@ def autosave_path(path=None) -> Path:
 
 def autosave(case: Case, force: bool = False) -> Path | None:
     """Write the sidecar when the case has unsaved changes; the case stays dirty and keeps its path."""
-    from .casefile import write_case
-
     if not (case.dirty or force):
         return None
     # Fast deflate: autosave runs on a timer while the examiner works (10 % larger file, 2.5× faster).
@@ -54,13 +54,9 @@ def untitled_recoveries() -> list[Path]:
 
 def recover(path) -> Case:
     """Open the autosaved state of ``path`` (or a sidecar path itself); the case is dirty and belongs to ``path``."""
-    from .casefile import open_case
-
     path = Path(path)
     side = path if path.name.endswith(SIDE) else find_recovery(path)
     if side is None:
-        from workbench.core.errors import HeadFileError
-
         raise HeadFileError(f"there is no autosave to recover for {path}.")
     case = open_case(side)
     original = side.with_name(side.name[: -len(SIDE)])

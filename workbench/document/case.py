@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 
 from workbench.core.errors import InputError, LandmarkError
-from workbench.core.head import HeadModel
+from workbench.core.model.head import HeadModel
 
-from .audit import AuditLog, file_sha256
-from .events import EventEmitter
+from workbench.document.audit import AuditLog, file_sha256
+from workbench.document.events import EventEmitter
 
 STATUSES = ("placed", "predicted", "mid-air")   # "locked" is a flag on top of any of them
 SEXES = ("f", "m")
@@ -131,7 +131,7 @@ class Case:
     @staticmethod
     def from_head(head: HeadModel, source: str = "") -> "Case":
         """A case around an existing head (a head file, the reference); its age and sex become the case's."""
-        from .audit import head_sha256
+        from workbench.document.audit import head_sha256
 
         case = Case()
         case.head = head

@@ -11,11 +11,11 @@ import zipfile
 from pathlib import Path
 
 from workbench.core.errors import HeadFileError
-from workbench.core.headfile import head_from_payload, head_to_payload
-from workbench.core.atomic import atomic_path
+from workbench.core.io.headfile import head_from_payload, head_to_payload
+from workbench.core.io.atomic import atomic_path
 
-from .audit import AuditLog, jsonable, head_sha256
-from .case import AgingSettings, Case, CaseInfo, PlacedLandmark, ScanInput, SimulationSettings
+from workbench.document.audit import AuditLog, jsonable, head_sha256
+from workbench.document.case import AgingSettings, Case, CaseInfo, PlacedLandmark, ScanInput, SimulationSettings
 
 FORMAT = "headshop-case"
 HEAD_FORMAT = "headshop-head"
@@ -87,26 +87,6 @@ def write_case(case: Case, path, compresslevel: int = 6) -> Path:
     return path
 
 
-def save_case(case: Case, path=None) -> Path:
-    """Save (``path`` None: to ``case.path``) or Save As; then the case is clean and its autosave is removed."""
-    from .autosave import discard_autosave
-    from .recent import add_recent
-
-    target = Path(path) if path is not None else case.path
-    if target is None:
-        raise HeadFileError("this case has never been saved; choose a file name (Save As).")
-    write_case(case, target)
-    old = case.path
-    case.path = target
-    case.dirty = False
-    if old != target:
-        case.events.emit("path", path=str(target))
-    discard_autosave(old)
-    discard_autosave(target)
-    add_recent(target)
-    return target
-
-
 def _read_manifest(path: Path) -> tuple[dict, zipfile.ZipFile]:
     if not path.is_file():
         raise HeadFileError(f"{path}: no such file.")
@@ -161,7 +141,7 @@ def load_case(spec) -> Case:
     """``open_case`` for a path; ``reference`` / ``reference:m`` gives a new case around the bundled head."""
     text = str(spec)
     if text == "reference" or text.startswith("reference:"):
-        from workbench.core.resources import load_head_or_reference
+        from workbench.core.reference.heads import load_head_or_reference
 
         return Case.from_head(load_head_or_reference(text), text)
     return open_case(spec)

@@ -14,10 +14,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from workbench.core.errors import InputError, LandmarkError
-from workbench.core.head import HeadModel
+from workbench.core.model.head import HeadModel
 
-from .audit import head_sha256
-from .case import DEFAULT_SET, SEXES, Case, PlacedLandmark, ScanInput
+from workbench.document.audit import head_sha256
+from workbench.document.case import DEFAULT_SET, SEXES, Case, PlacedLandmark, ScanInput
 
 
 class Command:

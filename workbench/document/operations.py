@@ -13,9 +13,9 @@ import numpy as np
 
 from workbench.core.errors import HeadShopError, InputError
 
-from .audit import file_sha256, head_sha256
-from .case import Case, PlacedLandmark
-from .commands import Outcome, landmarks_sha256
+from workbench.document.audit import file_sha256, head_sha256
+from workbench.document.case import Case, PlacedLandmark
+from workbench.document.commands import Outcome, landmarks_sha256
 
 
 class Unavailable(HeadShopError):
@@ -24,7 +24,7 @@ class Unavailable(HeadShopError):
 
 def read_scan(path, units: str = "auto"):
     """The scan as a Mesh in mm, through the core mesh reader (which judges the units)."""
-    from workbench.core.meshio import read_mesh
+    from workbench.core.io.meshio import read_mesh
 
     mesh, _report = read_mesh(path, units=units)
     return mesh
@@ -44,8 +44,8 @@ def _execute_fit(head, p: dict, progress=None, cancel=None):
         from workbench.core.fitting import fit_head
     except ImportError as exc:
         raise Unavailable(f"fitting is not available in this Head Shop ({exc}).") from exc
-    from workbench.core.meshio import read_mesh
-    from workbench.core.resources import load_head_or_reference
+    from workbench.core.io.meshio import read_mesh
+    from workbench.core.reference.heads import load_head_or_reference
 
     scan_path = Path(p["scan"])
     if not scan_path.is_file():
@@ -120,8 +120,8 @@ def run_fit_result(case: Case, iterations: int = 3, progress=None, cancel=None):
     """(Outcome, FitResult): the GUI keeps the FitResult to show the iterations; the Outcome goes in the case."""
     if case.scan is None:
         raise InputError("this case has no scan; add a scan before fitting.")
-    from workbench.core.meshio import read_mesh
-    from workbench.core.resources import load_head_or_reference
+    from workbench.core.io.meshio import read_mesh
+    from workbench.core.reference.heads import load_head_or_reference
 
     reference = load_head_or_reference(case.reference)
     units = str(case.scan.unit_report.get("requested", "auto"))
@@ -174,7 +174,7 @@ def run_simulation(case: Case, head=None, progress=None, cancel=None) -> Outcome
 # -- interactive helpers of the workbench (Qt-free: they also run in its job processes) --------------------
 # landmarking
 def _reference(case):
-    from workbench.core.resources import load_head_or_reference
+    from workbench.core.reference.heads import load_head_or_reference
 
     return load_head_or_reference(case.reference)
 
@@ -197,7 +197,7 @@ def auto_landmarks(case, progress=None, cancel=None) -> dict:
     Runs the fit's automatic pose search and landmark transfer (``fit_head`` with no refinement iterations).
     """
     from workbench.core.fitting import fit_head
-    from workbench.core.meshio import read_mesh
+    from workbench.core.io.meshio import read_mesh
 
     if case.scan is None:
         raise HeadShopError("this case has no scan; open a scan first.")

@@ -5,7 +5,7 @@ import json
 import os
 from pathlib import Path
 
-from workbench.core.atomic import atomic_open
+from workbench.core.io.atomic import atomic_open
 
 MAX_RECENT = 10
 

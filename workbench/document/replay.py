@@ -12,11 +12,11 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from workbench.core.errors import Cancelled, HeadShopError
-from workbench.core.head import PARTS
+from workbench.core.model.head import PARTS
 
-from .audit import REPLAYABLE, head_sha256
-from .case import Case
-from .operations import Unavailable, execute
+from workbench.document.audit import REPLAYABLE, head_sha256
+from workbench.document.case import Case
+from workbench.document.operations import Unavailable, execute
 
 
 # Below this (mm) a result that is not bit-identical counts as reproduced: floating-point summation order
@@ -154,7 +154,7 @@ def replay(case: Case, progress=None, cancel=None) -> ReplayReport:
 
 
 def _reference_with(case: Case, sha: str):
-    from workbench.core.resources import load_head_or_reference
+    from workbench.core.reference.heads import load_head_or_reference
 
     for spec in dict.fromkeys((case.reference, "reference:f", "reference:m")):
         try:
@@ -167,7 +167,7 @@ def _reference_with(case: Case, sha: str):
 
 
 def _check_norms(entry) -> str:
-    from .operations import norm_tables_sha256
+    from workbench.document.operations import norm_tables_sha256
 
     want = entry.inputs.get("norm_tables")
     if not want:
@@ -180,7 +180,7 @@ def _check_norms(entry) -> str:
 
 
 def _check_reference(case: Case, entry) -> str:
-    from workbench.core.resources import load_head_or_reference
+    from workbench.core.reference.heads import load_head_or_reference
 
     want = entry.inputs.get("reference")
     if not want:

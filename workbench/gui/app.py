@@ -15,7 +15,7 @@ def run_gui(path: str | None = None, screenshot: str | None = None, exit_after: 
     from PySide6.QtCore import QTimer
     from PySide6.QtWidgets import QApplication
 
-    from .main_window import MainWindow
+    from workbench.gui.main_window import MainWindow
 
     app = QApplication.instance() or QApplication(sys.argv[:1])
     app.setApplicationName("Head Shop")

@@ -70,7 +70,7 @@ def run_simulation(head, frame_s: float, controls, frames, drawn, stop, view=Non
     import queue
     import time
 
-    from workbench.core.mesh import VertexNormals
+    from workbench.core.geometry.mesh import VertexNormals
     from workbench.document import operations
 
     try:

@@ -17,24 +17,31 @@ from workbench.document import autosave as autosave_mod
 from workbench.document import operations
 from workbench.document import recent as recent_mod
 from workbench.document.case import Case, PlacedLandmark
-from workbench.document.casefile import is_case_file, open_case, save_case
-from workbench.document.commands import (ApplyOutcome, DeleteLandmark, LockLandmark, MoveLandmark,
-                                         PlaceLandmark, SetLandmarks)
+from workbench.core.model.frames import in_scan_frame
+from workbench.document.casefile import is_case_file, open_case
+from workbench.document.saving import save_case
+from workbench.document.commands import (
+    ApplyOutcome,
+    DeleteLandmark,
+    LockLandmark,
+    MoveLandmark,
+    PlaceLandmark,
+    SetLandmarks,
+)
 
-from .undo import CaseUndoCommand
-from .viewer import STATE_COLOURS, TURN_MS, HeadViewer
-from .widgets import ProgressBar
+from workbench.gui.undo import CaseUndoCommand
+from workbench.gui.viewer import STATE_COLOURS, TURN_MS, HeadViewer
+from workbench.gui.widgets import ProgressBar
 
 MESH_FILTER = "Scans and meshes (*.obj *.ply *.stl *.off *.glb *.gltf *.vtk *.vtp);;All files (*)"
 CASE_FILTER = "Head Shop cases and heads (*.hcase *.head);;All files (*)"
 AUTOSAVE_MS = 60_000
-HEAD_PARTS = ("skin", "skull", "mandible", "eyes", "upper_teeth", "lower_teeth", "tongue")
 
 
 class MainWindow(QMainWindow):
     def __init__(self):
         super().__init__()
-        from .workers import one_numeric_thread, prepare_job_processes
+        from workbench.gui.workers import one_numeric_thread, prepare_job_processes
 
         self._thread_limit = one_numeric_thread()
         prepare_job_processes()
@@ -61,11 +68,11 @@ class MainWindow(QMainWindow):
 
     # -- construction -----------------------------------------------------------------------------
     def _build_panels(self) -> None:
-        from .panels.aging import AgingPanel
-        from .panels.landmarks import LandmarkPanel
-        from .panels.norms import NormsPanel
-        from .panels.refinement import RefinementPanel
-        from .panels.simulation import SimulationPanel
+        from workbench.gui.panels.aging import AgingPanel
+        from workbench.gui.panels.landmarks import LandmarkPanel
+        from workbench.gui.panels.norms import NormsPanel
+        from workbench.gui.panels.refinement import RefinementPanel
+        from workbench.gui.panels.simulation import SimulationPanel
 
         self.landmark_panel = LandmarkPanel(self)
         self.refinement_panel = RefinementPanel(self)
@@ -224,7 +231,7 @@ class MainWindow(QMainWindow):
         return answer == QMessageBox.Discard
 
     def open_reference(self, sex: str = "f") -> None:
-        from workbench.core.resources import load_reference
+        from workbench.core.reference.heads import load_reference
 
         try:
             head = load_reference(sex)
@@ -264,7 +271,7 @@ class MainWindow(QMainWindow):
         return True
 
     def _case_from_scan(self, path: Path, units: str = "auto") -> Case:
-        from workbench.core.meshio import read_mesh
+        from workbench.core.io.meshio import read_mesh
 
         mesh, report = read_mesh(path, units=units)
         case = Case.from_scan(path, {"requested": units, "unit": report.unit, "scale_to_mm": report.scale_to_mm,
@@ -379,7 +386,7 @@ class MainWindow(QMainWindow):
             self.viewer.set_mesh("scan", self.scan_mesh, opacity=0.85 if head is not None else 1.0)
         if head is not None:
             # Over a scan the head is shown in the scan's frame and units.
-            shown = _to_scan_frame(head) if self.scan_mesh is not None else head
+            shown = in_scan_frame(head) if self.scan_mesh is not None else head
             shading = "skin" if self.shader_action.isChecked() else "plain"
             try:
                 self.viewer.show_head(shown, shading=shading, done=self._head_drawn if in_background else None)
@@ -427,7 +434,7 @@ class MainWindow(QMainWindow):
 
     def place_landmark(self, name: str, point) -> bool:
         """Place (or move) ``name`` at the scan surface point nearest to ``point``."""
-        from workbench.core.mesh import closest_points
+        from workbench.core.geometry.mesh import closest_points
 
         if self.scan_mesh is None:
             return False
@@ -461,7 +468,7 @@ class MainWindow(QMainWindow):
         """Predict the unplaced landmarks from the placed ones (§6.1) in a job process: with four or more placed
         the joint landmark fit takes about a second, which the window must not wait for. A placement made while
         a prediction runs makes that result stale: it is dropped and the prediction runs again."""
-        from .workers import ProcessWorkerHandle
+        from workbench.gui.workers import ProcessWorkerHandle
 
         placed = {n: lm.position for n, lm in self.case.landmarks.items() if lm.status == "placed" or lm.locked}
         if self.scan_mesh is None:
@@ -522,7 +529,7 @@ class MainWindow(QMainWindow):
 
     def auto_initialise(self) -> None:
         """Propose every landmark with no clicks: the fit's automatic pose search, in a worker process."""
-        from .workers import ProcessWorkerHandle
+        from workbench.gui.workers import ProcessWorkerHandle
 
         if self.scan_mesh is None:
             self.show_error("No scan", HeadShopError("open a scan first (File ▸ New case from scan)."))
@@ -584,7 +591,7 @@ class MainWindow(QMainWindow):
         dock.raise_()
 
     def save_screenshot(self, path: Path) -> Path:
-        from workbench.core.atomic import atomic_path
+        from workbench.core.io.atomic import atomic_path
 
         self.viewer.render_now()
         QApplication.processEvents()
@@ -605,18 +612,3 @@ class MainWindow(QMainWindow):
 
 def _marker_radius(mesh) -> float:
     return float(max(mesh.extent()) * 0.008) if len(mesh.vertices) else 1.0
-
-
-def _to_scan_frame(head):
-    """The head in the scan's frame and units (its ``standard_to_scan`` similarity)."""
-    m = np.asarray(head.standard_to_scan, dtype=float)
-    if np.allclose(m, np.eye(4)):
-        return head
-    out = head.copy()
-    for part in HEAD_PARTS:
-        mesh = out.part(part)
-        setattr(out, part, mesh.with_vertices(mesh.vertices @ m[:3, :3].T + m[:3, 3]))
-    for mu in out.muscles:
-        if mu.fibres.size:
-            mu.fibres = mu.fibres @ m[:3, :3].T + m[:3, 3]
-    return out

@@ -9,7 +9,7 @@ import pyvista as pv
 from pyvistaqt import QtInteractor
 from PySide6.QtCore import QObject, Qt, QTimer, Signal
 
-from workbench.core.mesh import Mesh
+from workbench.core.geometry.mesh import Mesh
 
 # Colours by landmark state: what the analyst must tell apart at a glance.
 STATE_COLOURS = {"placed": "#1f77ff", "predicted": "#ffb000", "mid-air": "#ff2d2d", "locked": "#7a00ff",

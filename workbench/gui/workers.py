@@ -86,7 +86,7 @@ class ProcessJob(QThread):
         self.cancel_event = self.context.Event()
 
     def run(self) -> None:
-        from .jobs import run_job
+        from workbench.gui.jobs import run_job
 
         q = self.context.Queue()
         child = self.context.Process(target=run_job, args=(self.target, self.kwargs, q, self.cancel_event),

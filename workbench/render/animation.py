@@ -8,7 +8,7 @@ import numpy as np
 from workbench.core.errors import InputError
 from workbench.core.simulation.jaw import jaw_rotation
 
-from .pictures import build_scene, offscreen_plotter, snapshot, write_video
+from workbench.render.pictures import build_scene, offscreen_plotter, snapshot, write_video
 
 JAW_PARTS = ("mandible", "lower_teeth", "tongue")
 

@@ -6,10 +6,18 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.core.mesh import closest_points
+from workbench.core.geometry.mesh import closest_points
 
-from .pictures import _write_png, build_scene, caption_row, offscreen_plotter, render_head, render_sheet, snapshot
-from .views import frame_camera
+from workbench.render.pictures import (
+    _write_png,
+    build_scene,
+    caption_row,
+    offscreen_plotter,
+    render_head,
+    render_sheet,
+    snapshot,
+)
+from workbench.render.views import frame_camera
 
 SIZE = (900, 900)
 
@@ -67,7 +75,7 @@ def make_pictures(head, out: Path) -> list[Path]:
 
 
 def main(argv=None) -> int:
-    from workbench.core.resources import load_reference
+    from workbench.core.reference.heads import load_reference
 
     argv = sys.argv[1:] if argv is None else argv
     out = Path(argv[0]) if argv else Path(__file__).resolve().parents[2] / "docs" / "images"

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import vtk
 
-from .skin_shader import ensure_polydata_mapper, set_point_array, shader_sections
+from workbench.render.skin_shader import ensure_polydata_mapper, set_point_array, shader_sections
 
 IRIS_DIAMETER = 11.7     # mm, adult average
 PUPIL_DIAMETER = 3.5     # mm, in ordinary room light

@@ -1,6 +1,6 @@
 """Pictures and videos of a head, offscreen (EGL, no display): PNGs, multi-view sheets, turntables, age series.
 
-Every file is written through ``workbench.core.atomic`` so a failure never leaves a half picture.
+Every file is written through ``workbench.core.io.atomic`` so a failure never leaves a half picture.
 """
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pyvista as pv
 
-from workbench.core.atomic import atomic_path
+from workbench.core.io.atomic import atomic_path
 from workbench.core.errors import InputError
 
-from .scene import DEFAULT_VISIBLE, HeadScene
-from .views import azimuth_view, frame_camera
+from workbench.render.scene import DEFAULT_VISIBLE, HeadScene
+from workbench.render.views import azimuth_view, frame_camera
 
 TRANSLUCENT_SKIN = 0.35     # skin opacity when the skull or the muscles are to be seen through it
 

@@ -14,13 +14,13 @@ import pyvista as pv
 import vtk
 
 from workbench.core.errors import InputError
-from workbench.core.head import PARTS
-from workbench.core.mesh import VertexNormals
+from workbench.core.model.head import PARTS
+from workbench.core.geometry.mesh import VertexNormals
 
-from . import skin_shader
-from .eye_shader import apply_eye_shader
-from .skin_maps import compute_skin_maps, wrinkle_contraction
-from .views import frame_camera
+from workbench.render import skin_shader
+from workbench.render.eye_shader import apply_eye_shader
+from workbench.render.skin_maps import compute_skin_maps, wrinkle_contraction
+from workbench.render.views import frame_camera
 
 COLOURS = {"skin": (0.87, 0.70, 0.60), "skull": (0.92, 0.88, 0.78), "mandible": (0.90, 0.85, 0.74),
            "eyes": (0.94, 0.94, 0.92), "upper_teeth": (0.96, 0.94, 0.86), "lower_teeth": (0.96, 0.94, 0.86),

@@ -14,9 +14,9 @@ import numpy as np
 import vtk
 
 from workbench.core.errors import HeadShopError
-from workbench.core.resources import resource_path
+from workbench.core.paths import resource_path
 
-from .skin_maps import SkinMaps
+from workbench.render.skin_maps import SkinMaps
 
 ATTRIBUTES = {"restPos": "rest_position", "skinMaps": "maps", "wrinkleWeight": "wrinkle_weight",
               "wrinklePhase": "wrinkle_phase"}
@@ -112,7 +112,7 @@ def apply_skin_shader(actor, polydata=None, maps: SkinMaps | None = None, rest_v
         rest_vertices = vtk_to_numpy(polydata.GetPoints().GetData()).copy()
     if maps is None:
         if head is not None and head.skin.n_vertices == n_points:
-            from .skin_maps import compute_skin_maps
+            from workbench.render.skin_maps import compute_skin_maps
 
             maps = compute_skin_maps(head)
         else:

@@ -104,7 +104,7 @@ def _resource_rows(case: Case) -> list:
     rows = []
     spec = case.reference or "reference:f"
     try:
-        from workbench.core.resources import reference_head_path
+        from workbench.core.reference.heads import reference_head_path
 
         ref = reference_head_path(spec.split(":", 1)[1] if spec.startswith("reference:") else "f") \
             if spec.startswith("reference") else Path(spec)

@@ -6,11 +6,11 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.core.atomic import atomic_open
+from workbench.core.io.atomic import atomic_open
 from workbench.core.errors import InputError
-from workbench.core.head import PARTS
+from workbench.core.model.head import PARTS
 
-from .gltf import GlbBuilder
+from workbench.report.gltf import GlbBuilder
 
 ALIASES = {"teeth": ("upper_teeth", "lower_teeth"), "all": PARTS}
 # Same colours as the pictures (workbench.render.scene.COLOURS), kept here so exports need no VTK.
@@ -70,7 +70,7 @@ def part_paths(path, parts) -> dict[str, Path]:
 
 def write_part_files(head, path, parts=PARTS) -> list[Path]:
     """PLY or STL (by suffix), one file per part, in mm, through the core mesh writers."""
-    from workbench.core.meshio import write_mesh
+    from workbench.core.io.meshio import write_mesh
 
     out = []
     for part, target in part_paths(path, _nonempty(head, parts)).items():

@@ -1,4 +1,4 @@
-"""Landmark exports (CSV, 3D Slicer .mrk.json / .fcsv, MeshLab .pp, through workbench.core.landmark_io) and the
+"""Landmark exports (CSV, 3D Slicer .mrk.json / .fcsv, MeshLab .pp, through workbench.core.io.landmark_io) and the
 measurement table as CSV."""
 from __future__ import annotations
 
@@ -7,16 +7,16 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.core.atomic import atomic_open
+from workbench.core.io.atomic import atomic_open
 from workbench.core.errors import InputError
 from workbench.document.case import Case
 
-from .content import RECORD_FIELDS, measurement_records
+from workbench.report.content import RECORD_FIELDS, measurement_records
 
 
 def head_landmark_file(head):
     """Skin and skull landmarks of a head (standard frame, mm) with their status."""
-    from workbench.core.landmark_io import LandmarkFile
+    from workbench.core.io.landmark_io import LandmarkFile
 
     pos = head.landmark_positions()
     names = list(head.skin_landmarks.names) + list(head.skull_landmarks.names)
@@ -27,8 +27,8 @@ def head_landmark_file(head):
 
 def scan_landmark_file(case: Case, set_name: str = "scan"):
     """The landmarks placed on the scan (scan frame) with placed / predicted / mid-air / locked."""
-    from workbench.core.landmark_io import LandmarkFile
-    from workbench.core.landmarks import catalogue
+    from workbench.core.io.landmark_io import LandmarkFile
+    from workbench.core.model.landmarks import catalogue
 
     lms = list(case.landmark_set(set_name).values())
     if not lms:
@@ -40,7 +40,7 @@ def scan_landmark_file(case: Case, set_name: str = "scan"):
 
 
 def write_landmark_file(lm, path) -> Path:
-    from workbench.core.landmark_io import write_landmarks
+    from workbench.core.io.landmark_io import write_landmarks
 
     return write_landmarks(lm, path)
 

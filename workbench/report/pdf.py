@@ -20,15 +20,15 @@ from reportlab.lib.units import mm
 from reportlab.platypus import (CondPageBreak, Image, KeepTogether, Paragraph, SimpleDocTemplate, Spacer, Table,
                                 TableStyle)
 
-from workbench.core.atomic import atomic_path
+from workbench.core.io.atomic import atomic_path
 from workbench.core.errors import Cancelled
 from workbench.document.audit import software_version
 from workbench.document.case import Case
 
-from .content import ReportContent, Section, gather
-from .fonts import report_fonts
-from .pictures import Picture, report_pictures
-from .templates import Template, get_template
+from workbench.report.content import ReportContent, Section, gather
+from workbench.report.fonts import report_fonts
+from workbench.report.pictures import Picture, report_pictures
+from workbench.report.templates import Template, get_template
 
 rl_config.useA85 = 0          # binary image streams: pure-Python ASCII85 of the pictures took seconds
 COLORMAP = "viridis"           # must match the map workbench.render uses for scalar fields

@@ -12,7 +12,7 @@ import numpy as np
 from workbench.core.errors import HeadShopError
 from workbench.document.case import Case
 
-from .content import fit_distances
+from workbench.report.content import fit_distances
 
 UNCERTAINTY_FIELDS = ("age_spread_mm", "aging_spread", "uncertainty", "spread", "age_spread")
 VIEW_NAMES = {"front": "frontal", "right": "right profile", "left": "left profile"}

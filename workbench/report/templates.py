@@ -1,7 +1,7 @@
 """Report templates: which sections a report has, in what order, and its title.
 
 Built in: ``standard`` (everything) and ``brief`` (no landmark tables, no audit details beyond the log).
-Plugins add more through the ``headshop.report_templates`` entry point group (workbench.plugins): the
+Plugins add more through the ``headshop.report_templates`` entry point group (workbench.core.io.registry): the
 registered source is a ``Template``, a callable returning one (or a dict of its fields), or a JSON file path
 with those fields.
 """
@@ -65,7 +65,7 @@ def available() -> dict:
     """name -> Template or its (not yet loaded) plugin source."""
     out: dict = dict(BUILTIN)
     try:
-        from workbench.plugins import registry
+        from workbench.core.io.registry import registry
     except ImportError:
         return out
     for name, handler in registry().report_templates.items():

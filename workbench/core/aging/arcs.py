@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import brentq
 
-from ..anthropometry.surface import arc_path
-from ..mesh import Mesh, closest_points
+from workbench.core.anthropometry.surface import arc_path
+from workbench.core.geometry.mesh import Mesh, closest_points
 
 
 def circle_length(chord: float, sagitta: float) -> float:

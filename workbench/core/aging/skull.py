@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import brentq
 
-from ..deform import skull_targets
+from workbench.core.model.deform import skull_targets
 
 FACTOR_RANGE = (0.5, 2.0)    # tissue depth factors beyond these are not believable; clamp and report
 

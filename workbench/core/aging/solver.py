@@ -19,7 +19,7 @@ import scipy.sparse as sp
 from scipy.spatial import ConvexHull, cKDTree
 from threadpoolctl import ThreadpoolController
 
-from ..errors import InputError
+from workbench.core.errors import InputError
 
 HARD_WEIGHT = 1.0e3      # hard rows outweigh a soft row by this factor (paper: by the units of d vs s)
 SCALE_WEIGHT = 10.0      # mm: below this span a soft pair acts on absolute, above on relative differences

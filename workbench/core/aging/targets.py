@@ -11,8 +11,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..anthropometry.norms import Measurement, NormSet
-from ..errors import NormTableError
+from workbench.core.anthropometry.norms import Measurement, NormSet
+from workbench.core.errors import NormTableError
 
 CIRCUMFERENCE_ID = "head-circumference"
 CRANIAL = ("eu-eu", "g-op", "t-v_r", "t-v_l")   # follow the circumference where they are not tabulated
@@ -149,7 +149,7 @@ def _base(mid: str) -> str:
 
 class _SkullNames:
     def __contains__(self, name):
-        from ..landmarks import catalogue
+        from workbench.core.model.landmarks import catalogue
 
         return name in catalogue().skull_names
 

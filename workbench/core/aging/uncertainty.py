@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .targets import _base, build_targets, puff_factor, repair_triangles
+from workbench.core.aging.growth import final_warp, solve_targets
+from workbench.core.aging.targets import _base, build_targets, puff_factor, repair_triangles
 
 TRACKING_YEARS = 30.0
 
@@ -27,7 +28,6 @@ def sample_shifts(z_from: dict, rho: float, rng) -> dict:
 
 def spread_field(head, prep, norms, sex, age_from, age_to, samples, seed, puffiness, central_warp, step=None):
     """(V,) RMS distance (mm) of each skin vertex over ``samples`` plausible aged heads from their mean."""
-    from .age import final_warp, solve_targets
 
     rng = np.random.default_rng(seed)
     rho = between_age_correlation(age_from, age_to)

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomic import atomic_open
-from ..errors import NormTableError
+from workbench.core.io.atomic import atomic_open
+from workbench.core.errors import NormTableError
 
 FORMAT_VERSION = 1
 COLUMNS = ("id", "landmark_a", "landmark_b", "via", "kind", "sex", "age_years", "mean_mm", "sd_mm", "n",
@@ -91,7 +91,7 @@ class NormTable:
         return str(self.meta.get("default", "false")).lower() == "true"
 
     def _build(self) -> None:
-        from ..landmarks import catalogue
+        from workbench.core.model.landmarks import catalogue
 
         names = set(catalogue().names)
         groups: dict[tuple[str, str], list] = {}
@@ -273,7 +273,7 @@ def write_table(path, rows: list[dict], meta: dict) -> None:
 
 
 def bundled_dir() -> Path:
-    from ..resources import resource_path
+    from workbench.core.paths import resource_path
 
     return resource_path("norms")
 

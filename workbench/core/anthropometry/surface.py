@@ -13,8 +13,8 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import ConvexHull, QhullError
 
-from ..errors import InputError
-from ..mesh import Mesh
+from workbench.core.errors import InputError
+from workbench.core.geometry.mesh import Mesh
 
 X_AXIS = np.array([1.0, 0.0, 0.0])
 

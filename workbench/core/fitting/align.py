@@ -15,9 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from . import profile as prof, regions, similarity as sim
-from .surface import Surface
-from .symmetry import Symmetry, face_samples, find_symmetry
+from workbench.core.fitting import profile as prof, regions
+from workbench.core.geometry import similarity as sim
+from workbench.core.fitting.surface import Surface
+from workbench.core.fitting.symmetry import Symmetry, face_samples, find_symmetry
 
 _COS_NORMAL = 0.5           # normals within 60°: a correspondence on the same side of the surface
 # (points, ICP steps, hypotheses kept, exact closest points)

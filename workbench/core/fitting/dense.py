@@ -20,9 +20,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from ..mesh import Mesh, barycentric_of, unique_edges
-from . import metrics
-from .surface import Surface
+from workbench.core.geometry.mesh import Mesh, barycentric_of, unique_edges
+from workbench.core.fitting import metrics
+from workbench.core.fitting.surface import Surface
 
 STIFFNESS = (3.0, 1.0, 0.3, 0.1, 0.03, 0.01)  # membrane weight per level (stiff → soft), × the data weight 1
 BENDING = 0.3                          # bending (Laplacian²) weight relative to the membrane weight
@@ -362,7 +362,7 @@ def follow_warp(ref_skin: Mesh, fitted: np.ndarray, landmarks_ref: np.ndarray, l
     It carries skull, mandible, eyes and muscles along with the dense skin (the skin itself takes the exact
     dense positions); through the landmarks, the skin–skull relation at the paired landmarks is kept (§6 step 6).
     """
-    from ..warp import ThinPlateSpline
+    from workbench.core.geometry.warp import ThinPlateSpline
 
     v = ref_skin.vertices
     cell = float(np.cbrt(np.prod(np.ptp(v, axis=0)) / count))     # one vertex per occupied voxel

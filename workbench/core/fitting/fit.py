@@ -7,15 +7,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import Cancelled, InputError, LandmarkError
-from ..mesh import Mesh
-from ..warp import SimilarityWarp, ThinPlateSpline
-from . import dense as dense_stage, metrics, similarity as sim
-from .align import Alignment, align_scan
-from .predict import SNAP_MM, LandmarkPrediction, predict_landmarks, reference_landmarks, snap
-from .regions import propose_landmarks
-from .refine import FeatureMeshes, IterationRecord, refine_once
-from .surface import Surface
+from workbench.core.errors import Cancelled, InputError, LandmarkError
+from workbench.core.geometry.mesh import Mesh
+from workbench.core.geometry.warp import SimilarityWarp, ThinPlateSpline
+from workbench.core.fitting import dense as dense_stage, metrics
+from workbench.core.geometry import similarity as sim
+from workbench.core.fitting.align import Alignment, align_scan
+from workbench.core.fitting.predict import SNAP_MM, LandmarkPrediction, predict_landmarks, reference_landmarks, snap
+from workbench.core.fitting.regions import propose_landmarks
+from workbench.core.fitting.refine import FeatureMeshes, IterationRecord, refine_once
+from workbench.core.fitting.surface import Surface
 
 # TPS smoothing λ (mm): a little relaxation so one slightly wrong pair cannot pull a spike into the skin.
 SMOOTHING = 0.5
@@ -188,7 +189,7 @@ def _head_following(reference, skin_vertices: np.ndarray, unit: float):
     Skull and mandible go through ``HeadModel.warped`` (paired skin–skull landmarks keep their depths); the
     small residual between that TPS and the dense skin moves the skin alone, and the muscles are rebuilt on it.
     """
-    from ..muscles import rebuild_muscles
+    from workbench.core.model.muscles import rebuild_muscles
 
     lm = reference.skin_landmarks.points
     follow = dense_stage.follow_warp(reference.skin, skin_vertices, lm.positions(reference.skin),

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from . import similarity as sim
+from workbench.core.geometry import similarity as sim
 
 _STEP_MM = 1.0              # profile resampled to about this spacing
 _PITCHES = np.radians(np.arange(-24.0, 24.1, 8.0))

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import InputError
-from ..mesh import Mesh, barycentric_of
+from workbench.core.errors import InputError
+from workbench.core.geometry.mesh import Mesh, barycentric_of
 
 
 class Surface:

@@ -5,10 +5,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomic import atomic_path
-from ..errors import InputError
-from .gltf import write_glb
-from .run import Animation
+from workbench.core.io.atomic import atomic_path
+from workbench.core.errors import InputError
+from workbench.core.simulation.gltf import write_glb
+from workbench.core.simulation.run import Animation
 
 MESH_SUFFIXES = (".ply", ".obj", ".stl", ".off")
 
@@ -20,7 +20,7 @@ def write_skin(head, animation: Animation, path, frame: int = -1) -> Path:
         raise InputError(f"cannot write the skin as {path.name}: use one of {', '.join(MESH_SUFFIXES)}.")
     mesh = head.skin.with_vertices(animation.skin[frame])
     try:
-        from ..meshio import write_mesh
+        from workbench.core.io.meshio import write_mesh
     except ImportError:       # the mesh I/O module is optional here; trimesh writes the same formats
         write_mesh = None
     if write_mesh is not None:
@@ -32,7 +32,7 @@ def write_skin(head, animation: Animation, path, frame: int = -1) -> Path:
 
 def write_landmarks(head, animation: Animation, path, frame: int = -1) -> Path:
     """Skin and skull landmarks of one frame as CSV (name, layer, x, y, z in mm); mandible ones follow the jaw."""
-    from ..landmark_io import LandmarkFile, write_csv
+    from workbench.core.io.landmark_io import LandmarkFile, write_csv
 
     path = Path(path)
     if path.suffix.lower() != ".csv":

@@ -9,9 +9,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ..errors import InputError
-from ..resources import resource_path
-from .keyframes import Pose, Timeline
+from workbench.core.errors import InputError
+from workbench.core.paths import resource_path
+from workbench.core.simulation.keyframes import Pose, Timeline
 
 
 def expressions_dir() -> Path:

@@ -3,12 +3,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import Cancelled, InputError
-from . import kernels
-from .jaw import jaw_rotation, turn_vectors
-from .muscle_layer import MAX_ACTIVATION, TONE
-from .parameters import DEFAULT_DT
-from .tissue import SpringSystem, bending_targets
+from workbench.core.errors import Cancelled, InputError
+from workbench.core.simulation import kernels
+from workbench.core.simulation.jaw import jaw_rotation, turn_vectors
+from workbench.core.simulation.muscle_layer import MAX_ACTIVATION, TONE
+from workbench.core.simulation.parameters import DEFAULT_DT
+from workbench.core.simulation.tissue import SpringSystem, bending_targets
 
 
 class Simulator:

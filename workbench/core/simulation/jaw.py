@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import InputError
+from workbench.core.errors import InputError
 
 MAX_OPENING = 40.0     # degrees: normal maximal mouth opening is about 40-50 mm at the incisors (~30-35°)
 

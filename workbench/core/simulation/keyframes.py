@@ -8,8 +8,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline, PchipInterpolator
 
-from ..errors import InputError
-from .jaw import MAX_OPENING
+from workbench.core.errors import InputError
+from workbench.core.simulation.jaw import MAX_OPENING
 
 
 @dataclass

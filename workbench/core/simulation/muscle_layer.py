@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import InputError
+from workbench.core.errors import InputError
 
 N_LEVELS = 65          # samples of the shortening fraction for the linear-muscle target table
 MAX_FRACTION = 0.95    # a fibre never shortens to nothing
@@ -92,7 +92,7 @@ class MuscleLayer:
 
 def _check(muscle, n_skin: int):
     where = f"muscle {muscle.name!r}"
-    hint = "rebuild the head's muscles (workbench.core.muscles.rebuild_muscles) or re-create the head."
+    hint = "rebuild the head's muscles (workbench.core.model.muscles.rebuild_muscles) or re-create the head."
     if muscle.kind not in ("linear", "sphincter"):
         raise InputError(f"{where} has kind {muscle.kind!r}; only 'linear' and 'sphincter' can be simulated.")
     if muscle.bone not in ("skull", "mandible"):

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields, replace
 
-from ..errors import InputError
+from workbench.core.errors import InputError
 
 DEFAULT_DT = 0.008          # s: the real-time step (125 updates per simulated second)
 

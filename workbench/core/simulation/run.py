@@ -6,12 +6,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import Cancelled, InputError
-from .integrator import Simulator
-from .jaw import jaw_rotation
-from .keyframes import Timeline
-from .parameters import TissueParameters, parameters_for_head
-from .tissue import build_system
+from workbench.core.errors import Cancelled, InputError
+from workbench.core.simulation.integrator import Simulator
+from workbench.core.simulation.jaw import jaw_rotation
+from workbench.core.simulation.keyframes import Timeline
+from workbench.core.simulation.parameters import TissueParameters, parameters_for_head
+from workbench.core.simulation.tissue import build_system
 
 CONTROL_INTERVAL = 0.004    # s: controls are re-sampled from the keyframes at 250 Hz (or every step)
 

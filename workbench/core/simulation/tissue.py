@@ -21,12 +21,12 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from ..errors import InputError
-from ..mesh import closest_points
-from ..mesh import unique_edges as skin_edges   # the spring edges are the skin mesh's edges
-from .jaw import hinge_axis, turn_vectors
-from .muscle_layer import MAX_ACTIVATION, MuscleLayer, build_muscle_layer
-from .parameters import TissueParameters
+from workbench.core.errors import InputError
+from workbench.core.geometry.mesh import closest_points
+from workbench.core.geometry.mesh import unique_edges as skin_edges   # the spring edges are the skin mesh's edges
+from workbench.core.simulation.jaw import hinge_axis, turn_vectors
+from workbench.core.simulation.muscle_layer import MAX_ACTIVATION, MuscleLayer, build_muscle_layer
+from workbench.core.simulation.parameters import TissueParameters
 
 SHEAR_RANGE = (0.5, 2.0)        # limits of the thickness factor on the skull tethers
 CORNER_RADIUS, CORNER_ROUNDS = 16.0, 60   # mm, neighbour averages: the jaw share relaxed around the mouth corners
@@ -163,7 +163,7 @@ def bone_anchors(head):
 def _size_scale(head) -> float:
     """The head's breadth relative to the muscle table's reference face (1.0 when it cannot be measured)."""
     try:
-        from ..muscles import head_scale
+        from workbench.core.model.muscles import head_scale
 
         return float(head_scale(head))
     except (ImportError, AttributeError, InputError):   # a head without landmarks: no scaling

@@ -8,10 +8,11 @@ from PySide6.QtCore import Qt
 from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFileDialog, QFormLayout, QHBoxLayout,
                                QLabel, QPushButton, QSlider, QSpinBox, QVBoxLayout, QWidget)
 
+from workbench.core.model.frames import in_scan_frame
 from workbench.document.commands import SetParameter
 
-from ..widgets import ProgressBar
-from ..workers import ProcessWorkerHandle
+from workbench.gui.widgets import ProgressBar
+from workbench.gui.workers import ProcessWorkerHandle
 
 
 class AgingPanel(QWidget):
@@ -254,9 +255,7 @@ class AgingPanel(QWidget):
 
 
 def _in_view_frame(window, head):
-    from ..main_window import _to_scan_frame
-
-    return _to_scan_frame(head) if window.scan_mesh is not None else head
+    return in_scan_frame(head) if window.scan_mesh is not None else head
 
 
 def export_age_series(heads: dict, path: Path) -> Path:

@@ -6,9 +6,9 @@ from PySide6.QtGui import QBrush, QColor, QKeySequence, QShortcut
 from PySide6.QtWidgets import (QAbstractItemView, QCheckBox, QHBoxLayout, QHeaderView, QLabel, QPushButton,
                                QTableWidget, QTableWidgetItem, QVBoxLayout, QWidget)
 
-from workbench.core.landmarks import catalogue
+from workbench.core.model.landmarks import catalogue
 
-from ..viewer import STATE_COLOURS
+from workbench.gui.viewer import STATE_COLOURS
 
 
 class LandmarkPanel(QWidget):

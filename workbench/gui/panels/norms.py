@@ -242,7 +242,7 @@ class NormsPanel(QWidget):
             self.export_to(Path(path))
 
     def export_to(self, path: Path) -> Path:
-        from workbench.core.atomic import atomic_open
+        from workbench.core.io.atomic import atomic_open
 
         self.model.validate(str(path))
         with atomic_open(path, "w", encoding="utf-8", newline="") as fh:

@@ -9,8 +9,9 @@ from PySide6.QtWidgets import (QCheckBox, QFormLayout, QHBoxLayout, QLabel, QPus
                                QSpinBox, QVBoxLayout, QWidget)
 from PySide6.QtCore import Qt
 
-from ..widgets import ProgressBar
-from ..workers import ProcessWorkerHandle
+from workbench.core.model.frames import in_scan_frame
+from workbench.gui.widgets import ProgressBar
+from workbench.gui.workers import ProcessWorkerHandle
 
 
 class RefinementPanel(QWidget):
@@ -149,9 +150,7 @@ class RefinementPanel(QWidget):
         if v.scene is None or v.scene.head.skin.n_vertices != len(view["skin"]):
             # Preview the fitted head over the scan until it is accepted or reverted; its actors are built off
             # the GUI thread (a scene build is ~0.1-0.3 s of work) and the overlays follow once it is shown.
-            from ..main_window import _to_scan_frame
-
-            shown = _to_scan_frame(fit.head) if self.window.scan_mesh is not None else fit.head
+            shown = in_scan_frame(fit.head) if self.window.scan_mesh is not None else fit.head
             self.step_label.setText("Drawing the fitted head…")
             result = self.result
             v.show_head(shown, shading="plain", done=lambda error: self._preview_ready(result, error))

@@ -28,7 +28,7 @@ class SimulationLoop(QThread):
         super().__init__(parent)
         self.head = head
         self.view = view                  # 4x4 standard-to-view matrix (the scan's frame), or None
-        from ..workers import job_context
+        from workbench.gui.workers import job_context
 
         ctx = job_context()
         self._ctx = ctx
@@ -48,9 +48,9 @@ class SimulationLoop(QThread):
         self._stop.set()
 
     def run(self) -> None:
-        from ..jobs import run_simulation
+        from workbench.gui.jobs import run_simulation
 
-        from ..workers import start_child
+        from workbench.gui.workers import start_child
 
         child = self._ctx.Process(target=run_simulation, daemon=True,
                                   args=(self.head, FRAME_S, self._controls, self._frames, self._drawn, self._stop,
@@ -192,7 +192,7 @@ class SimulationPanel(QWidget):
             self.window.show_error("The simulation cannot start", Exception(
                 "this head has no muscles; use a head derived from the reference head."))
             return False
-        from ..workers import quiet_garbage_collector
+        from workbench.gui.workers import quiet_garbage_collector
 
         quiet_garbage_collector()
         self.loop = SimulationLoop(head, self, view=_view_matrix(self.window))

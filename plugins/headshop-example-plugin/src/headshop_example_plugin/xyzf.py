@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from workbench.core.errors import MeshReadError
-from workbench.core.mesh import Mesh
+from workbench.core.geometry.mesh import Mesh
 
 
 def read_xyzf(path) -> Mesh:

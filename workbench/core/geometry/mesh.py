@@ -5,7 +5,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import InputError
+from workbench.core.errors import InputError
 
 
 @dataclass

@@ -13,10 +13,10 @@ import numpy as np
 from scipy.ndimage import uniform_filter
 from scipy.spatial import cKDTree
 
-from .errors import HeadShopError, InputError, LandmarkError
-from .head import BONES, Muscle
-from .mesh import Mesh, SurfacePoints, closest_points
-from .resources import resource_path
+from workbench.core.errors import HeadShopError, InputError, LandmarkError
+from workbench.core.model.parts import BONES, Muscle
+from workbench.core.geometry.mesh import Mesh, SurfacePoints, closest_points
+from workbench.core.paths import resource_path
 
 TABLE = ("muscles", "muscles.json")
 KINDS = ("linear", "sphincter")
@@ -344,7 +344,7 @@ def rebuild_muscles(head) -> list[Muscle]:
         if m.kind not in KINDS or m.bone not in BONES or len(m.grid) != m.rows * m.cols or m.rows < 1:
             raise InputError(f"muscle {m.name!r} is inconsistent (kind {m.kind!r}, bone {m.bone!r}, "
                              f"{len(m.grid)} grid points for {m.rows}×{m.cols}); repaint the head's muscles "
-                             "with workbench.core.muscles.paint_muscles or re-create the head from the reference.")
+                             "with workbench.core.model.muscles.paint_muscles or re-create the head from the reference.")
     skin = head.skin
     normals = skin_normals(skin)
     grids = [m.grid for m in head.muscles]

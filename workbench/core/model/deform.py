@@ -3,8 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import WarpError
-from .warp import SimilarityWarp, ThinPlateSpline
+from workbench.core.errors import WarpError
+from workbench.core.geometry.warp import SimilarityWarp, ThinPlateSpline
+from workbench.core.model.muscles import rebuild_muscles
 
 _STEP = 0.5  # mm: finite-difference step for the warp's local Jacobian
 
@@ -98,9 +99,7 @@ def warp_head(head, warp, thickness_scale: dict | None = None):
 
 
 def _rebuild_muscles(head) -> None:
-    """Muscle shapes follow the new skin and skull (workbench.core.muscles); a head without muscles skips it."""
+    """Muscle shapes follow the new skin and skull (workbench.core.model.muscles); a head without muscles skips it."""
     if not head.muscles:
         return
-    from .muscles import rebuild_muscles
-
     rebuild_muscles(head)

@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_path
-from .errors import LandmarkError
-from .landmarks import LAYERS, catalogue
+from workbench.core.io.atomic import atomic_path
+from workbench.core.errors import LandmarkError
+from workbench.core.model.landmarks import LAYERS, catalogue
 
 SLICER_SCHEMA = ("https://raw.githubusercontent.com/slicer/slicer/master/Modules/Loadable/Markups/Resources/"
                  "Schema/markups-schema-v1.0.3.json#")
@@ -297,7 +297,7 @@ def register_writers(registry) -> None:
 
 def read_landmarks(path, format: str | None = None, scale: float = 1.0) -> LandmarkFile:
     """Read any supported landmark file; ``unknown`` lists names not in the catalogue (use ``unknown_message``)."""
-    from workbench.plugins import registry
+    from workbench.core.io.registry import registry
 
     path = Path(path)
     if not path.is_file():
@@ -319,7 +319,7 @@ def read_landmarks(path, format: str | None = None, scale: float = 1.0) -> Landm
 
 def write_landmarks(lm: LandmarkFile, path, format: str | None = None) -> Path:
     """Write atomically in the format of ``path``'s suffix (or ``format``)."""
-    from workbench.plugins import registry
+    from workbench.core.io.registry import registry
 
     check(lm, f"landmarks to write to {path}")
     writer = registry().find("landmark_writer", path, format, LandmarkError)

@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import LandmarkError
-from .mesh import Mesh, closest_points
-from .reference_landmarks import turning_point
-from .surface_probe import Probe, front_profile, local_extrema
+from workbench.core.errors import LandmarkError
+from workbench.core.geometry.mesh import Mesh, closest_points
+from workbench.core.reference.landmark_rules import turning_point
+from workbench.core.reference.surface_probe import Probe, front_profile, local_extrema
 
 SKULL_MIDLINE = ("vertex", "glabella", "nasion", "rhinion", "subspinale", "prosthion", "supramentale",
                  "pogonion", "menton", "opisthocranion")

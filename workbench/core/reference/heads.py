@@ -1,25 +1,12 @@
-"""Where the shipped data lives (resources/ beside the package), and the bundled reference head."""
+"""The bundled reference heads (adult, age 25): resources/reference/reference_{f,m}.head."""
 from __future__ import annotations
 
-import os
 from functools import lru_cache
 from pathlib import Path
 
-from .errors import HeadShopError
-
-
-def resources_dir() -> Path:
-    """``$HEADSHOP_RESOURCES`` if set, else the ``resources/`` folder of the source tree."""
-    env = os.environ.get("HEADSHOP_RESOURCES")
-    root = Path(env) if env else Path(__file__).resolve().parents[2] / "resources"
-    if not root.is_dir():
-        raise HeadShopError(f"Head Shop's resources folder is missing ({root}); reinstall Head Shop from its "
-                            "source tree (pip install -e .) or set HEADSHOP_RESOURCES.")
-    return root
-
-
-def resource_path(*parts: str) -> Path:
-    return resources_dir().joinpath(*parts)
+from workbench.core.errors import HeadShopError
+from workbench.core.io.headfile import load_head
+from workbench.core.paths import resource_path
 
 
 def reference_head_path(sex: str = "f") -> Path:
@@ -32,8 +19,6 @@ def reference_head_path(sex: str = "f") -> Path:
 
 @lru_cache(maxsize=4)
 def _cached_reference(sex: str):
-    from .headfile import load_head
-
     return load_head(reference_head_path(sex))
 
 
@@ -47,6 +32,4 @@ def load_head_or_reference(spec: str):
     if spec == "reference" or spec.startswith("reference:"):
         sex = spec.split(":", 1)[1] if ":" in spec else "f"
         return load_reference(sex)
-    from .headfile import load_head
-
     return load_head(spec)

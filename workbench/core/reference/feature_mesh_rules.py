@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import ConvexHull
 
-from .errors import LandmarkError
+from workbench.core.errors import LandmarkError
 
 MIN_ANGLE_DEG = 3.0   # no sliver triangles below this smallest angle
 

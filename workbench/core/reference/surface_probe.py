@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mesh import Mesh
+from workbench.core.geometry.mesh import Mesh
 
 
 class Probe:
@@ -141,7 +141,7 @@ def capped(mesh: Mesh) -> Mesh:
 def signed_offsets(mesh: Mesh, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(offset of each point along the outward normal at its closest surface point (> 0 outside), closest
     points, normals there)."""
-    from .mesh import closest_points
+    from workbench.core.geometry.mesh import closest_points
 
     p = np.asarray(points, float).reshape(-1, 3)
     tri, bary, q = closest_points(mesh, p)

@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_path
-from .errors import HeadFileError
-from .head import PARTS, HeadModel, LandmarkSet, Muscle
-from .mesh import Mesh, SurfacePoints
+from workbench.core.io.atomic import atomic_path
+from workbench.core.errors import HeadFileError
+from workbench.core.model.head import PARTS, HeadModel, LandmarkSet, Muscle
+from workbench.core.geometry.mesh import Mesh, SurfacePoints
 
 FORMAT = "headshop-head"
 VERSION = 1

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
-from .errors import LandmarkError
+from workbench.core.errors import LandmarkError
 
 N_SKIN, N_SKULL = 60, 22
 COLUMNS = ("name", "layer", "code", "full_name", "definition", "side", "mirror", "pair", "mesh", "farkas_ref")
@@ -164,7 +164,7 @@ def read_catalogue(path) -> Catalogue:
 @lru_cache(maxsize=1)
 def catalogue() -> Catalogue:
     """The bundled catalogue, loaded once."""
-    from .resources import resource_path
+    from workbench.core.paths import resource_path
 
     return read_catalogue(resource_path("landmarks", "catalogue.csv"))
 

@@ -6,7 +6,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from .errors import InputError
+from workbench.core.errors import InputError
 
 
 @contextlib.contextmanager

@@ -7,11 +7,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import InputError
-from .mesh import Mesh
+from workbench.core.errors import InputError
+from workbench.core.geometry.mesh import Mesh
 
 
-def jaw_rotation(hinge: np.ndarray, degrees: float):
+def hinge_rotation(hinge: np.ndarray, degrees: float):
     """(scipy Rotation, centre): opening by ``degrees`` about the right → left condyle axis (chin goes down)."""
     from scipy.spatial.transform import Rotation
 
@@ -23,7 +23,7 @@ def jaw_rotation(hinge: np.ndarray, degrees: float):
 
 
 def rotate_about_hinge(vertices: np.ndarray, hinge: np.ndarray, degrees: float) -> np.ndarray:
-    rot, c = jaw_rotation(hinge, degrees)
+    rot, c = hinge_rotation(hinge, degrees)
     return rot.apply(np.asarray(vertices, float) - c) + c
 
 

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import LandmarkError
-from .mesh import Mesh, closest_points
-from .surface_probe import Probe, front_profile, local_extrema
+from workbench.core.errors import LandmarkError
+from workbench.core.geometry.mesh import Mesh, closest_points
+from workbench.core.reference.surface_probe import Probe, front_profile, local_extrema
 
 MIDLINE = ("v", "g", "n", "se", "prn", "c'", "sn", "ls", "sto", "li", "sl", "pg", "gn", "op")
 BILATERAL = ("eu", "ft", "sci", "os", "en", "ex", "ps", "pi", "or", "pu", "zy", "go", "al", "ac", "sbal",

@@ -27,10 +27,10 @@ GROUPS = ("headshop.readers", "headshop.writers", "headshop.landmark_readers", "
           "headshop.norm_tables", "headshop.report_templates")
 # The built-ins, registered through the same loader even when the installed metadata is stale.
 BUILTIN = {
-    "headshop.readers": "workbench.core.meshio:register_readers",
-    "headshop.writers": "workbench.core.meshio:register_writers",
-    "headshop.landmark_readers": "workbench.core.landmark_io:register_readers",
-    "headshop.landmark_writers": "workbench.core.landmark_io:register_writers",
+    "headshop.readers": "workbench.core.io.meshio:register_readers",
+    "headshop.writers": "workbench.core.io.meshio:register_writers",
+    "headshop.landmark_readers": "workbench.core.io.landmark_io:register_readers",
+    "headshop.landmark_writers": "workbench.core.io.landmark_io:register_writers",
 }
 KINDS = ("reader", "writer", "landmark_reader", "landmark_writer", "norm_table", "report_template")
 
@@ -88,7 +88,7 @@ class _Recorder:
         self._add("writer", name, func, suffixes, description)
 
     def add_landmark_reader(self, name, suffixes, func, description=""):
-        """``func(path) -> workbench.core.landmark_io.LandmarkFile`` (``unknown`` is filled in by Head Shop)."""
+        """``func(path) -> workbench.core.io.landmark_io.LandmarkFile`` (``unknown`` is filled in by Head Shop)."""
         self._add("landmark_reader", name, func, suffixes, description)
 
     def add_landmark_writer(self, name, suffixes, func, description=""):

@@ -14,7 +14,7 @@ from scipy.spatial.distance import cdist
 from scipy.spatial import cKDTree
 from threadpoolctl import ThreadpoolController
 
-from .errors import WarpError
+from workbench.core.errors import WarpError
 
 # Landmarks below which a TPS is solved on one BLAS thread. The fit's pair sets (up to ~1300) lost 0.1-0.5 s an
 # iteration to two threads' hand-offs on two shared cores; a quiet machine gains little from them below ~1500

@@ -2,8 +2,8 @@
 
 Scans are taken as they are: no repair, no hole filling, vertex order kept, every component kept. Polygons are
 fanned into triangles and STL's separate triangles are joined at identical corners, because those formats need
-it. Readers return geometry in file units; ``read_mesh`` then judges the unit (workbench.core.units) and scales
-to mm. Readers and writers are looked up through the plugin registry (workbench.plugins), where these built-ins
+it. Readers return geometry in file units; ``read_mesh`` then judges the unit (workbench.core.io.units) and scales
+to mm. Readers and writers are looked up through the plugin registry (workbench.core.io.registry), where these built-ins
 register under the ``headshop.readers`` / ``headshop.writers`` entry points.
 """
 from __future__ import annotations
@@ -14,15 +14,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_path
-from .errors import InputError, MeshReadError
-from .mesh import Mesh
-from .units import UNITS, UnitReport, judge_units
+from workbench.core.io.atomic import atomic_path
+from workbench.core.errors import InputError, MeshReadError
+from workbench.core.geometry.mesh import Mesh
+from workbench.core.io.units import UNITS, UnitReport, judge_units
 
 
 def read_mesh(path, units="auto", format: str | None = None) -> tuple[Mesh, UnitReport]:
     """Read a mesh file into mm. ``units``: auto | mm | cm | dm | m | in | mm-per-unit number."""
-    from workbench.plugins import registry
+    from workbench.core.io.registry import registry
 
     path = Path(path)
     if not path.is_file():
@@ -47,7 +47,7 @@ def read_mesh(path, units="auto", format: str | None = None) -> tuple[Mesh, Unit
 
 def write_mesh(mesh: Mesh, path, format: str | None = None) -> Path:
     """Write ``mesh`` (mm) atomically; OBJ/PLY/STL stay in mm, glTF/GLB is written in metres as its spec says."""
-    from workbench.plugins import registry
+    from workbench.core.io.registry import registry
 
     path = Path(path)
     mesh.validate(f"mesh {mesh.name or ''} to write to {path}".replace("  ", " "))
@@ -250,8 +250,8 @@ def read_vtk(path) -> Mesh:
 
 
 def read_gltf(path) -> Mesh:
-    """glTF 2.0 / GLB, plain or Draco-compressed (workbench.core.gltf)."""
-    from .gltf import read_gltf as read
+    """glTF 2.0 / GLB, plain or Draco-compressed (workbench.core.io.gltf)."""
+    from workbench.core.io.gltf import read_gltf as read
 
     return read(path)
 

@@ -1,0 +1,1 @@
+"""Geometry on numpy arrays: triangle meshes, closest points and rays, warps, similarity transforms."""
