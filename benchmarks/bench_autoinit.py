@@ -24,12 +24,13 @@ from scipy.spatial.transform import Rotation
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from fitting_synth import face_scan, smooth_warp, truth_landmarks  # noqa: E402
+
 from workbench.core.fitting import fit as fitmod
-from workbench.core.geometry import similarity as sim  # noqa: E402
 from workbench.core.fitting.align import align_scan  # noqa: E402
 from workbench.core.fitting.predict import SNAP_MM, reference_landmarks, snap  # noqa: E402
 from workbench.core.fitting.regions import propose_landmarks  # noqa: E402
 from workbench.core.fitting.surface import Surface  # noqa: E402
+from workbench.core.geometry import similarity as sim  # noqa: E402
 from workbench.core.geometry.mesh import Mesh  # noqa: E402
 from workbench.core.io.meshio import read_mesh  # noqa: E402
 from workbench.core.reference.heads import load_reference  # noqa: E402
@@ -160,7 +161,7 @@ def main() -> None:
     print("landmark error (mm) against truth:", " ".join(f"{n:>5s}" for n in RVCG7), "  max  wall s  CPU s")
     summary: dict = {}
     for name, scan, truth, stated in cases(ref):
-        for label, m, unit, known in poses(args.poses):
+        for label, m, _unit, known in poses(args.poses):
             for tag, method in (("new", new), ("previous", old)):
                 err, (wall, cpu), a, conf = run(method, scan, m, known and stated, truth)
                 summary.setdefault((name, tag), []).append((err, wall, cpu))

@@ -32,6 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from bench_fit import RVCG7, SCANS, evaluate, timed  # noqa: E402
 from fitting_synth import GIVEN, face_scan, random_pose, smooth_warp, truth_landmarks  # noqa: E402
+
 from workbench.core.fitting import dense, fit_head  # noqa: E402
 from workbench.core.fitting.predict import reference_landmarks  # noqa: E402
 from workbench.core.fitting.surface import Surface  # noqa: E402

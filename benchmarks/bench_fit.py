@@ -25,6 +25,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from fitting_synth import GIVEN, HELD_OUT, face_scan, random_pose, smooth_warp, truth_landmarks  # noqa: E402
+
 from workbench.core.errors import InputError  # noqa: E402
 from workbench.core.fitting import dense, fit_head, metrics  # noqa: E402
 from workbench.core.fitting.surface import Surface  # noqa: E402

@@ -22,6 +22,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_fit import SCANS, evaluate, nricp, rvcg_error, timed  # noqa: E402
+
 from workbench.core.fitting import fit_head  # noqa: E402
 from workbench.core.fitting.surface import Surface  # noqa: E402
 from workbench.core.io.meshio import read_mesh  # noqa: E402

@@ -110,12 +110,12 @@ class Trace:
 
 
 def instrument(trace: Trace) -> None:
+    from pyvista.plotting.plotter import BasePlotter
+    from pyvistaqt.rwi import QVTKRenderWindowInteractor
+
     from workbench.gui import viewer, workers
     from workbench.gui.panels import refinement, simulation
     from workbench.render import scene
-
-    from pyvistaqt.rwi import QVTKRenderWindowInteractor
-    from pyvista.plotting.plotter import BasePlotter
 
     trace.wrap(BasePlotter, "render", "Plotter.render")
     trace.wrap(QVTKRenderWindowInteractor, "paintGL", "paintGL")

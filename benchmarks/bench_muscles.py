@@ -61,8 +61,10 @@ def main(argv=None):
     src = head.skin.vertices[:: max(1, len(head.skin.vertices) // 50)]
     warp = SimilarityWarp(src, 1.01 * src)
     rows = [
-        ("rebuild_muscles, reference skin", len(head.skin.vertices), best_of(lambda: rebuild_muscles(head), args.repeats)),
-        ("rebuild_muscles, 4x denser skin", len(dense.skin.vertices), best_of(lambda: rebuild_muscles(dense), args.repeats)),
+        ("rebuild_muscles, reference skin", len(head.skin.vertices),
+         best_of(lambda: rebuild_muscles(head), args.repeats)),
+        ("rebuild_muscles, 4x denser skin", len(dense.skin.vertices),
+         best_of(lambda: rebuild_muscles(dense), args.repeats)),
         ("baseline: HeadModel.warped (1 % scale)", len(head.skin.vertices), best_of(lambda: head.warped(warp), 5)),
         ("paint_muscles (one-off)", len(head.skin.vertices), paint),
     ]

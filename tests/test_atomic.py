@@ -3,8 +3,8 @@ import os
 
 import pytest
 
-from workbench.core.io.atomic import atomic_open, check_outputs
 from workbench.core.errors import InputError
+from workbench.core.io.atomic import atomic_open, check_outputs
 
 
 def test_failed_write_leaves_the_old_file_and_no_temporary(tmp_path):

@@ -4,11 +4,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from workbench.core.model.deform import skull_targets
 from workbench.core.errors import WarpError
+from workbench.core.geometry.warp import SimilarityWarp, ThinPlateSpline
+from workbench.core.model.deform import skull_targets
 from workbench.core.model.head import PARTS
 from workbench.core.reference.heads import load_reference
-from workbench.core.geometry.warp import SimilarityWarp, ThinPlateSpline
 
 
 class Identity:

@@ -183,6 +183,7 @@ def test_png_has_the_requested_size_and_shows_a_head(aged_case, tmp_path):
 
 def test_turntable_gif_has_every_frame(aged_case, tmp_path):
     import imageio.v3 as iio
+
     from workbench.report.export_media import write_turntable
 
     case, _ = aged_case
@@ -250,6 +251,7 @@ def test_animation_glb_has_a_morph_target_per_frame(aged_case, tmp_path):
 
 def test_age_video_gif_morphs_between_the_ages(aged_case, tmp_path):
     import imageio.v3 as iio
+
     from workbench.commands.export import age_heads
     from workbench.report.export_media import write_age_video
 

@@ -10,9 +10,10 @@ import scipy.sparse as sp
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))   # helper beside the tests, package or not
 from fitting_synth import GIVEN, HELD_OUT, face_scan, random_pose, smooth_warp, truth_landmarks  # noqa: E402
+
 from workbench.core.errors import Cancelled, InputError, LandmarkError
-from workbench.core.fitting import fit_head, metrics, predict_landmarks
-from workbench.core.fitting import dense, featuremesh as fm
+from workbench.core.fitting import dense, fit_head, metrics, predict_landmarks
+from workbench.core.fitting import featuremesh as fm
 from workbench.core.fitting.predict import (
     AFFINE_LANDMARKS,
     landmark_warp_from,
@@ -313,7 +314,7 @@ def test_dense_solve_reuses_its_ordering(ref):
     x0 = ref.skin.vertices
     b = sp.csr_matrix((0, n))
     order = {}
-    for k in range(2):
+    for _k in range(2):
         w = rng.random(n) * (rng.random(n) < 0.7)
         target = x0 + rng.normal(0, 2.0, x0.shape)
         plain = dense._solve(reg, w, target, b, np.zeros(0), np.zeros((0, 3)), x0)

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import csv
 import json
-
 import sys
 from pathlib import Path
 
@@ -12,6 +11,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))   # helper beside the tests, package or not
 from fitting_synth import GIVEN, face_scan, smooth_warp, truth_landmarks  # noqa: E402
+
 from workbench.cli import main
 
 

@@ -62,8 +62,8 @@ def _heartbeat(qtbot, until, timeout_ms: int):
 # Wall-clock bounds. The goal is 100 ms everywhere, and the GUI thread's own work in any gap is held to it. While a
 # fit runs the window only relays progress, and while a simulation runs a frame is a copy of the child's vertices and
 # normals and one plain-shaded software render of the skin, eyes, teeth and tongue plus Qt's composition of the window
-# in one loop pass: 80-92 ms at load 1.7-3.2 on 2 cores (docs/performance.md), held to 120 ms for margin. Drawing a head (the
-# fit's preview, the accepted head) leaves one software-rendered frame of the whole scene plus the composition in
+# in one loop pass: 80-92 ms at load 1.7-3.2 on 2 cores (docs/performance.md), held to 120 ms for margin. Drawing a head
+# (the fit's preview, the accepted head) leaves one software-rendered frame of the whole scene plus the composition in
 # one loop pass: 80-115 ms on a quiet 2-core llvmpipe machine, up to ~210 ms when it is lightly shared, so those hold
 # 250 ms in wall time (before these cures the preview took 0.7-1.5 s and accepting the fit 1.3 s).
 WALL_LIMIT_S = {"fit running": 0.10, "fit result shown": 0.25, "fit accepted": 0.25, "simulating": 0.12}
@@ -123,10 +123,10 @@ def test_views_and_toggles_change_the_picture(window, qtbot):
 @pytest.fixture(scope="module")
 def synthetic_scan(tmp_path_factory):
     """A scan with known truth: the reference skin warped smoothly, cropped to the face, in centimetres."""
-    from workbench.core.io.meshio import write_mesh
     from workbench.core.geometry.mesh import Mesh
-    from workbench.core.reference.heads import load_reference
     from workbench.core.geometry.warp import ThinPlateSpline
+    from workbench.core.io.meshio import write_mesh
+    from workbench.core.reference.heads import load_reference
 
     head = load_reference("f")
     rng = np.random.default_rng(7)

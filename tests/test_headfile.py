@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from workbench.core.errors import HeadFileError
-from workbench.core.model.head import PARTS
 from workbench.core.io.headfile import VERSION, load_head, save_head
+from workbench.core.model.head import PARTS
 from workbench.core.reference.heads import load_reference, reference_head_path
 
 

@@ -2,7 +2,6 @@
 import json
 
 import pytest
-
 from identical_results import RECORD, digests
 
 

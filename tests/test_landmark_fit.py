@@ -9,6 +9,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from fitting_synth import GIVEN, face_scan, smooth_warp, truth_landmarks  # noqa: E402
+
 from workbench.core.fitting import landmark_fit as lf
 from workbench.core.fitting.predict import landmark_warp_from, predict_landmarks, reference_landmarks
 from workbench.core.fitting.surface import Surface

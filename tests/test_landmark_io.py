@@ -54,7 +54,8 @@ def test_csv_layer_defaults_to_skin_and_unknown_names_are_reported(tmp_path):
 
 def test_csv_with_layer_and_extra_columns(tmp_path):
     path = tmp_path / "l.csv"
-    path.write_text("# made by hand\nindex,Name,Layer,X,Y,Z,note\n1,gonion_r,skull,-50,-70,10,a\n2,go_r,,-55,-72,12,b\n")
+    path.write_text("# made by hand\nindex,Name,Layer,X,Y,Z,note\n"
+                    "1,gonion_r,skull,-50,-70,10,a\n2,go_r,,-55,-72,12,b\n")
     lm = read_landmarks(path)
     assert lm.layers == ["skull", "skin"] and lm.unknown == []
     assert lm.layer("skull")[0] == ["gonion_r"]

@@ -130,8 +130,9 @@ def test_every_import_points_down_the_layers(module):
         if not target.startswith("workbench"):
             continue
         theirs, their_rank = layer_of(target)
-        if their_rank > rank or (their_rank == rank and rank > 0 and theirs != mine and (mine, theirs) not in SIBLINGS_ALLOWED
-                                 and not (mine.startswith(theirs) or theirs.startswith(mine))):
+        sideways = (their_rank == rank and rank > 0 and theirs != mine and (mine, theirs) not in SIBLINGS_ALLOWED
+                    and not (mine.startswith(theirs) or theirs.startswith(mine)))
+        if their_rank > rank or sideways:
             upward.append(target)
     assert not upward, f"{module} ({mine}, layer {rank}) imports upwards or sideways: {sorted(upward)}"
 

@@ -303,7 +303,8 @@ def test_identity_warp_keeps_and_uniform_scale_scales_the_fibres(painted):
 
 
 def test_rebuild_follows_a_thicker_tissue(painted):
-    """Bones moved 2 mm back (thicker tissue in front): muscles over the forehead and maxilla sink by depth × 2 mm × n_z."""
+    """Bones moved 2 mm back (thicker tissue in front): muscles over the forehead and maxilla sink by
+    depth × 2 mm × n_z."""
     from workbench.core.model.muscles import skin_normals
 
     thick = painted.copy()

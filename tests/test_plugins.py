@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workbench.core.io import registry as plugins
 from workbench.core.errors import MeshReadError
 from workbench.core.geometry.mesh import Mesh
+from workbench.core.io import registry as plugins
 from workbench.core.io.meshio import read_mesh, write_mesh
 
 ROOT = Path(__file__).resolve().parents[1]

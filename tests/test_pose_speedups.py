@@ -12,9 +12,10 @@ from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from fitting_synth import face_scan, smooth_warp, truth_landmarks  # noqa: E402
+
 from workbench.core.fitting import align, profile
-from workbench.core.geometry import similarity as sim  # noqa: E402
 from workbench.core.fitting.surface import DistanceBound, Surface  # noqa: E402
+from workbench.core.geometry import similarity as sim  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -6,15 +6,15 @@ import csv
 
 import numpy as np
 import pytest
-
-from workbench.core.reference.feature_mesh_rules import triangle_min_angles
-from workbench.core.model.head import PARTS
-from workbench.core.reference.jaw_skinning import open_mouth
-from workbench.core.model.landmarks import catalogue
-from workbench.core.geometry.mesh import Mesh, closest_points
-from workbench.core.reference.heads import load_reference
-from workbench.core.reference.surface_probe import Probe, capped, exposed, signed_offsets
 from scipy.spatial import cKDTree
+
+from workbench.core.geometry.mesh import Mesh, closest_points
+from workbench.core.model.head import PARTS
+from workbench.core.model.landmarks import catalogue
+from workbench.core.reference.feature_mesh_rules import triangle_min_angles
+from workbench.core.reference.heads import load_reference
+from workbench.core.reference.jaw_skinning import open_mouth
+from workbench.core.reference.surface_probe import Probe, capped, exposed, signed_offsets
 
 MIRROR = np.array([-1.0, 1.0, 1.0])
 
@@ -39,7 +39,8 @@ def test_parts_sizes_and_metadata(head):
     packages = [s["package"] for s in prov["sources"]]
     assert packages == ["anny==0.6.2", "pose2sim==0.10.49"]
     files = prov["sources"][1]["files"]
-    assert "Pose2Sim/OpenSim_Setup/Geometry/skull.stl" in files and len(files["Pose2Sim/OpenSim_Setup/Geometry/skull.stl"]) == 64
+    skull = "Pose2Sim/OpenSim_Setup/Geometry/skull.stl"
+    assert skull in files and len(files[skull]) == 64
     # Adult head size: vertex-gnathion 200-250 mm, eyes 55-70 mm apart.
     lm = head.skin_landmark_positions()
     assert 200 < lm["v"][1] - lm["gn"][1] < 250

@@ -6,7 +6,7 @@ import pytest
 
 from workbench.core.errors import InputError
 from workbench.core.reference.heads import load_reference
-from workbench.render.pictures import build_scene, offscreen_plotter, snapshot, render_head, render_views
+from workbench.render.pictures import build_scene, offscreen_plotter, render_head, render_views, snapshot
 from workbench.render.scene import COLOURS
 from workbench.render.views import project, view_vectors
 
@@ -141,7 +141,8 @@ def test_muscles_are_drawn_in_colour_through_the_skin(head):
         pytest.skip("the reference head carries no muscles")
     plain = render_head(head, size=SIZE, skin_opacity=0.35)
     muscles = render_head(head, size=SIZE, muscles=True)
-    saturation = lambda im: im.max(axis=2).astype(int) - im.min(axis=2)
+    def saturation(im):
+        return im.max(axis=2).astype(int) - im.min(axis=2)
     assert (saturation(muscles) > 120).sum() > 4 * max((saturation(plain) > 120).sum(), 50)
 
 
@@ -149,7 +150,8 @@ def test_scalar_map_colours_the_skin_and_rejects_wrong_lengths(head):
     z = head.skin.vertices[:, 2]
     coloured = render_head(head, size=SIZE, scalars=z, shading="plain")
     grey = render_head(head, size=SIZE, shading="plain")
-    saturation = lambda im: (im.max(axis=2).astype(int) - im.min(axis=2))[head_mask(grey)].mean()
+    def saturation(im):
+        return (im.max(axis=2).astype(int) - im.min(axis=2))[head_mask(grey)].mean()
     assert saturation(coloured) > saturation(grey) + 30
     with pytest.raises(InputError, match="one value per skin vertex"):
         render_head(head, size=SIZE, scalars=z[:-1])

@@ -38,7 +38,8 @@ def test_head_scene_renders_in_a_qt_interactor_with_the_skin_shader_and_transluc
     mask = plain[..., :3].astype(int).sum(axis=2) < 3 * 200          # the head against the default background
     assert 0.1 < mask.mean() < 0.8
     assert plain[mask].mean() > 60                                     # lit, not a black silhouette
-    diff = lambda a, b: np.abs(a[..., :3].astype(int) - b[..., :3].astype(int)).sum(axis=2)[mask].mean()
+    def diff(a, b):
+        return np.abs(a[..., :3].astype(int) - b[..., :3].astype(int)).sum(axis=2)[mask].mean()
     assert diff(skin, plain) > 10.0
     assert diff(translucent, skin) > 10.0                              # the skull shows through
 

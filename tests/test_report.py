@@ -26,9 +26,9 @@ def build_fitted_case(folder, iterations: int = 3, samples: int = 4) -> Case:
     """A typical case: a synthetic face scan made from the reference head (smooth warp, cropped to the face),
     eight landmarks placed at their true positions, the reference fitted to it, aged 25 → 12 with samples."""
     from workbench.core.geometry.mesh import Mesh
+    from workbench.core.geometry.warp import ThinPlateSpline
     from workbench.core.io.meshio import write_mesh
     from workbench.core.reference.heads import load_reference
-    from workbench.core.geometry.warp import ThinPlateSpline
     from workbench.document import ApplyOutcome
     from workbench.document.operations import run_age, run_fit
 

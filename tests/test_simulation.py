@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from workbench.core.errors import InputError
+from workbench.core.geometry.warp import SimilarityWarp, ThinPlateSpline
 from workbench.core.simulation import (
     Pose,
     Simulator,
@@ -18,7 +19,6 @@ from workbench.core.simulation import (
     simulate,
 )
 from workbench.core.simulation.jaw import MAX_OPENING
-from workbench.core.geometry.warp import SimilarityWarp, ThinPlateSpline
 
 
 @pytest.fixture(scope="module")

@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from workbench.core.geometry import warp as warp_module
 from workbench.core.errors import WarpError
+from workbench.core.geometry import warp as warp_module
 from workbench.core.geometry.warp import SimilarityWarp, ThinPlateSpline, landmark_warp
 
 HEAD = 200.0  # mm: the size scale the accuracy goal is stated against

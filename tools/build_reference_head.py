@@ -20,17 +20,35 @@ ROOT = TOOLS.parent
 sys.path[:0] = [str(TOOLS), str(ROOT)]
 
 from reference_fit import crown_masks, fit_bones, remove_bone_teeth, thickness_targets  # noqa: E402
-from reference_skin import (NECK_BELOW_GN, apply_frame, head_skin, helper_meshes, load_makehuman,  # noqa: E402
-                            region_masks, rotation_x)
-from reference_sources import (ANNY, JAW_STL, M_TO_MM, MPFB_LICENCE, POSE2SIM, POSE2SIM_LICENCE,  # noqa: E402
-                               SKULL_STL, Source, fetch_wheels, read_stl)
-from workbench.core.model.head import HeadModel, LandmarkSet  # noqa: E402
-from workbench.core.io.headfile import save_head  # noqa: E402
-from workbench.core.geometry.warp import SimilarityWarp  # noqa: E402
+from reference_skin import (  # noqa: E402
+    NECK_BELOW_GN,
+    apply_frame,
+    head_skin,
+    helper_meshes,
+    load_makehuman,
+    region_masks,
+    rotation_x,
+)
+from reference_sources import (  # noqa: E402
+    ANNY,
+    JAW_STL,
+    M_TO_MM,
+    MPFB_LICENCE,
+    POSE2SIM,
+    POSE2SIM_LICENCE,
+    SKULL_STL,
+    Source,
+    fetch_wheels,
+    read_stl,
+)
+
 from workbench.core.geometry.mesh import Mesh, SurfacePoints  # noqa: E402
+from workbench.core.geometry.warp import SimilarityWarp  # noqa: E402
+from workbench.core.io.headfile import save_head  # noqa: E402
+from workbench.core.model.head import HeadModel, LandmarkSet  # noqa: E402
+from workbench.core.reference.feature_mesh_rules import feature_triangulation  # noqa: E402
 from workbench.core.reference.landmark_rules import SKIN_NAMES, place_skin_landmarks  # noqa: E402
 from workbench.core.reference.skull_rules import SKULL_NAMES, mesh_of, place_skull_landmarks  # noqa: E402
-from workbench.core.reference.feature_mesh_rules import feature_triangulation  # noqa: E402
 
 BUILD_VERSION = "1.0"
 PAIRS = {"vertex": "v", "glabella": "g", "nasion": "n", "subspinale": "sn", "prosthion": "ls",

@@ -19,9 +19,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def synthetic_scan(folder: Path) -> Path:
     from workbench.core.geometry.mesh import Mesh
+    from workbench.core.geometry.warp import ThinPlateSpline
     from workbench.core.io.meshio import write_mesh
     from workbench.core.reference.heads import load_reference
-    from workbench.core.geometry.warp import ThinPlateSpline
 
     head = load_reference("f")
     lms = head.skin_landmark_positions()

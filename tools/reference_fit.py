@@ -8,10 +8,10 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from workbench.core.reference.jaw_skinning import hinge_rotation, opened_skin
 from workbench.core.geometry.mesh import Mesh, closest_points
-from workbench.core.reference.surface_probe import signed_offsets
 from workbench.core.geometry.warp import ThinPlateSpline
+from workbench.core.reference.jaw_skinning import hinge_rotation, opened_skin
+from workbench.core.reference.surface_probe import signed_offsets
 
 # Soft-tissue depth (mm) at each pair, adult female. Figures from ../shared/data/norms/soft_tissue_thickness.csv
 # (Rhine 1983 normal-build female via Taylor 2001; Lebanese cephalometric subnasale), judgement where none.

@@ -4,9 +4,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from reference_sources import (
+    DM_TO_MM,
+    FACEUNITS,
+    MPFB,
+    BaseMesh,
+    Source,
+    read_base_mesh,
+    read_bone_weights,
+    read_mirror,
+    read_target,
+    target_vertices,
+)
 
-from reference_sources import (DM_TO_MM, FACEUNITS, MPFB, BaseMesh, Source, read_base_mesh, read_bone_weights,
-                               read_mirror, read_target, target_vertices)
 from workbench.core.geometry.mesh import Mesh
 
 MACRO = MPFB + "targets/macrodetails/"

@@ -1,5 +1,6 @@
 """Head Shop: animated head models with anatomical structure (Kähler et al. 2002)."""
-from importlib.metadata import PackageNotFoundError, version as _version
+from importlib.metadata import PackageNotFoundError
+from importlib.metadata import version as _version
 
 try:
     __version__ = _version("headshop")

@@ -82,11 +82,10 @@ def _animation(case, head, args):
 
 
 def run(args) -> int:
-    from workbench.core.io.atomic import check_outputs
     from workbench.core.errors import InputError
-    from workbench.report import export_media, export_meshes, export_tables
-
+    from workbench.core.io.atomic import check_outputs
     from workbench.document.casefile import load_case
+    from workbench.report import export_media, export_meshes, export_tables
 
     check_outputs([("--meshes", args.meshes, (".obj", ".ply", ".stl", ".glb")),
                    ("--age-series", args.age_series, (".glb",)), ("--landmarks", args.landmarks, None),

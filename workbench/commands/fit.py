@@ -33,7 +33,6 @@ def register(sub) -> None:
 def _check_outputs(args) -> None:
     """Refuse bad output paths before minutes of work: folders exist and are writable, suffixes are known."""
     from workbench.core.errors import InputError
-
     from workbench.core.io.atomic import check_outputs
 
     meshes = (".ply", ".obj", ".stl", ".glb")
@@ -92,9 +91,9 @@ def _to_export(points: np.ndarray, head, frame: str, scale_to_mm: float) -> np.n
 
 def _write_all(result, args, report) -> None:
     """Build every output first, then write each atomically."""
+    from workbench.core.geometry.mesh import Mesh
     from workbench.core.io.headfile import save_head
     from workbench.core.io.landmark_io import LandmarkFile, write_landmarks
-    from workbench.core.geometry.mesh import Mesh
     from workbench.core.io.meshio import write_mesh
 
     head = result.head

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.core.io.atomic import atomic_open
 from workbench.core.errors import InputError
 from workbench.core.geometry.mesh import Mesh
+from workbench.core.io.atomic import atomic_open
 
 FILES = ("skin.ply", "skull.ply", "mandible.ply", "eyes.ply", "teeth.ply", "tongue.ply", "muscles.json",
          "landmarks.csv")

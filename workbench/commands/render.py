@@ -6,8 +6,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from workbench.core.io.atomic import check_outputs
 from workbench.core.errors import InputError
+from workbench.core.io.atomic import check_outputs
 
 VIEW_CHOICES = ("front", "profile", "left", "right", "three-quarter", "three-quarter-left", "top", "back")
 

@@ -44,7 +44,8 @@ def register(sub) -> None:
                    help="time step (default 0.008 s; refused above the stability limit)")
     p.add_argument("--stiffness", type=float, default=1.0, metavar="SCALE",
                    help="scale every tissue stiffness (0.25..4, on top of the age scaling)")
-    p.add_argument("--export-skin", metavar="OUT.ply", help="last frame's skin (.ply/.obj/.stl/.off), head vertex order")
+    p.add_argument("--export-skin", metavar="OUT.ply",
+                   help="last frame's skin (.ply/.obj/.stl/.off), head vertex order")
     p.add_argument("--export-landmarks", metavar="OUT.csv", help="last frame's landmarks (name,layer,x,y,z)")
     p.add_argument("--export-animation", metavar="OUT.glb", help="the sequence as glTF morph-target animation")
     p.add_argument("--video", metavar="OUT.mp4|gif", help="the sequence rendered offscreen")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import asdict, dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +22,7 @@ def software_version() -> str:
 
 
 def utc_now() -> str:
-    return datetime.now(timezone.utc).isoformat(timespec="seconds").replace("+00:00", "Z")
+    return datetime.now(UTC).isoformat(timespec="seconds").replace("+00:00", "Z")
 
 
 def file_sha256(path) -> str:
@@ -72,7 +72,7 @@ class AuditEntry:
         return asdict(self)
 
     @staticmethod
-    def from_json(d: dict) -> "AuditEntry":
+    def from_json(d: dict) -> AuditEntry:
         return AuditEntry(id=int(d["id"]), time=str(d["time"]), operation=str(d["operation"]),
                           parameters=dict(d.get("parameters", {})), inputs=dict(d.get("inputs", {})),
                           outputs=dict(d.get("outputs", {})), software=str(d.get("software", "")),
@@ -108,7 +108,7 @@ class AuditLog:
         return [e.to_json() for e in self.entries]
 
     @staticmethod
-    def from_json(items: list) -> "AuditLog":
+    def from_json(items: list) -> AuditLog:
         return AuditLog([AuditEntry.from_json(d) for d in items])
 
 

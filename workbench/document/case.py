@@ -12,7 +12,6 @@ import numpy as np
 
 from workbench.core.errors import InputError, LandmarkError
 from workbench.core.model.head import HeadModel
-
 from workbench.document.audit import AuditLog, file_sha256
 from workbench.document.events import EventEmitter
 
@@ -30,7 +29,7 @@ class ScanInput:
     unit_report: dict = field(default_factory=dict)
 
     @staticmethod
-    def from_file(path, unit_report: dict | None = None) -> "ScanInput":
+    def from_file(path, unit_report: dict | None = None) -> ScanInput:
         p = Path(path)
         if not p.is_file():
             raise InputError(f"scan {p} does not exist; choose an existing mesh file.")
@@ -57,7 +56,7 @@ class PlacedLandmark:
         """What a landmark list shows: placed, predicted, mid-air, or locked."""
         return "locked" if self.locked else self.status
 
-    def copy(self) -> "PlacedLandmark":
+    def copy(self) -> PlacedLandmark:
         return PlacedLandmark(self.name, self.position.copy(), self.status, self.locked)
 
     def to_json(self) -> dict:
@@ -65,7 +64,7 @@ class PlacedLandmark:
                 "locked": self.locked}
 
     @staticmethod
-    def from_json(d: dict) -> "PlacedLandmark":
+    def from_json(d: dict) -> PlacedLandmark:
         return PlacedLandmark(str(d["name"]), d["position"], str(d.get("status", "placed")),
                               bool(d.get("locked", False)))
 
@@ -122,14 +121,14 @@ class Case:
 
     # -- construction -----------------------------------------------------------------------------
     @staticmethod
-    def from_scan(path, unit_report: dict | None = None) -> "Case":
+    def from_scan(path, unit_report: dict | None = None) -> Case:
         case = Case()
         case.scans.append(ScanInput.from_file(path, unit_report))
         case.audit.append("new case", {"scan": str(Path(path))}, inputs={"scan": case.scans[0].sha256})
         return case
 
     @staticmethod
-    def from_head(head: HeadModel, source: str = "") -> "Case":
+    def from_head(head: HeadModel, source: str = "") -> Case:
         """A case around an existing head (a head file, the reference); its age and sex become the case's."""
         from workbench.document.audit import head_sha256
 

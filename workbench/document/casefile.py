@@ -11,10 +11,9 @@ import zipfile
 from pathlib import Path
 
 from workbench.core.errors import HeadFileError
-from workbench.core.io.headfile import head_from_payload, head_to_payload
 from workbench.core.io.atomic import atomic_path
-
-from workbench.document.audit import AuditLog, jsonable, head_sha256
+from workbench.core.io.headfile import head_from_payload, head_to_payload
+from workbench.document.audit import AuditLog, head_sha256, jsonable
 from workbench.document.case import AgingSettings, Case, CaseInfo, PlacedLandmark, ScanInput, SimulationSettings
 
 FORMAT = "headshop-case"

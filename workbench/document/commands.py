@@ -15,7 +15,6 @@ import numpy as np
 
 from workbench.core.errors import InputError, LandmarkError
 from workbench.core.model.head import HeadModel
-
 from workbench.document.audit import head_sha256
 from workbench.document.case import DEFAULT_SET, SEXES, Case, PlacedLandmark, ScanInput
 

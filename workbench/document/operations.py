@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 
 from workbench.core.errors import HeadShopError, InputError
-
 from workbench.document.audit import file_sha256, head_sha256
 from workbench.document.case import Case, PlacedLandmark
 from workbench.document.commands import Outcome, landmarks_sha256

@@ -13,11 +13,9 @@ import numpy as np
 
 from workbench.core.errors import Cancelled, HeadShopError
 from workbench.core.model.head import PARTS
-
 from workbench.document.audit import REPLAYABLE, head_sha256
 from workbench.document.case import Case
 from workbench.document.operations import Unavailable, execute
-
 
 # Below this (mm) a result that is not bit-identical counts as reproduced: floating-point summation order
 # (threads, BLAS) moves vertices by ~1e-12 mm, far below any anatomical meaning.

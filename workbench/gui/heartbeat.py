@@ -49,7 +49,7 @@ class Heartbeat(QObject):
         self.cpu.append(time.thread_time())
         self.queued.append(_run_queue_wait())
 
-    def start(self) -> "Heartbeat":
+    def start(self) -> Heartbeat:
         self._tick()
         self._timer.start()
         return self

@@ -13,13 +13,12 @@ from PySide6.QtWidgets import QApplication, QDockWidget, QFileDialog, QLabel, QM
 
 from workbench import SOFTWARE_NAME, __version__
 from workbench.core.errors import HeadShopError
+from workbench.core.model.frames import in_scan_frame
 from workbench.document import autosave as autosave_mod
 from workbench.document import operations
 from workbench.document import recent as recent_mod
 from workbench.document.case import Case, PlacedLandmark
-from workbench.core.model.frames import in_scan_frame
 from workbench.document.casefile import is_case_file, open_case
-from workbench.document.saving import save_case
 from workbench.document.commands import (
     ApplyOutcome,
     DeleteLandmark,
@@ -28,7 +27,7 @@ from workbench.document.commands import (
     PlaceLandmark,
     SetLandmarks,
 )
-
+from workbench.document.saving import save_case
 from workbench.gui.undo import CaseUndoCommand
 from workbench.gui.viewer import STATE_COLOURS, TURN_MS, HeadViewer
 from workbench.gui.widgets import ProgressBar
@@ -154,7 +153,7 @@ class MainWindow(QMainWindow):
                                ("three_quarter", "Three-quarter", "4"), ("top", "Vertex (from above)", "5")):
             self._action(view, label, lambda _=False, k=key: self.viewer.view(k), f"Ctrl+{sc}")
         panels = bar.addMenu("&Panels")
-        for key, dock in self.docks.items():
+        for dock in self.docks.values():
             panels.addAction(dock.toggleViewAction())
         help_menu = bar.addMenu("&Help")
         self._action(help_menu, "About Head Shop", lambda: QMessageBox.about(

@@ -6,8 +6,8 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pyvista as pv
-from pyvistaqt import QtInteractor
 from PySide6.QtCore import QObject, Qt, QTimer, Signal
+from pyvistaqt import QtInteractor
 
 from workbench.core.geometry.mesh import Mesh
 

@@ -138,7 +138,7 @@ class ProcessWorkerHandle:
         self.worker = JobSignals(parent)
         self.thread = ProcessJob(target, self.worker, parent, **kwargs)
 
-    def start(self) -> "ProcessWorkerHandle":
+    def start(self) -> ProcessWorkerHandle:
         quiet_garbage_collector()
         self.thread.start()
         return self

@@ -7,7 +7,6 @@ import numpy as np
 
 from workbench.core.errors import InputError
 from workbench.core.simulation.jaw import jaw_rotation
-
 from workbench.render.pictures import build_scene, offscreen_plotter, snapshot, write_video
 
 JAW_PARTS = ("mandible", "lower_teeth", "tongue")

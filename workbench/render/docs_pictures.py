@@ -7,7 +7,6 @@ from pathlib import Path
 import numpy as np
 
 from workbench.core.geometry.mesh import closest_points
-
 from workbench.render.pictures import (
     _write_png,
     build_scene,

@@ -40,6 +40,7 @@ def apply_eye_shader(actor, head, iris_colour=(0.33, 0.22, 0.13)) -> None:
     uniforms = sp.GetFragmentCustomUniforms()
     uniforms.SetUniform3f("irisColour", [float(c) for c in iris_colour])
     uniforms.SetUniform3f("scleraColour", [0.93, 0.92, 0.89])
-    half_angle = lambda diameter: float(np.degrees(np.arcsin(min(0.5 * diameter / max(radius, 1e-6), 1.0))))
+    def half_angle(diameter):
+        return float(np.degrees(np.arcsin(min(0.5 * diameter / max(radius, 1e-6), 1.0))))
     uniforms.SetUniformf("irisAngle", half_angle(IRIS_DIAMETER))
     uniforms.SetUniformf("pupilAngle", half_angle(PUPIL_DIAMETER))

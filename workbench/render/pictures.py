@@ -9,9 +9,8 @@ from pathlib import Path
 import numpy as np
 import pyvista as pv
 
-from workbench.core.io.atomic import atomic_path
 from workbench.core.errors import InputError
-
+from workbench.core.io.atomic import atomic_path
 from workbench.render.scene import DEFAULT_VISIBLE, HeadScene
 from workbench.render.views import azimuth_view, frame_camera
 
@@ -214,7 +213,7 @@ def render_age_series(heads, path, ages=None, view="front", size=(480, 480), fps
     n = heads[0].skin.n_vertices
     if any(h.skin.n_vertices != n for h in heads):
         raise InputError("the heads of an age series must share the skin topology (derive them from one head).")
-    
+
     plotter = offscreen_plotter(size)
     images = []
     try:

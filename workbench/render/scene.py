@@ -14,9 +14,8 @@ import pyvista as pv
 import vtk
 
 from workbench.core.errors import InputError
-from workbench.core.model.head import PARTS
 from workbench.core.geometry.mesh import VertexNormals
-
+from workbench.core.model.head import PARTS
 from workbench.render import skin_shader
 from workbench.render.eye_shader import apply_eye_shader
 from workbench.render.skin_maps import compute_skin_maps, wrinkle_contraction

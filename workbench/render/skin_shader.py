@@ -8,14 +8,13 @@ from __future__ import annotations
 
 import re
 from dataclasses import asdict, dataclass
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import vtk
 
 from workbench.core.errors import HeadShopError
 from workbench.core.paths import resource_path
-
 from workbench.render.skin_maps import SkinMaps
 
 ATTRIBUTES = {"restPos": "rest_position", "skinMaps": "maps", "wrinkleWeight": "wrinkle_weight",
@@ -45,7 +44,7 @@ UNIFORMS = {"micro_scale": "microScale", "micro_depth": "microDepth", "bump_inte
             "ambient": "skinAmbient", "lip_tint": "lipTint", "lip_colour": "lipColor"}
 
 
-@lru_cache(maxsize=None)
+@cache
 def shader_sections(stage: str, shader: str = "skin") -> tuple:
     """((VTK tag, code), ...) from resources/shaders/<shader>.<stage>.glsl, split at ``//@replace TAG`` lines."""
     path = resource_path("shaders", f"{shader}.{stage}.glsl")

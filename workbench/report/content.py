@@ -3,7 +3,7 @@ method and citations, landmark, measurement and fit tables, audit log, and what 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -338,4 +338,4 @@ def gather(case: Case, title: str = "Head Shop case report") -> ReportContent:
         citations=citations(case), landmarks=landmark_section(case), head_landmarks=head_landmark_section(case),
         measurements=measurement_sections(case), fit=fit_section(case), audit=audit_section(case),
         missing=missing_steps(case),
-        generated=datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"))
+        generated=datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"))

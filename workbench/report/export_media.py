@@ -36,7 +36,6 @@ def write_turntable(head, path, size=(480, 480), frames: int = 36) -> Path:
 def write_age_video(heads: list, path, size=(480, 480)) -> Path:
     """``heads``: [(age, head)] or heads (at their metadata ages), in the order to show."""
     from workbench.render.pictures import render_age_series
-
     from workbench.report.export_meshes import age_pairs
 
     heads = age_pairs(heads)

@@ -6,10 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.core.io.atomic import atomic_open
 from workbench.core.errors import InputError
+from workbench.core.io.atomic import atomic_open
 from workbench.core.model.head import PARTS
-
 from workbench.report.gltf import GlbBuilder
 
 ALIASES = {"teeth": ("upper_teeth", "lower_teeth"), "all": PARTS}

@@ -7,10 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.core.io.atomic import atomic_open
 from workbench.core.errors import InputError
+from workbench.core.io.atomic import atomic_open
 from workbench.document.case import Case
-
 from workbench.report.content import RECORD_FIELDS, measurement_records
 
 

@@ -17,14 +17,21 @@ from reportlab.lib.enums import TA_LEFT
 from reportlab.lib.pagesizes import A4
 from reportlab.lib.styles import ParagraphStyle, getSampleStyleSheet
 from reportlab.lib.units import mm
-from reportlab.platypus import (CondPageBreak, Image, KeepTogether, Paragraph, SimpleDocTemplate, Spacer, Table,
-                                TableStyle)
+from reportlab.platypus import (
+    CondPageBreak,
+    Image,
+    KeepTogether,
+    Paragraph,
+    SimpleDocTemplate,
+    Spacer,
+    Table,
+    TableStyle,
+)
 
-from workbench.core.io.atomic import atomic_path
 from workbench.core.errors import Cancelled
+from workbench.core.io.atomic import atomic_path
 from workbench.document.audit import software_version
 from workbench.document.case import Case
-
 from workbench.report.content import ReportContent, Section, gather
 from workbench.report.fonts import report_fonts
 from workbench.report.pictures import Picture, report_pictures

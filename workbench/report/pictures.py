@@ -11,7 +11,6 @@ import numpy as np
 
 from workbench.core.errors import HeadShopError
 from workbench.document.case import Case
-
 from workbench.report.content import fit_distances
 
 UNCERTAINTY_FIELDS = ("age_spread_mm", "aging_spread", "uncertainty", "spread", "age_spread")

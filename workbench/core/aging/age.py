@@ -9,15 +9,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.core.anthropometry.measure import measure_value
-from workbench.core.anthropometry.norms import Measurement, NormSet, load_norms
-from workbench.core.errors import Cancelled, HeadShopError, InputError, NormTableError
 from workbench.core.aging.growth import (
-    REST_KEY, final_warp, prepare,
+    REST_KEY,
+    final_warp,
+    prepare,
     solve_targets,
 )
-from workbench.core.aging.solver import Solution
 from workbench.core.aging.skull import thickness_scales
+from workbench.core.aging.solver import Solution
 from workbench.core.aging.strength import muscle_strength_scale
 from workbench.core.aging.targets import (
     DERIVED_ARCS,
@@ -25,6 +24,9 @@ from workbench.core.aging.targets import (
     puff_factor,
     repair_triangles,
 )
+from workbench.core.anthropometry.measure import measure_value
+from workbench.core.anthropometry.norms import Measurement, NormSet, load_norms
+from workbench.core.errors import Cancelled, HeadShopError, InputError, NormTableError
 
 CONTRADICTION_MM = 0.5       # a hard constraint missed on the aged mesh by more than this is reported
 CONFLICT_MM = 0.02           # the solve itself missing a target by more than this: the targets conflict
@@ -165,7 +167,8 @@ def conflicts(constraints, solution) -> list[str]:
                 out.append(f"{lengths[2][1]} ({lengths[2][0]:.2f} mm) is not shorter than {lengths[0][1]} + "
                            f"{lengths[1][1]} ({lengths[0][0] + lengths[1][0]:.2f} mm): the three targets cannot "
                            "all hold; the solve shares the miss between them.")
-    out += [f"{mid}: target missed by {miss:+.3f} mm in the solve (conflicting targets)." for mid, miss in missed.items()]
+    out += [f"{mid}: target missed by {miss:+.3f} mm in the solve (conflicting targets)."
+            for mid, miss in missed.items()]
     return out
 
 

@@ -3,16 +3,11 @@ meet the targets, and build the warp of the whole head from them. ``age.py`` run
 sampler re-runs the solve and the warp for perturbed targets."""
 from __future__ import annotations
 
-from functools import lru_cache
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
-from workbench.core.anthropometry.measure import measure_value
-from workbench.core.anthropometry.norms import NormSet
-from workbench.core.anthropometry.surface import circumference_section
-from workbench.core.errors import HeadShopError
-from workbench.core.geometry.warp import ThinPlateSpline
 from workbench.core.aging.arcs import half_arcs, virtual_landmarks
 from workbench.core.aging.solver import Constraint, circumference_of, soft_pairs, solve_landmarks, tps_weights
 from workbench.core.aging.targets import (
@@ -21,6 +16,11 @@ from workbench.core.aging.targets import (
     DERIVED_ARCS,
     Target,
 )
+from workbench.core.anthropometry.measure import measure_value
+from workbench.core.anthropometry.norms import NormSet
+from workbench.core.anthropometry.surface import circumference_section
+from workbench.core.errors import HeadShopError
+from workbench.core.geometry.warp import ThinPlateSpline
 
 REST_KEY = "aging_rest"     # metadata: the landmarks and values of the head before its first aging
 CHORD_STEPS = 6             # fixed-point steps that put landmarks on the warped mesh at their solved place
@@ -124,9 +124,8 @@ def solve_targets(prep: Prepared, targets: list[Target], dense_lstsq: bool = Fal
 
 @lru_cache(maxsize=4)
 def _reference_pairs(names: tuple, anchor: tuple):
-    from workbench.core.reference.heads import load_reference
-
     from workbench.core.model.landmarks import catalogue
+    from workbench.core.reference.heads import load_reference
 
     ref = load_reference("f")
     pos = ref.skin_landmark_positions()

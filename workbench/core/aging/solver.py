@@ -7,7 +7,8 @@ Per axis a, unknowns are the landmark coordinates q_a (n) and one weight λᵢ p
     gauge row   w_h mean(q_anchor) = its current value
     midline     w_h q_x,i = c_x + s (p_x,i − c_x)    (midline landmarks stay on the mid-sagittal plane)
 Euclidean constraints are split along their current direction and circumferences along their tangents, and
-re-solved until the hard constraints are met (at least three passes). A circumference is linear in the landmarks through the warp:
+re-solved until the hard constraints are met (at least three passes). A circumference is linear in the landmarks
+through the warp:
 the TPS that will move the head moves the section's points as a fixed linear combination of the landmarks.
 """
 from __future__ import annotations
@@ -185,7 +186,8 @@ def solve_landmarks(points: np.ndarray, constraints: list[Constraint], scale: fl
 
     The three axis matrices do not change between passes (only right-hand sides do), so each is decomposed
     once. ``points`` is the rest shape the soft rows keep (scaled by ``scale``); the passes start from
-    ``start`` (default: the rest shape). Each hard constraint carries an effective length that is corrected by its remaining error after
+    ``start`` (default: the rest shape). Each hard constraint carries an effective length that is corrected by its
+    remaining error after
     every pass (the re-projection of §7.3 with the miss fed back), so conflicting directions of Euclidean
     constraints settle in a few passes instead of creeping.
     """
@@ -264,7 +266,7 @@ def polish_landmarks(p, q0, constraints, pairs, anchor, midline, scale, hard_wei
     done = 0
     with _THREADS.limit(limits=1):
         f = objective(q)
-        for done in range(1, steps + 1):
+        for done in range(1, steps + 1):  # noqa: B007 (returned: the passes run)
             jac = _hard_jacobian(constraints, q, n)
             r_hard = _values(constraints, q) - target
             step = np.linalg.solve(sts + w2 * (jac.T @ jac), stb - sts @ q.ravel() - w2 * (jac.T @ r_hard))

@@ -199,7 +199,7 @@ def repair_triangles(targets: list[Target], values: dict) -> list[str]:
         b.target += shift * b.sd_to
         for t, sign in ((long_, -1), (a, 1), (b, 1)):
             t.rule = f"z-score, triangle repaired (z {sign * shift:+.2f})"
+        apex = _apex_height(long_.target + shift * long_.sd_to, a.target - shift * a.sd_to, b.target - shift * b.sd_to)
         out.append(f"{long_.id}, {a.id}, {b.id}: the z-score targets make no triangle, or a flat one (apex height "
-                   f"{_apex_height(long_.target + shift * long_.sd_to, a.target - shift * a.sd_to, b.target - shift * b.sd_to):.2f} mm, "
-                   f"wanted {h_min:.2f} mm); all three moved by {shift:.2f} SD ({long_.id} shorter).")
+                   f"{apex:.2f} mm, wanted {h_min:.2f} mm); all three moved by {shift:.2f} SD ({long_.id} shorter).")
     return out

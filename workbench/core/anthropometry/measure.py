@@ -10,10 +10,10 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from workbench.core.errors import HeadShopError, NormTableError
-from workbench.core.geometry.mesh import Mesh
 from workbench.core.anthropometry.norms import Measurement, NormSet
 from workbench.core.anthropometry.surface import tape_length
+from workbench.core.errors import HeadShopError, NormTableError
+from workbench.core.geometry.mesh import Mesh
 
 AXES = {"x": 0, "y": 1, "z": 2}
 

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.core.io.atomic import atomic_open
 from workbench.core.errors import NormTableError
+from workbench.core.io.atomic import atomic_open
 
 FORMAT_VERSION = 1
 COLUMNS = ("id", "landmark_a", "landmark_b", "via", "kind", "sex", "age_years", "mean_mm", "sd_mm", "n",

@@ -15,10 +15,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from workbench.core.fitting import profile as prof, regions
-from workbench.core.geometry import similarity as sim
+from workbench.core.fitting import profile as prof
+from workbench.core.fitting import regions
 from workbench.core.fitting.surface import Surface
 from workbench.core.fitting.symmetry import Symmetry, face_samples, find_symmetry
+from workbench.core.geometry import similarity as sim
 
 _COS_NORMAL = 0.5           # normals within 60°: a correspondence on the same side of the surface
 # (points, ICP steps, hypotheses kept, exact closest points)
@@ -252,7 +253,8 @@ def align_scan(scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: floa
         for a in cands if not sized else []:
             a.face_evidence = 0.0         # no head at this unit: the caller may retry with a free scale
         cands = sized or cands
-    best = max(cands, key=lambda a: (round(a.face_evidence, 2), -a.profile_mm if np.isfinite(a.profile_mm) else -np.inf))
+    best = max(cands, key=lambda a: (round(a.face_evidence, 2),
+                                     -a.profile_mm if np.isfinite(a.profile_mm) else -np.inf))
     if reference_landmarks is not None:
         _score_at(scan, ref, face_mask, best, seed)
         if landmarks is not None and sized:   # the not-a-head threshold is calibrated on affine-refined evidence

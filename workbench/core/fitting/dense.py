@@ -20,9 +20,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from workbench.core.geometry.mesh import Mesh, barycentric_of, unique_edges
 from workbench.core.fitting import metrics
 from workbench.core.fitting.surface import Surface
+from workbench.core.geometry.mesh import Mesh, barycentric_of, unique_edges
 
 STIFFNESS = (3.0, 1.0, 0.3, 0.1, 0.03, 0.01)  # membrane weight per level (stiff → soft), × the data weight 1
 BENDING = 0.3                          # bending (Laplacian²) weight relative to the membrane weight
@@ -328,8 +328,8 @@ def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, sampl
         anchor[near] = np.maximum(anchor[near] * 10.0, ANCHOR)
 
     per_level = list(iterations) if np.ndim(iterations) else [int(iterations)] * len(stiffness)
-    for level, (alpha, bound, count) in enumerate(zip(stiffness, bounds, per_level)):
-        for it in range(count):
+    for _level, (alpha, bound, count) in enumerate(zip(stiffness, bounds, per_level)):
+        for _it in range(count):
             c = correspond(bound, x)
             new = solve(alpha, c)
             # undo folds and crossings before going softer: a fold that comes back takes a wider neighbourhood;

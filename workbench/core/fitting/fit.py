@@ -8,15 +8,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from workbench.core.errors import Cancelled, InputError, LandmarkError
-from workbench.core.geometry.mesh import Mesh
-from workbench.core.geometry.warp import SimilarityWarp, ThinPlateSpline
-from workbench.core.fitting import dense as dense_stage, metrics
-from workbench.core.geometry import similarity as sim
+from workbench.core.fitting import dense as dense_stage
+from workbench.core.fitting import metrics
 from workbench.core.fitting.align import Alignment, align_scan
 from workbench.core.fitting.predict import SNAP_MM, LandmarkPrediction, predict_landmarks, reference_landmarks, snap
-from workbench.core.fitting.regions import propose_landmarks
 from workbench.core.fitting.refine import FeatureMeshes, IterationRecord, refine_once
+from workbench.core.fitting.regions import propose_landmarks
 from workbench.core.fitting.surface import Surface
+from workbench.core.geometry import similarity as sim
+from workbench.core.geometry.mesh import Mesh
+from workbench.core.geometry.warp import SimilarityWarp, ThinPlateSpline
 
 # TPS smoothing λ (mm): a little relaxation so one slightly wrong pair cannot pull a spike into the skin.
 SMOOTHING = 0.5

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.distance import cdist
 
-from workbench.core.geometry.mesh import Mesh, barycentric_of
 from workbench.core.fitting.surface import Surface
+from workbench.core.geometry.mesh import Mesh, barycentric_of
 
 COS_AGREE = np.cos(np.radians(45.0))   # a pair counts only where the normals agree this well
 # ICP levels: (pair distance bound mm, bending weight, steps); stiff and far-reaching first, then closer and softer

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from workbench.core.geometry.mesh import Mesh, unique_edges
 from workbench.core.fitting.surface import Surface
+from workbench.core.geometry.mesh import Mesh, unique_edges
 
 COUNTERPART_MM = 10.0                   # a scan point farther than this from the skin has no counterpart
 COS_COUNTERPART = np.cos(np.radians(60.0))

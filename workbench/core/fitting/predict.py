@@ -7,10 +7,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from workbench.core.errors import LandmarkError
-from workbench.core.geometry.mesh import Mesh
-from workbench.core.geometry.warp import SimilarityWarp, ThinPlateSpline
 from workbench.core.fitting.landmark_fit import fit_landmarks
 from workbench.core.fitting.surface import Surface
+from workbench.core.geometry.mesh import Mesh
+from workbench.core.geometry.warp import SimilarityWarp, ThinPlateSpline
 
 SNAP_MM = 8.0                          # a prediction snaps to the scan only within this distance …
 COS_SNAP = np.cos(np.radians(60.0))    # … and where the scan's normal agrees with the warped skin normal

@@ -11,9 +11,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.core.geometry.mesh import Mesh, barycentric_of
 from workbench.core.fitting import featuremesh as fm
 from workbench.core.fitting.surface import Surface
+from workbench.core.geometry.mesh import Mesh, barycentric_of
 
 COS_SCAN = np.cos(np.radians(45.0))     # scan normal vs. feature-triangle normal at an accepted site
 COS_SKIN = np.cos(np.radians(60.0))     # deformed-skin normal vs. F triangle normal (back faces ignored)

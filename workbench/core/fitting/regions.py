@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from workbench.core.geometry import similarity as sim
 from workbench.core.fitting.predict import SNAP_MM
 from workbench.core.fitting.surface import Surface
+from workbench.core.geometry import similarity as sim
 
 # region → landmarks that move with it (the first ones define its centre)
 REGIONS = {"eye_r": ("ex_r", "en_r", "ps_r", "pi_r", "or_r", "os_r"),

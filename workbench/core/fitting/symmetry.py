@@ -8,8 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from workbench.core.geometry import similarity as sim
 from workbench.core.fitting.surface import Surface
+from workbench.core.geometry import similarity as sim
 
 _TRIM = 0.7               # keep the best 70 % of mirror pairs (the scan's edge, hair, asymmetric specks drop out)
 _COS_NORMAL = 0.5         # a reflected normal and the scan's normal at its partner agree within 60°

@@ -22,11 +22,11 @@ class Mesh:
         self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float64).reshape(-1, 3)
         self.faces = np.ascontiguousarray(self.faces, dtype=np.int64).reshape(-1, 3)
 
-    def copy(self) -> "Mesh":
+    def copy(self) -> Mesh:
         return Mesh(self.vertices.copy(), self.faces.copy(), self.name,
                     {k: np.array(v, copy=True) for k, v in self.vertex_data.items()})
 
-    def with_vertices(self, vertices: np.ndarray) -> "Mesh":
+    def with_vertices(self, vertices: np.ndarray) -> Mesh:
         """Same topology, new positions."""
         return Mesh(np.asarray(vertices, dtype=np.float64).copy(), self.faces.copy(), self.name,
                     {k: np.array(v, copy=True) for k, v in self.vertex_data.items()})
@@ -54,7 +54,7 @@ class Mesh:
         """Area-weighted vertex normals."""
         return VertexNormals(self.faces, len(self.vertices))(self.vertices)
 
-    def validate(self, what: str = "mesh") -> "Mesh":
+    def validate(self, what: str = "mesh") -> Mesh:
         """Raise InputError for an empty mesh, NaN vertices or faces that index outside the vertices."""
         if len(self.vertices) == 0 or len(self.faces) == 0:
             raise InputError(f"{what} is empty ({len(self.vertices)} vertices, {len(self.faces)} triangles); "
@@ -91,11 +91,11 @@ class SurfacePoints:
         corners = mesh.vertices[mesh.faces[self.triangles]]
         return np.einsum("nk,nkd->nd", self.barycentric, corners)
 
-    def subset(self, index) -> "SurfacePoints":
+    def subset(self, index) -> SurfacePoints:
         return SurfacePoints(self.triangles[index], self.barycentric[index])
 
     @staticmethod
-    def from_points(mesh: Mesh, points: np.ndarray) -> "SurfacePoints":
+    def from_points(mesh: Mesh, points: np.ndarray) -> SurfacePoints:
         """Attach points to their closest places on ``mesh`` (open3d closest-point query)."""
         tri, bary, _ = closest_points(mesh, points)
         return SurfacePoints(tri, bary)

@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.core.io.atomic import atomic_path
 from workbench.core.errors import HeadFileError
-from workbench.core.model.head import PARTS, HeadModel, LandmarkSet, Muscle
 from workbench.core.geometry.mesh import Mesh, SurfacePoints
+from workbench.core.io.atomic import atomic_path
+from workbench.core.model.head import PARTS, HeadModel, LandmarkSet, Muscle
 
 FORMAT = "headshop-head"
 VERSION = 1

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.core.io.atomic import atomic_path
 from workbench.core.errors import LandmarkError
+from workbench.core.io.atomic import atomic_path
 from workbench.core.model.landmarks import LAYERS, catalogue
 
 SLICER_SCHEMA = ("https://raw.githubusercontent.com/slicer/slicer/master/Modules/Loadable/Markups/Resources/"

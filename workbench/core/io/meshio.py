@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.core.io.atomic import atomic_path
 from workbench.core.errors import InputError, MeshReadError
 from workbench.core.geometry.mesh import Mesh
+from workbench.core.io.atomic import atomic_path
 from workbench.core.io.units import UNITS, UnitReport, judge_units
 
 

@@ -142,7 +142,7 @@ class PluginRegistry:
         self.plugins.append(info)
         return info
 
-    def discover(self, entry_points=None) -> "PluginRegistry":
+    def discover(self, entry_points=None) -> PluginRegistry:
         """Built-ins first, then every installed entry point in the Head Shop groups (or those given)."""
         for group, value in BUILTIN.items():
             self.load_entry_point(md.EntryPoint("builtin", value, group), distribution="headshop")

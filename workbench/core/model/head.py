@@ -48,7 +48,7 @@ class HeadModel:
             raise KeyError(f"unknown head part {name!r}; parts are {', '.join(PARTS)}")
         return getattr(self, name)
 
-    def copy(self) -> "HeadModel":
+    def copy(self) -> HeadModel:
         return replace(
             self, **{p: self.part(p).copy() for p in PARTS},
             skin_landmarks=self.skin_landmarks.copy(), skull_landmarks=self.skull_landmarks.copy(),
@@ -87,11 +87,11 @@ class HeadModel:
                 if b in skull and s in skin}
 
     # -- deformation (paper §5.2) -----------------------------------------------------------------
-    def warped(self, warp, thickness_scale: dict | None = None) -> "HeadModel":
+    def warped(self, warp, thickness_scale: dict | None = None) -> HeadModel:
         """A new head deformed by ``warp`` (anything with ``transform((m,3)) -> (m,3)``), structure included."""
         return warp_head(self, warp, thickness_scale)
 
-    def with_skin_vertices(self, vertices: np.ndarray) -> "HeadModel":
+    def with_skin_vertices(self, vertices: np.ndarray) -> HeadModel:
         """Same head with a new skin shape (e.g. a simulated frame); other parts unchanged."""
         head = self.copy()
         head.skin = self.skin.with_vertices(vertices)

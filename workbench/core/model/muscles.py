@@ -14,8 +14,8 @@ from scipy.ndimage import uniform_filter
 from scipy.spatial import cKDTree
 
 from workbench.core.errors import HeadShopError, InputError, LandmarkError
-from workbench.core.model.parts import BONES, Muscle
 from workbench.core.geometry.mesh import Mesh, SurfacePoints, closest_points
+from workbench.core.model.parts import BONES, Muscle
 from workbench.core.paths import resource_path
 
 TABLE = ("muscles", "muscles.json")
@@ -322,7 +322,8 @@ def tissue_depth(head, points: np.ndarray, normals: np.ndarray, scale: float = 1
             closest = np.minimum(closest, scene.compute_distance(query).numpy().astype(np.float64))
         depth[far] = np.clip(closest, MIN_DEPTH_MM * scale, MAX_DEPTH_MM * scale)
     # In a thin flap (eyelid, lip, ala, cheek over the mouth) the tissue ends at the skin's own back side.
-    back = _cast(_scene(_near(head.skin, box)), points - _FLAP_START_MM * scale * normals, -normals) + _FLAP_START_MM * scale
+    back = (_cast(_scene(_near(head.skin, box)), points - _FLAP_START_MM * scale * normals, -normals)
+            + _FLAP_START_MM * scale)
     return np.minimum(depth, np.where(np.isfinite(back), back, np.inf))
 
 
@@ -344,7 +345,8 @@ def rebuild_muscles(head) -> list[Muscle]:
         if m.kind not in KINDS or m.bone not in BONES or len(m.grid) != m.rows * m.cols or m.rows < 1:
             raise InputError(f"muscle {m.name!r} is inconsistent (kind {m.kind!r}, bone {m.bone!r}, "
                              f"{len(m.grid)} grid points for {m.rows}×{m.cols}); repaint the head's muscles "
-                             "with workbench.core.model.muscles.paint_muscles or re-create the head from the reference.")
+                             "with workbench.core.model.muscles.paint_muscles or re-create the head from the "
+                             "reference.")
     skin = head.skin
     normals = skin_normals(skin)
     grids = [m.grid for m in head.muscles]

@@ -45,7 +45,7 @@ class Muscle:
     centre: np.ndarray = field(default_factory=lambda: np.zeros(3))
     extra: dict = field(default_factory=dict)    # JSON-able parameters (e.g. centre line of orbicularis oris)
 
-    def copy(self) -> "Muscle":
+    def copy(self) -> Muscle:
         return replace(
             self, grid=SurfacePoints(self.grid.triangles.copy(), self.grid.barycentric.copy()),
             insertion=self.insertion.copy(), insertion_weights=self.insertion_weights.copy(),
@@ -82,6 +82,6 @@ class LandmarkSet:
         pos = self.positions(head)
         return np.array([pos[n] for n in self.names]).reshape(-1, 3)
 
-    def copy(self) -> "LandmarkSet":
+    def copy(self) -> LandmarkSet:
         return LandmarkSet(list(self.names), SurfacePoints(self.points.triangles.copy(),
                                                            self.points.barycentric.copy()), list(self.meshes))

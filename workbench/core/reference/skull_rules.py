@@ -23,7 +23,7 @@ LOWER_INCISOR_CROWN = 9.0    # mm: the lower alveolar crest lies this far below 
 FT_ABOVE_GLABELLA = 20.0     # mm, as for the skin frontotemporale
 APERTURE_JUMP = 8.0
 PORION_BEHIND_CONDYLE = 12.0  # mm: the external meatus lies just behind the condyle (judgement, see docs)
-PORION_ABOVE_CONDYLE = 3.0    # mm: and its upper rim a little above the condyle's top          # mm: a step this deep in the frontal profile is the piriform aperture
+PORION_ABOVE_CONDYLE = 3.0    # mm: and its upper rim a little above the condyle's top
 
 
 def mesh_of(name: str) -> str:

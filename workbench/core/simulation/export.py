@@ -5,8 +5,8 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.core.io.atomic import atomic_path
 from workbench.core.errors import InputError
+from workbench.core.io.atomic import atomic_path
 from workbench.core.simulation.gltf import write_glb
 from workbench.core.simulation.run import Animation
 

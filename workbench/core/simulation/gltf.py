@@ -7,8 +7,8 @@ import struct
 
 import numpy as np
 
-from workbench.core.io.atomic import atomic_open
 from workbench.core.errors import InputError
+from workbench.core.io.atomic import atomic_open
 
 MAX_TARGETS = 240          # more frames are subsampled evenly (viewers slow down with many targets)
 _FLOAT, _UINT = 5126, 5125

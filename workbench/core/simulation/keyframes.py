@@ -21,7 +21,7 @@ class Pose:
     centres: dict = field(default_factory=dict)      # movable sphincter -> centre shift in [-1, 1]
     name: str = ""
 
-    def validate(self, muscle_names: list) -> "Pose":
+    def validate(self, muscle_names: list) -> Pose:
         where = f"expression {self.name!r}" if self.name else "pose"
         for table, lo, hi, what in ((self.muscles, 0.0, 1.0, "contraction"),
                                     (self.centres, -1.0, 1.0, "centre shift")):
@@ -42,7 +42,7 @@ class Pose:
         return c, float(self.jaw), s
 
     def overridden(self, muscles: dict | None = None, jaw: float | None = None,
-                   centres: dict | None = None) -> "Pose":
+                   centres: dict | None = None) -> Pose:
         """This pose with some values replaced (the --muscle and --jaw options)."""
         return Pose({**self.muscles, **(muscles or {})}, self.jaw if jaw is None else jaw,
                     {**self.centres, **(centres or {})}, self.name)
@@ -80,7 +80,7 @@ class Timeline:
         return out[0], out[1], out[2]
 
     @staticmethod
-    def expression(pose: Pose, seconds: float, onset: float | None = None) -> "Timeline":
+    def expression(pose: Pose, seconds: float, onset: float | None = None) -> Timeline:
         """Neutral at 0, ``pose`` reached after ``onset`` (default: 0.3 s or a third of the run), then held."""
         onset = min(0.3, seconds / 3.0) if onset is None else onset
         if onset <= 0:

@@ -37,7 +37,7 @@ class TissueParameters:
     LIMITS = {"stiffness_scale": (0.25, 4.0), "strength_scale": (0.0, 1.5), "damping": (5.0, 200.0),
               "muscle_damping_ratio": (0.1, 2.0)}
 
-    def validated(self) -> "TissueParameters":
+    def validated(self) -> TissueParameters:
         for f in fields(self):
             value = getattr(self, f.name)
             if not isinstance(value, (int, float)) or value != value or value < 0:
@@ -59,7 +59,7 @@ class TissueParameters:
     def to_dict(self) -> dict:
         return asdict(self)
 
-    def with_changes(self, **changes) -> "TissueParameters":
+    def with_changes(self, **changes) -> TissueParameters:
         return replace(self, **changes).validated()
 
 

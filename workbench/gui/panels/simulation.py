@@ -9,8 +9,17 @@ import time
 
 import numpy as np
 from PySide6.QtCore import Qt, QThread, QTimer, Signal
-from PySide6.QtWidgets import (QGridLayout, QGroupBox, QHBoxLayout, QLabel, QPushButton, QScrollArea, QSlider,
-                               QVBoxLayout, QWidget)
+from PySide6.QtWidgets import (
+    QGridLayout,
+    QGroupBox,
+    QHBoxLayout,
+    QLabel,
+    QPushButton,
+    QScrollArea,
+    QSlider,
+    QVBoxLayout,
+    QWidget,
+)
 
 FRAME_S = 1.0 / 30.0
 SLOW_FRAME_S = 0.05   # a frame slower than this (software rendering) switches animation to plain shading
@@ -49,7 +58,6 @@ class SimulationLoop(QThread):
 
     def run(self) -> None:
         from workbench.gui.jobs import run_simulation
-
         from workbench.gui.workers import start_child
 
         child = self._ctx.Process(target=run_simulation, daemon=True,
