@@ -15,6 +15,7 @@ import vtk
 
 from workbench.core.errors import InputError
 from workbench.core.geometry.mesh import VertexNormals
+from workbench.core.geometry.raycast import RayScene
 from workbench.core.model.head import PARTS
 from workbench.render import skin_shader
 from workbench.render.eye_shader import apply_eye_shader
@@ -274,14 +275,7 @@ class HeadScene:
 
     def _unoccluded(self, points: np.ndarray, parts, tolerance: float) -> np.ndarray:
         """Which points no surface of ``parts`` hides from the camera (a hit within ``tolerance`` mm is theirs)."""
-        import open3d as o3d
-
-        scene = o3d.t.geometry.RaycastingScene()
-        for part in parts:
-            mesh = self.head.part(part)
-            if mesh.n_faces:
-                scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),
-                                    o3d.core.Tensor(mesh.faces.astype(np.uint32)))
+        scene = RayScene(*(self.head.part(part) for part in parts))
         camera = self.plotter.camera
         eye = np.asarray(camera.position, dtype=float)
         if camera.parallel_projection:
@@ -291,8 +285,7 @@ class HeadScene:
             origins = np.broadcast_to(eye, points.shape)
         ray = points - origins
         length = np.linalg.norm(ray, axis=1)
-        rays = np.hstack([origins, ray / length[:, None]]).astype(np.float32)
-        hit = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
+        hit, _ = scene.cast(origins, ray / length[:, None])
         return hit >= length - tolerance
 
     # -- skin appearance ------------------------------------------------------------------------------

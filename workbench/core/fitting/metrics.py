@@ -5,6 +5,7 @@ import numpy as np
 
 from workbench.core.fitting.surface import Surface
 from workbench.core.geometry.mesh import Mesh, unique_edges
+from workbench.core.geometry.raycast import RayScene
 
 COUNTERPART_MM = 10.0                   # a scan point farther than this from the skin has no counterpart
 COS_COUNTERPART = np.cos(np.radians(60.0))
@@ -57,24 +58,15 @@ def self_intersecting_faces(mesh: Mesh, edges: np.ndarray | None = None) -> np.n
     self-intersection. ``edges``: the mesh's ``unique_edges``, when a caller checking one topology many times
     has them already.
     """
-    import open3d as o3d
-
     e = unique_edges(mesh.faces) if edges is None else edges
     a, b = mesh.vertices[e[:, 0]], mesh.vertices[e[:, 1]]
     vec = b - a
     length = np.linalg.norm(vec, axis=1)
     keep = length > 0
     a, vec, length, e = a[keep], vec[keep] / length[keep, None], length[keep], e[keep]
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),
-                        o3d.core.Tensor(mesh.faces.astype(np.uint32)))
     # Start a hair beyond the first vertex and stop before the second, so the edge's own triangles don't count.
     eps = 1e-4 * length
-    rays = np.hstack([a + eps[:, None] * vec, vec]).astype(np.float32)
-    ans = scene.list_intersections(o3d.core.Tensor(rays))
-    t = ans["t_hit"].numpy()
-    ray = ans["ray_ids"].numpy().astype(np.int64)
-    prim = ans["primitive_ids"].numpy().astype(np.int64)
+    ray, prim, t = RayScene(mesh).intersections(a + eps[:, None] * vec, vec)
     inside = t < (length[ray] - 2 * eps[ray])
     tri = mesh.faces[prim]
     shares = (tri == e[ray, 0:1]).any(1) | (tri == e[ray, 1:2]).any(1)

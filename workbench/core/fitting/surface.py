@@ -5,22 +5,19 @@ import numpy as np
 
 from workbench.core.errors import InputError
 from workbench.core.geometry.mesh import Mesh, barycentric_of
+from workbench.core.geometry.raycast import RayScene
 
 
 class Surface:
-    """A mesh with an open3d RaycastingScene, oriented face normals and a mask of hole-border faces."""
+    """A mesh with a ray scene (geometry.raycast), oriented face normals and a mask of hole-border faces."""
 
     def __init__(self, mesh: Mesh, orient: bool = False):
-        import open3d as o3d
-
         faces = mesh.faces
         if orient and _inward(mesh):
             faces = faces[:, ::-1].copy()  # the scan's winding points inwards: flip it once, globally
         self.mesh = Mesh(mesh.vertices, faces, mesh.name)
         self.normals = self.mesh.face_normals()
-        self.scene = o3d.t.geometry.RaycastingScene()
-        self.scene.add_triangles(o3d.core.Tensor(self.mesh.vertices.astype(np.float32)),
-                                 o3d.core.Tensor(faces.astype(np.uint32)))
+        self.scene = RayScene(self.mesh)
         self._border = None
 
     @property
@@ -35,13 +32,9 @@ class Surface:
 
     def closest(self, points: np.ndarray):
         """(position (N,3), face (N,), distance (N,)) of the closest surface points, one open3d call."""
-        import open3d as o3d
-
         pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
         order = _spatial_order(pts) if len(pts) >= _SORT_FROM else None
-        ans = self.scene.compute_closest_points(o3d.core.Tensor(pts if order is None else pts[order]))
-        pos = ans["points"].numpy().astype(np.float64)
-        face = ans["primitive_ids"].numpy().astype(np.int64)
+        pos, face = self.scene.closest(pts if order is None else pts[order])
         if order is not None:                              # back to the caller's order
             pos[order], face[order] = pos.copy(), face.copy()
         return pos, face, np.linalg.norm(pos - points, axis=1)
@@ -77,15 +70,8 @@ class Surface:
         return pos, face, dist
 
     def cast(self, origins: np.ndarray, directions: np.ndarray):
-        """Hit distance (N,) (inf where none) and face (N,) for unit rays, one open3d call."""
-        import open3d as o3d
-
-        rays = np.hstack([origins, directions]).astype(np.float32)
-        ans = self.scene.cast_rays(o3d.core.Tensor(rays))
-        t = ans["t_hit"].numpy().astype(np.float64)
-        face = ans["primitive_ids"].numpy().astype(np.int64)
-        face[~np.isfinite(t)] = -1
-        return t, face
+        """Hit distance (N,) (inf where none) and face (N,) (-1 where none) for unit rays, one open3d call."""
+        return self.scene.cast(origins, directions)
 
     def cast_both(self, origins: np.ndarray, directions: np.ndarray):
         """Rays forwards and backwards in one call: signed distances (N, 2) and faces (N, 2)."""

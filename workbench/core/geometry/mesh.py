@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from workbench.core.errors import InputError
+from workbench.core.geometry.raycast import RayScene
 
 
 @dataclass
@@ -103,16 +104,10 @@ class SurfacePoints:
 
 def closest_points(mesh: Mesh, points: np.ndarray):
     """Closest surface points: (triangle (N,), barycentric (N,3), position (N,3))."""
-    import open3d as o3d
-
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),
-                        o3d.core.Tensor(mesh.faces.astype(np.uint32)))
-    ans = scene.compute_closest_points(o3d.core.Tensor(pts.astype(np.float32)))
-    tri = ans["primitive_ids"].numpy().astype(np.int64)
+    on_surface, tri = RayScene(mesh).closest(pts)
     # Barycentric coordinates recomputed in float64 from the triangle and the query point.
-    bary = barycentric_of(mesh.vertices[mesh.faces[tri]], ans["points"].numpy().astype(np.float64))
+    bary = barycentric_of(mesh.vertices[mesh.faces[tri]], on_surface)
     pos = np.einsum("nk,nkd->nd", bary, mesh.vertices[mesh.faces[tri]])
     return tri, bary, pos
 

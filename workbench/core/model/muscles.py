@@ -15,6 +15,7 @@ from scipy.spatial import cKDTree
 
 from workbench.core.errors import HeadShopError, InputError, LandmarkError
 from workbench.core.geometry.mesh import Mesh, SurfacePoints, closest_points
+from workbench.core.geometry.raycast import RayScene
 from workbench.core.model.parts import BONES, Muscle
 from workbench.core.paths import resource_path
 
@@ -108,29 +109,6 @@ def required_landmarks() -> list[str]:
 
 
 # -- painting on the skin -------------------------------------------------------------------------------------
-def _scene(mesh: Mesh):
-    import open3d as o3d
-
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),
-                        o3d.core.Tensor(mesh.faces.astype(np.uint32)))
-    return scene
-
-
-def _cast(scene, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
-    import open3d as o3d
-
-    rays = np.hstack([origins, directions]).astype(np.float32)
-    return scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy().astype(np.float64)
-
-
-def _closest_on(scene, points: np.ndarray) -> np.ndarray:
-    import open3d as o3d
-
-    ans = scene.compute_closest_points(o3d.core.Tensor(points.astype(np.float32)))
-    return ans["points"].numpy().astype(np.float64)
-
-
 def _unit(v: np.ndarray) -> np.ndarray:
     n = np.linalg.norm(v, axis=-1, keepdims=True)
     return v / np.where(n > 0, n, 1.0)
@@ -145,9 +123,9 @@ def _project(skin: Mesh, scene, points: np.ndarray, centre: np.ndarray) -> np.nd
     # the mouth or eye cavity (the offsets form a mirror-symmetric set, so bilateral muscles stay symmetric).
     e1 = _unit(np.cross(d, [0.0, 1.0, 0.0]))
     e2 = np.cross(d, e1)
-    t = _cast(scene, start, -d)
+    t = scene.cast(start, -d)[0]
     for off in (e1, -e1, e2, -e2):
-        t = np.fmin(t, _cast(scene, start + _JITTER_MM * off, -d))
+        t = np.fmin(t, scene.cast(start + _JITTER_MM * off, -d)[0])
     out = start - np.where(np.isfinite(t), t, 0.0)[:, None] * d
     miss = ~np.isfinite(t)
     if miss.any():  # no skin on that ray (a hole): fall back to the closest skin point
@@ -237,7 +215,7 @@ def paint_muscles(head) -> list[Muscle]:
     lm = _check_landmarks(head)
     scale = head_scale(head)
     centre = np.mean([lm[n] for n in SETTINGS["projection_centre"]], axis=0)
-    scene = _scene(skin)
+    scene = RayScene(skin)
     normals = skin_normals(skin)
 
     def project(p):
@@ -285,12 +263,12 @@ def _near(mesh: Mesh, box) -> Mesh:
 
 
 def bone_scenes(head, box=None) -> dict:
-    """bone name -> open3d scene of the bone (near ``box``), for the bones that have geometry."""
+    """bone name -> ray scene (geometry.raycast) of the bone (near ``box``), for the bones that have geometry."""
     out = {}
     for b in BONES:
         mesh = _near(head.part(b), box)
         if mesh.n_faces:
-            out[b] = _scene(mesh)
+            out[b] = RayScene(mesh)
     return out
 
 
@@ -305,24 +283,21 @@ def tissue_depth(head, points: np.ndarray, normals: np.ndarray, scale: float = 1
 
     The bounds scale with the head (``scale``), so a uniformly scaled head gets exactly scaled depths.
     """
-    import open3d as o3d
-
     box = reach_box(points, scale)
     scenes = bone_scenes(head, box) if scenes is None else scenes
     t = np.full(len(points), np.inf)
     for scene in scenes.values():  # from just outside the skin, so a bone touching the skin is still found
-        t = np.minimum(t, _cast(scene, points + 0.05 * scale * normals, -normals) - 0.05 * scale)
+        t = np.minimum(t, scene.cast(points + 0.05 * scale * normals, -normals)[0] - 0.05 * scale)
     depth = np.maximum(t, 0.01 * scale)
     # A long ray passed through a cavity (mouth, nose) or missed: the nearest bone, within sane bounds, instead.
     far = np.flatnonzero(~(t <= MAX_RAY_MM * scale))
     if len(far):
         closest = np.full(len(far), MAX_DEPTH_MM * scale)
-        query = o3d.core.Tensor(points[far].astype(np.float32))
         for scene in scenes.values():
-            closest = np.minimum(closest, scene.compute_distance(query).numpy().astype(np.float64))
+            closest = np.minimum(closest, scene.distance(points[far]))
         depth[far] = np.clip(closest, MIN_DEPTH_MM * scale, MAX_DEPTH_MM * scale)
     # In a thin flap (eyelid, lip, ala, cheek over the mouth) the tissue ends at the skin's own back side.
-    back = (_cast(_scene(_near(head.skin, box)), points - _FLAP_START_MM * scale * normals, -normals)
+    back = (RayScene(_near(head.skin, box)).cast(points - _FLAP_START_MM * scale * normals, -normals)[0]
             + _FLAP_START_MM * scale)
     return np.minimum(depth, np.where(np.isfinite(back), back, np.inf))
 
@@ -379,7 +354,7 @@ def rebuild_muscles(head) -> list[Muscle]:
         if not ks:
             continue
         starts_pts = np.concatenate([head.muscles[k].fibres[0] for k in ks])
-        anchors = _closest_on(scenes[bone], starts_pts) if bone in scenes else starts_pts.copy()
+        anchors = scenes[bone].closest(starts_pts)[0] if bone in scenes else starts_pts.copy()
         offs = np.cumsum([0] + [head.muscles[k].cols for k in ks])
         for j, k in enumerate(ks):
             head.muscles[k].origin = anchors[offs[j]:offs[j + 1]]

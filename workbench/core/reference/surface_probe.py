@@ -4,28 +4,22 @@ from __future__ import annotations
 import numpy as np
 
 from workbench.core.geometry.mesh import Mesh
+from workbench.core.geometry.raycast import RayScene
 
 
 class Probe:
-    """One open3d ray-casting scene over a mesh, asked many vectorised questions."""
+    """One ray-casting scene (geometry.raycast) over a mesh, asked many vectorised questions."""
 
     def __init__(self, mesh: Mesh):
-        import open3d as o3d
-
         self.mesh = mesh
-        self._o3d = o3d
-        self.scene = o3d.t.geometry.RaycastingScene()
-        self.scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),
-                                 o3d.core.Tensor(mesh.faces.astype(np.uint32)))
+        self.scene = RayScene(mesh)
 
     def cast(self, origins, directions):
         """(distance (n,) with inf for a miss, hit points (n, 3))."""
         o = np.asarray(origins, float).reshape(-1, 3)
         d = np.asarray(directions, float).reshape(-1, 3)
         d = d / np.linalg.norm(d, axis=1, keepdims=True)
-        rays = np.hstack([o, np.broadcast_to(d, o.shape)]).astype(np.float32)
-        ans = self.scene.cast_rays(self._o3d.core.Tensor(rays))
-        t = ans["t_hit"].numpy().astype(float)
+        t, _ = self.scene.cast(o, d)
         return t, o + d * np.where(np.isfinite(t), t, 0.0)[:, None]
 
     def first_hit(self, origins, direction):

@@ -24,6 +24,7 @@ import scipy.sparse as sp
 from workbench.core.errors import InputError
 from workbench.core.geometry.mesh import closest_points
 from workbench.core.geometry.mesh import unique_edges as skin_edges  # the spring edges are the skin mesh's edges
+from workbench.core.geometry.raycast import RayScene
 from workbench.core.simulation.jaw import hinge_axis, turn_vectors
 from workbench.core.simulation.muscle_layer import MAX_ACTIVATION, MuscleLayer, build_muscle_layer
 from workbench.core.simulation.parameters import TissueParameters
@@ -126,15 +127,10 @@ def umbrella_operator(faces: np.ndarray, n: int) -> sp.csr_matrix:
 def flap_pairs(skin, reach: float) -> np.ndarray:
     """(P, 2) skin vertex pairs across thin flaps (lips, nose wings, lids): each vertex to the nearest corner of
     the skin triangle its inward normal ray meets from behind within ``reach`` mm, the flap's other side."""
-    import open3d as o3d
-
     x, f = skin.vertices, skin.faces
     normal = skin.vertex_normals()
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(x.astype(np.float32)), o3d.core.Tensor(f.astype(np.uint32)))
     start = x - 0.05 * normal                       # just inside, so the vertex's own triangles are not hit
-    hit = scene.cast_rays(o3d.core.Tensor(np.hstack([start, -normal]).astype(np.float32)))
-    t, tri = hit["t_hit"].numpy().astype(float), hit["primitive_ids"].numpy()
+    t, tri = RayScene(skin).cast(start, -normal)
     ok = np.flatnonzero(np.isfinite(t) & (t < reach))
     fn = np.cross(x[f[tri[ok], 1]] - x[f[tri[ok], 0]], x[f[tri[ok], 2]] - x[f[tri[ok], 0]])
     ok = ok[np.einsum("ij,ij->i", fn, normal[ok]) < 0]          # met from behind: the flap's far side
