@@ -3,20 +3,13 @@
 Also --labels, --ortho, --opacity A, --antialias."""
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 from workbench.core.errors import InputError
 from workbench.core.io.atomic import check_outputs
+from workbench.report.export_media import parse_size
 
 VIEW_CHOICES = ("front", "profile", "left", "right", "three-quarter", "three-quarter-left", "top", "back")
-
-
-def parse_size(text: str) -> tuple[int, int]:
-    m = re.fullmatch(r"\s*(\d+)\s*[xX×]\s*(\d+)\s*", text or "")
-    if not m:
-        raise InputError(f"--size {text!r} is not WIDTHxHEIGHT in pixels (for example 1024x768).")
-    return int(m.group(1)), int(m.group(2))
 
 
 def register(sub) -> None:

@@ -69,7 +69,7 @@ def run(args) -> int:
     _check_outputs(args)
     size = None
     if args.video:
-        from workbench.commands.render import parse_size
+        from workbench.report.export_media import parse_size
 
         size = parse_size(args.size)
     muscles = dict(_assignment(t, "--muscle") for t in args.muscle)

@@ -2,22 +2,30 @@
 (drawn by workbench.render)."""
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 from workbench.core.errors import InputError
 
+SIZE_LIMITS = (16, 8192)     # pixels per side: a picture under 16 px shows nothing; 8192 is beyond any print need
+
 
 def parse_size(text: str) -> tuple[int, int]:
-    """``1600x1200`` or ``1024`` (square) → (width, height)."""
-    try:
-        parts = [int(x) for x in str(text).lower().split("x")]
-    except ValueError:
-        raise InputError(f"picture size {text!r}: write WIDTHxHEIGHT, e.g. 1600x1200.") from None
-    if len(parts) == 1:
-        parts *= 2
-    if len(parts) != 2 or min(parts) < 16 or max(parts) > 8192:
-        raise InputError(f"picture size {text!r}: two numbers between 16 and 8192, e.g. 1600x1200.")
-    return parts[0], parts[1]
+    """(width, height) in pixels from ``WIDTHxHEIGHT`` (``1600x1200``, x or X) or one number for a square.
+
+    The one size parser of the CLI and the exports: digits only, each side within SIZE_LIMITS.
+    """
+    match = re.fullmatch(r"(\d+)(?:[xX](\d+))?", str(text).strip())
+    if not match:
+        raise InputError(f"picture size {text!r} is not WIDTHxHEIGHT in pixels (for example 1600x1200, or 1024 "
+                         "for a square).")
+    width = int(match.group(1))
+    height = int(match.group(2) or width)
+    low, high = SIZE_LIMITS
+    if not (low <= width <= high and low <= height <= high):
+        raise InputError(f"picture size {text!r}: width and height must be between {low} and {high} pixels "
+                         "(WIDTHxHEIGHT, for example 1600x1200).")
+    return width, height
 
 
 def write_png(head, path, size=(1600, 1600), view="front", landmarks=False, skull=False) -> Path:
