@@ -39,17 +39,20 @@ class Prepared:
     sections: dict            # measurement id -> (section hull points (k,3) in tape order, normal, TPS weights)
     arcs: dict                # measurement id -> half_arcs(...)
     unmeasured: dict          # measurement id -> reason
-    rest: np.ndarray = None       # (n, 3) the shape the soft constraints keep: the head as first aged
-    rest_values: dict = None      # measurement id -> value on that shape
-    corners: np.ndarray = None    # (n, 3, 3) the skin triangle each landmark rides on
-    bary: np.ndarray = None       # (n, 3) its barycentric coordinates there
+    rest: np.ndarray | None = None       # (n, 3) the shape the soft constraints keep: the head as first aged
+    rest_values: dict | None = None      # measurement id -> value on that shape
+    corners: np.ndarray | None = None    # (n, 3, 3) the skin triangle each landmark rides on
+    bary: np.ndarray | None = None       # (n, 3) its barycentric coordinates there
 
 
 def prepare(head, norms: NormSet) -> Prepared:
     """Measure the source head once: landmark values, the circumference section and the arcs' halves."""
     names = list(head.skin_landmarks.names)
     pos = head.landmark_positions()
-    values, sections, arcs, unmeasured = {}, {}, {}, {}
+    values: dict[str, float] = {}
+    sections: dict[str, tuple[np.ndarray, ...]] = {}   # (points, normal), then (hull, normal, TPS weights)
+    arcs: dict[str, list] = {}
+    unmeasured: dict[str, str] = {}
     measurements = dict(norms.measurements)
     measurements.update({d.id: d for d in DERIVED_ARCS if d.id not in measurements})
     for mid, m in measurements.items():
@@ -90,6 +93,7 @@ def _constraints(targets: list[Target], prep: Prepared) -> list[Constraint]:
         a, b = t.landmarks
         if a not in index or b not in index:
             continue
+        assert t.target is not None, f"{t.id}: a hard target without a value"   # build_targets sets them all
         c = Constraint(t.id, t.kind, index[a], index[b], float(t.target))
         if t.kind == "circumference":
             hull, c.normal, c.section_weights = prep.sections[t.id]
@@ -102,11 +106,12 @@ def global_scale(targets: list[Target], rest_values: dict | None = None) -> floa
     """Head-size change from the rest shape: geometric mean of the cranial targets' ratios to their rest
     values (all hard targets if none are cranial)."""
     base = rest_values or {}
-    hard = [t for t in targets if t.hard and t.target and (base.get(t.id) or t.current)]
-    cranial = [t for t in hard if t.id in CRANIAL or t.id == CIRCUMFERENCE_ID] or hard
+    sizes = [(t.id, t.target, base.get(t.id) or t.current) for t in targets if t.hard]
+    hard = [(mid, want, was) for mid, want, was in sizes if want and was]
+    cranial = [r for r in hard if r[0] in CRANIAL or r[0] == CIRCUMFERENCE_ID] or hard
     if not cranial:
         return 1.0
-    return float(np.exp(np.mean([np.log(t.target / (base.get(t.id) or t.current)) for t in cranial])))
+    return float(np.exp(np.mean([np.log(want / was) for _, want, was in cranial])))
 
 
 def solve_targets(prep: Prepared, targets: list[Target], dense_lstsq: bool = False):
@@ -155,10 +160,12 @@ def arc_warp_points(prep: Prepared, targets: list[Target], q: np.ndarray, factor
     k = 0
     for t in arcs:
         a, b, v = (index[n] for n in (t.landmarks[0], t.landmarks[1], t.via))
+        assert t.current is not None, f"{t.id}: an arc target without its current length"   # build_targets
         if t.rule == "arc/chord ratio":   # roundness kept: the arc follows its two chords
             old = np.linalg.norm(prep.points[a] - prep.points[v]) + np.linalg.norm(prep.points[v] - prep.points[b])
             new = np.linalg.norm(q[a] - q[v]) + np.linalg.norm(q[v] - q[b])
             t.target = t.current * new / old
+        assert t.target is not None, f"{t.id}: an arc without a target"   # z-score or arc/chord ratio above
         t.target = float(t.target) * factor
         halves = prep.arcs[t.id]
         halves_all.append(halves)
@@ -186,7 +193,7 @@ def final_warp(prep: Prepared, targets: list[Target], q: np.ndarray, puff: float
         pins_dst.append(weights[pick] @ q)
     src = np.vstack([prep.points, v_src, *pins_src])
     dst = np.vstack([q, v_dst, *pins_dst])
-    if prep.corners is None:
+    if prep.corners is None or prep.bary is None:
         return ThinPlateSpline(src, dst)
     # A landmark rides its triangle linearly while the warp bends: aim each landmark off by that chord
     # error, so the landmark on the warped mesh lands on its solved place (fixed-point steps).

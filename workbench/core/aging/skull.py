@@ -16,7 +16,8 @@ FACTOR_RANGE = (0.5, 2.0)    # tissue depth factors beyond these are not believa
 
 def thickness_scales(head, warp, targets) -> tuple[dict, list[str]]:
     """(skull landmark -> depth factor, report lines) for the skull checks that have a target."""
-    scales, notes = {}, []
+    scales: dict[str, float] = {}
+    notes: list[str] = []
     for t in targets:
         if t.rule != "skull check" or t.target is None or t.kind != "euclidean":
             continue

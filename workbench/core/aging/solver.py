@@ -47,6 +47,11 @@ class Constraint:
     normal: np.ndarray | None = None
     order: np.ndarray | None = None     # the section's hull vertices in tape order, kept through the solve
 
+    def section(self) -> tuple[np.ndarray, np.ndarray]:
+        """(section_weights (m, n), normal (3,)) of a circumference constraint."""
+        assert self.section_weights is not None and self.normal is not None, f"{self.id}: no section"
+        return self.section_weights, self.normal
+
 
 @dataclass
 class Solution:
@@ -83,8 +88,8 @@ def soft_pairs(points: np.ndarray, k: int = 5, anchor=None) -> np.ndarray:
     pairs = [np.column_stack([np.repeat(np.arange(len(points)), idx.shape[1] - 1), idx[:, 1:].ravel()])]
     for a in ([] if anchor is None else np.atleast_1d(anchor)):
         pairs.append(np.column_stack([np.full(len(points), a), np.arange(len(points))]))
-    pairs = np.sort(np.vstack(pairs), 1)
-    return np.unique(pairs[pairs[:, 0] != pairs[:, 1]], axis=0)
+    joined = np.sort(np.vstack(pairs), 1)
+    return np.unique(joined[joined[:, 0] != joined[:, 1]], axis=0)
 
 
 def clamped_pinv(a, condition: float = CONDITION):
@@ -117,9 +122,10 @@ def _rows(c: Constraint, p: np.ndarray, n: int) -> list[tuple[int, np.ndarray]]:
         coef[c.j], coef[c.k] = 1.0, -1.0
         return [("xyz".index(c.kind), coef)] if c.kind != "euclidean" else [(a, coef) for a in range(3)]
     # circumference: perimeter = Σ tangentₖ · (segment k), each segment a fixed combination of the landmarks
-    pts = c.section_weights @ p
-    order = circumference_of(pts, c.normal, c.order)[1]
-    w = c.section_weights[order]
+    weights, normal = c.section()
+    pts = weights @ p
+    order = circumference_of(pts, normal, c.order)[1]
+    w = weights[order]
     step = np.roll(pts[order], -1, axis=0) - pts[order]
     tangent = step / np.maximum(np.linalg.norm(step, axis=1, keepdims=True), 1e-12)
     dw = np.roll(w, -1, axis=0) - w
@@ -132,7 +138,8 @@ def measure_constraint(c: Constraint, q: np.ndarray, order=None) -> float:
         return float(abs(q[c.j, axis] - q[c.k, axis]))
     if c.kind == "euclidean":
         return float(np.linalg.norm(q[c.j] - q[c.k]))
-    return circumference_of(c.section_weights @ q, c.normal, c.order if order is None else order)[0]
+    weights, normal = c.section()
+    return circumference_of(weights @ q, normal, c.order if order is None else order)[0]
 
 
 class _Passes:
@@ -202,7 +209,8 @@ def solve_landmarks(points: np.ndarray, constraints: list[Constraint], scale: fl
     pairs = soft_pairs(p, anchor=anchor) if pairs is None else pairs
     midline = np.zeros(0, np.int64) if midline is None else np.asarray(midline, np.int64)
     rows = [_rows(c, p, n) for c in constraints]
-    tied = {a: set() for a in range(3)}     # soft pairs already tied by a hard row stay out (paper §7.2)
+    # soft pairs already tied by a hard row stay out (paper §7.2)
+    tied: dict[int, set[tuple[int, int]]] = {a: set() for a in range(3)}
     for c in constraints:
         if c.kind != "circumference":
             for a in (range(3) if c.kind == "euclidean" else ["xyz".index(c.kind)]):
@@ -236,11 +244,11 @@ def solve_landmarks(points: np.ndarray, constraints: list[Constraint], scale: fl
             # Feed the miss back, bounded so a contradictory set cannot wind up without limit.
             effective = np.clip(effective + miss, 0.5 * target, 2.0 * target)
     miss = target - passes.measure(q)
-    passes = it
+    n_passes = it
     if polish and len(miss) and np.abs(miss).max() >= TOLERANCE_MM:
         q, extra = polish_landmarks(p, q, constraints, pairs, anchor, midline, scale, hard_weight, scale_weight)
-        passes += extra
-    return Solution(q, passes, {c.id: measure_constraint(c, q) for c in constraints}, cond)
+        n_passes += extra
+    return Solution(q, n_passes, {c.id: measure_constraint(c, q) for c in constraints}, cond)
 
 
 def polish_landmarks(p, q0, constraints, pairs, anchor, midline, scale, hard_weight, scale_weight,

@@ -104,6 +104,8 @@ def build_targets(norms: NormSet, values: dict, sex: str, age_from: float, age_t
     # Cranial sizes the tables lack at one of the ages follow the circumference target: same ratio.
     circ = next((t for t in targets if t.id == CIRCUMFERENCE_ID), None)
     for t in [t for t in skipped if t.id in CRANIAL and t.current is not None and circ is not None]:
+        assert circ is not None and circ.target is not None and circ.current is not None   # z_target set both
+        assert t.current is not None
         skipped.remove(t)
         t.target = t.current * circ.target / circ.current
         t.rule, t.skipped = "circumference ratio", ""
@@ -164,6 +166,12 @@ def _apex_height(c: float, a: float, b: float) -> float:
     return float(np.sign(area2) * np.sqrt(abs(area2)) * 2.0 / c)
 
 
+def _sized(t: Target) -> tuple[float, float, float]:
+    """(current, target, target SD) in mm of a z-score target (z_target sets all three)."""
+    assert t.current is not None and t.target is not None and t.sd_to is not None, t.id
+    return t.current, t.target, t.sd_to
+
+
 def repair_triangles(targets: list[Target], values: dict) -> list[str]:
     """Make Euclidean target triangles feasible (a baby's nose: n-sn, n-prn, sn-prn).
 
@@ -186,20 +194,21 @@ def repair_triangles(targets: list[Target], values: dict) -> list[str]:
         if t3 is None or key in seen:
             continue
         seen.add(key)
-        long_, a, b = sorted((t1, t2, t3), key=lambda t: -t.target)
-        h_now = _apex_height(long_.current, a.current, b.current)
-        h_min = TRIANGLE_KEEP * h_now * long_.target / long_.current
+        long_, a, b = sorted((t1, t2, t3), key=lambda t: -_sized(t)[1])
+        (l_now, l_want, l_sd), (a_now, a_want, a_sd), (b_now, b_want, b_sd) = _sized(long_), _sized(a), _sized(b)
+        h_now = _apex_height(l_now, a_now, b_now)
+        h_min = TRIANGLE_KEEP * h_now * l_want / l_now
         def gap(d):
-            return _apex_height(long_.target - d * long_.sd_to, a.target + d * a.sd_to, b.target + d * b.sd_to) - h_min
+            return _apex_height(l_want - d * l_sd, a_want + d * a_sd, b_want + d * b_sd) - h_min
         if h_now <= 0 or gap(0.0) >= 0:
             continue
         shift = brentq(gap, 0.0, 3.0) if gap(3.0) > 0 else 3.0
-        long_.target -= shift * long_.sd_to
-        a.target += shift * a.sd_to
-        b.target += shift * b.sd_to
+        long_.target = l_want - shift * l_sd
+        a.target = a_want + shift * a_sd
+        b.target = b_want + shift * b_sd
         for t, sign in ((long_, -1), (a, 1), (b, 1)):
             t.rule = f"z-score, triangle repaired (z {sign * shift:+.2f})"
-        apex = _apex_height(long_.target + shift * long_.sd_to, a.target - shift * a.sd_to, b.target - shift * b.sd_to)
+        apex = _apex_height(long_.target + shift * l_sd, a.target - shift * a_sd, b.target - shift * b_sd)
         out.append(f"{long_.id}, {a.id}, {b.id}: the z-score targets make no triangle, or a flat one (apex height "
                    f"{apex:.2f} mm, wanted {h_min:.2f} mm); all three moved by {shift:.2f} SD ({long_.id} shorter).")
     return out

@@ -77,7 +77,8 @@ class _Curve:
 class NormTable:
     """A checked norm table: its measurements, valid age ranges and interpolated (mean, SD) look-ups."""
 
-    def __init__(self, rows: list[dict], meta: dict | None = None, origin: str = "norm table"):
+    def __init__(self, rows: list[tuple[int, dict[str, str]]], meta: dict | None = None,
+                 origin: str = "norm table"):
         self.meta = dict(meta or {})
         self.origin = origin
         self.name = self.meta.get("name") or Path(origin).stem

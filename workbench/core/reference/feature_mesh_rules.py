@@ -37,18 +37,18 @@ def improve_angles(points: np.ndarray, tri: np.ndarray, centre: np.ndarray, swee
     """Flip edges while that raises the smaller of the two triangles' smallest 3-D angles and both new
     triangles still face outwards (no fold): the sphere's Delaunay made good in the head's own shape."""
     p = np.asarray(points, float)
-    tri = [tuple(int(i) for i in t) for t in tri]
+    faces = [tuple(int(i) for i in t) for t in tri]
     for _ in range(sweeps):
         changed = False
         where = {}
-        for k, t in enumerate(tri):
+        for k, t in enumerate(faces):
             for j in range(3):
                 where[(t[j], t[(j + 1) % 3])] = k
         for (a, b), k in list(where.items()):
             k2 = where.get((b, a))
-            if k2 is None or k2 == k or tri[k] is None or tri[k2] is None:
+            if k2 is None or k2 == k or faces[k] is None or faces[k2] is None:
                 continue
-            t1, t2 = tri[k], tri[k2]
+            t1, t2 = faces[k], faces[k2]
             if (a, b) not in {(t1[j], t1[(j + 1) % 3]) for j in range(3)} or \
                     (b, a) not in {(t2[j], t2[(j + 1) % 3]) for j in range(3)}:
                 continue
@@ -60,12 +60,12 @@ def improve_angles(points: np.ndarray, tri: np.ndarray, centre: np.ndarray, swee
             old = triangle_min_angles(p, np.array([t1, t2])).min()
             new = triangle_min_angles(p, np.array([n1, n2])).min()
             if new > old + 1e-6 and _outward(p, n1, centre) > 0 and _outward(p, n2, centre) > 0:
-                tri[k], tri[k2] = n1, n2
+                faces[k], faces[k2] = n1, n2
                 changed = True
                 break
         if not changed:
             break
-    return np.array(tri, dtype=np.int64)
+    return np.array(faces, dtype=np.int64)
 
 
 def triangle_min_angles(points: np.ndarray, tri: np.ndarray) -> np.ndarray:

@@ -161,7 +161,7 @@ def place_skull_landmarks(skull: Mesh, mandible: Mesh, condyles: np.ndarray) -> 
     for k, p in right.items():
         out[f"{k}_r"] = p
         out[f"{k}_l"] = p * np.array([-1.0, 1.0, 1.0])
-    snapped = {}
+    snapped: dict[str, np.ndarray] = {}
     for part, mesh in (("skull", skull), ("mandible", mandible)):
         names = [n for n in SKULL_NAMES if mesh_of(n) == part]
         _, _, pos = closest_points(mesh, np.array([out[n] for n in names]))
