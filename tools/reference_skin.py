@@ -7,6 +7,7 @@ import numpy as np
 from reference_sources import (
     DM_TO_MM,
     FACEUNITS,
+    LIPS_MASK,
     MPFB,
     BaseMesh,
     Source,
@@ -14,6 +15,7 @@ from reference_sources import (
     read_bone_weights,
     read_mirror,
     read_target,
+    read_texture_mask,
     target_vertices,
 )
 
@@ -42,6 +44,7 @@ class MakeHumanHead:
     mirror: np.ndarray
     regions: dict                 # name -> base vertex indices
     mouth_width: np.ndarray       # (V, 3) offsets of the mouth-width target, mm
+    lips: np.ndarray              # (V,) 0..1: MPFB's lips texture mask (the red lips) at each vertex
     faceunits: dict               # ARKit-style expression name -> (V, 3) offsets, mm (faceunits01, CC0)
     jaw_weight: np.ndarray        # (V,) skinning weight of the default rig's jaw bone
 
@@ -68,11 +71,13 @@ def load_makehuman(src: Source, sex: str) -> MakeHumanHead:
     regions = {k: target_vertices(src, [MPFB + m for m in members], n, frac)
                for k, (members, frac) in REGION_TARGETS.items()}
     width = read_target(src, MPFB + MOUTH_WIDTH_TARGET, n) * DM_TO_MM
+    lips = read_texture_mask(src, LIPS_MASK, n)
+    lips = 0.5 * (lips + lips[mirror])                     # symmetric, like the shape
     units = {m[len(FACEUNITS):-len(".target")]: read_target(src, m, n) * DM_TO_MM
              for m in src.names(FACEUNITS) if m.endswith(".target")}
     jaw = read_bone_weights(src, "jaw", n)
     jaw = 0.5 * (jaw + jaw[mirror])                        # symmetric, like the shape
-    return MakeHumanHead(v * DM_TO_MM, base, mirror, regions, width, units, jaw)
+    return MakeHumanHead(v * DM_TO_MM, base, mirror, regions, width, lips, units, jaw)
 
 
 def quads_to_triangles(vertices: np.ndarray, quads: np.ndarray) -> np.ndarray:
@@ -203,6 +208,7 @@ def region_masks(mh: MakeHumanHead, skin_ids: np.ndarray) -> dict:
     """Boolean masks over the skin vertices for the feature regions, plus the mouth-width offsets."""
     masks = {k: np.isin(skin_ids, ids) for k, ids in mh.regions.items()}
     masks["mouth_width"] = mh.mouth_width[skin_ids]
+    masks["lips"] = mh.lips[skin_ids]
     return masks
 
 

@@ -117,6 +117,27 @@ def target_vertices(src: Source, members: list[str], n_vertices: int, fraction: 
     return np.unique(np.concatenate(ids))
 
 
+LIPS_MASK = MPFB + "textures/mpfb_lips.jpg"
+
+
+def read_texture_mask(src: Source, member: str, n_vertices: int) -> np.ndarray:
+    """(V,) value 0..1 of a greyscale texture mask of MPFB (e.g. the lips) at each base-mesh vertex: the mask
+    read at the vertex's texture coordinates (``vt`` of base.obj), the largest where a seam gives several."""
+    from PIL import Image
+
+    mask = np.asarray(Image.open(io.BytesIO(src.read(member))).convert("L"), dtype=float) / 255.0
+    h, w = mask.shape
+    lines = src.read(OBJ).decode("utf-8").splitlines()
+    uv = np.array([ln.split()[1:3] for ln in lines if ln.startswith("vt ")], dtype=float)
+    corners = [t.split("/")[:2] for ln in lines if ln.startswith("f ") for t in ln.split()[1:]]
+    pairs = np.array(corners, dtype=np.int64) - 1                      # (vertex, texture coordinate), 0-based
+    col = np.clip((uv[pairs[:, 1], 0] * w).astype(np.int64), 0, w - 1)
+    row = np.clip(((1.0 - uv[pairs[:, 1], 1]) * h).astype(np.int64), 0, h - 1)
+    out = np.zeros(n_vertices)
+    np.maximum.at(out, pairs[:, 0], mask[row, col])
+    return out
+
+
 def read_mirror(src: Source, n_vertices: int) -> np.ndarray:
     """hm08.mirror (``index mirror side``) as an index array: vertex i's mirror image is vertex mirror[i]."""
     mirror = np.arange(n_vertices)

@@ -25,8 +25,11 @@ ORBITALE_BELOW_PI = 9.0     # mm: the infraorbital rim lies about 9 mm below the
 MF_X_FRACTION = 0.55        # mf lies at 55 % of en's distance from the midline (mf-mf ≈ 0.55 en-en)
 MF_ABOVE_EN = 5.0           # mm above the endocanthion level
 FT_ABOVE_G = 20.0           # mm: frontotemporale is sought on the horizontal section this far above glabella
+LIP_EDGE = 0.5              # the red lip ends where MPFB's lips texture mask (0..1) falls below one half
+CREASE_MM = 0.5            # mm: the lids' meeting crease, deeper than the mean of the lid skin around it by this
+CREASE_SPAN = 2.0           # mm above and below the crease where that lid skin is taken
 CPH_X_FRACTION = 0.22       # philtrum column at 22 % of the mouth half-width
-CPH_ABOVE_LS = 1.0          # mm: Cupid's bow peak slightly above ls
+CPH_SEARCH_ABOVE_LS = 6.0   # mm: the Cupid's bow peak is sought up to this far above ls
 SCI_ABOVE_OS = 8.0          # mm: the eyebrow's upper edge above the supraorbital rim (no brows on the mesh)
 TRAGION_ABOVE_CONCHA = 4.0  # mm: the tragal notch sits a little above the concha's deepest point
 GO_IN_FRONT_OF_SBA = 10.0   # mm: the jaw angle lies a little in front of the ear lobe's lowest point
@@ -43,9 +46,10 @@ def _argbest(points: np.ndarray, score: np.ndarray, what: str) -> np.ndarray:
     return points[np.flatnonzero(ok)[np.argmax(score[ok])]]
 
 
-def midline_landmarks(probe: Probe, skin: Mesh, mouth_y: float) -> dict:
+def midline_landmarks(probe: Probe, skin: Mesh, mouth_y: float, lips: np.ndarray) -> dict:
     """The 14 midline landmarks from the midline profile (seen from the front) and extreme points.
-    ``mouth_y``: height of the mouth corners (cheilion), which fixes the band searched for stomion."""
+    ``mouth_y``: height of the mouth corners (cheilion), which fixes the band searched for stomion; ``lips``:
+    (V,) 0..1, the red lips on the skin (the asset's lips texture mask at each vertex)."""
     v = skin.vertices
     mid = np.abs(v[:, 0]) < 1e-6
     top = v[mid][np.argmax(v[mid, 1])]
@@ -61,8 +65,8 @@ def midline_landmarks(probe: Probe, skin: Mesh, mouth_y: float) -> dict:
     i_g = brow[np.argmax(z[brow])]
     out["g"] = prof[i_g]
     out["n"] = prof[np.argmin(np.abs(y - (y[i_se] + NASION_FRACTION * (y[i_g] - y[i_se]))))]
-    # Below the nose, by bands: sn deepest within 25 mm under the tip; sto at the mouth corners' height (the
-    # deepest sample there, or the middle of the oral fissure where frontal rays pass between the lips);
+    # Below the nose, by bands: sto at the mouth corners' height (the middle of the oral fissure where frontal
+    # rays pass between the lips, or the deepest sample there if they meet).
 
     def band(lo, hi):
         return np.flatnonzero((y >= lo) & (y <= hi))
@@ -72,27 +76,31 @@ def midline_landmarks(probe: Probe, skin: Mesh, mouth_y: float) -> dict:
             raise LandmarkError(f"reference landmark rule for {what} found no profile samples.")
         return int(idx[np.argmax(z[idx]) if kind == "max" else np.argmin(z[idx])])
 
-    i_sn = best(band(y[i_prn] - 25, y[i_prn] - 1), "min", "sn")
-    face_z = z[i_sn] - 15.0
+    # The face plane for the fissure test: 15 mm behind the deepest point of the upper lip under the nose.
+    i_deep = best(band(y[i_prn] - 25, y[i_prn] - 1), "min", "the upper lip")
+    face_z = z[i_deep] - 15.0
     mouth = band(mouth_y - 4, mouth_y + 4)
     fissure = mouth[z[mouth] < face_z]
-    lips = mouth[z[mouth] >= face_z]
+    lips_ = mouth[z[mouth] >= face_z]
     if len(fissure):
         edge = [max(fissure.min() - 1, 0), min(fissure.max() + 1, len(y) - 1)]
         out["sto"] = np.array([0.0, y[fissure].mean(), z[edge].mean()])
         sto_y = y[fissure].mean()
     else:
-        out["sto"] = prof[best(lips, "min", "sto")]
+        out["sto"] = prof[best(lips_, "min", "sto")]
         sto_y = out["sto"][1]
     solid = z >= face_z
-    # ls, li: the most prominent points of the lips in front of the chords sn-sto and sto-(15 mm under sto)
-    # (chords, not depth: the Frankfurt-level face leans, so the most anterior point rides up the philtrum).
-    i_ls = _off_chord(prof, prof[i_sn], out["sto"], behind=False)
-    below_lip = band(sto_y - 15.5, sto_y - 14.5)
-    below_lip = below_lip[solid[below_lip]]
-    if not len(below_lip):
-        raise LandmarkError("no lower-lip profile below stomion for labiale inferius.")
-    i_li = _off_chord(prof, out["sto"], prof[below_lip[0]], behind=False)
+    # ls, li: the vermilion lines, where the red lip meets the skin. The smooth mesh shows no white roll; the
+    # asset's own lips texture mask paints the red lips: going away from the fissure, the first profile sample
+    # where the mask falls below one half.
+    w = _profile_weights(skin, prof, lips)
+    upper = np.flatnonzero(solid & (y > sto_y) & (y < y[i_prn]))
+    lower = np.flatnonzero(solid & (y < sto_y) & (y > sto_y - 20.0))
+    i_ls = _lip_edge(upper[::-1], w, "labiale superius")      # upwards from the fissure
+    i_li = _lip_edge(lower, w, "labiale inferius")            # downwards from the fissure
+    # sn: the columella base meets the lip where the profile turns from running back (columella) to running
+    # down (lip): the point deepest behind the chord from the nose tip to labiale superius.
+    i_sn = _off_chord(prof, prof[i_prn], prof[i_ls], behind=True)
     # The chin: sl is the deepest point behind the chord from li to the chin's bulge (the most prominent point
     # in front of the chord from li to the chin's lowest point); pg the most prominent point in front of the
     # chord from sl to that lowest point; gn the most anterior-inferior point below pg (where a 45° down-forward
@@ -121,6 +129,26 @@ def midline_landmarks(probe: Probe, skin: Mesh, mouth_y: float) -> dict:
     return out
 
 
+def _profile_weights(skin: Mesh, points: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """A per-vertex weight (V,) interpolated at surface points (barycentric on the closest triangle)."""
+    tri, bary, _ = closest_points(skin, points)
+    return np.einsum("nk,nk->n", bary, np.asarray(weight, float)[skin.faces[tri]])
+
+
+def _lip_edge(walk: np.ndarray, lips: np.ndarray, what: str) -> int:
+    """The first sample along ``walk`` (indices, leaving the fissure) past the red lip where the lips mask has
+    fallen below LIP_EDGE."""
+    if len(walk) < 3:
+        raise LandmarkError(f"no lip profile for {what}.")
+    inside = lips[walk] >= LIP_EDGE
+    if not inside.any():
+        raise LandmarkError(f"no red lip on the profile for {what}.")
+    past = np.flatnonzero(~inside[int(np.argmax(inside)):])
+    if not len(past):
+        raise LandmarkError(f"the red lip does not end on the profile for {what}.")
+    return int(walk[int(np.argmax(inside)) + past[0]])
+
+
 def _off_chord(prof: np.ndarray, a: np.ndarray, b: np.ndarray, behind: bool) -> int:
     """Index of the profile sample between points a and b (in height, and not behind b: the throat) farthest
     behind (or in front of) the chord a-b."""
@@ -138,20 +166,42 @@ def _off_chord(prof: np.ndarray, a: np.ndarray, b: np.ndarray, behind: bool) -> 
 
 
 def eye_landmarks(probe: Probe, eyes: Mesh, centre: np.ndarray, skin_pos) -> dict:
-    """en, ex, ps, pi, pu of the right eye from the palpebral fissure: where a frontal ray meets the eyeball first."""
+    """en, ex, ps, pi, pu of the right eye from the palpebral fissure seen from the front.
+
+    ps, pi: the highest and lowest points where a frontal ray meets the eyeball before the skin. The canthi lie
+    beyond the visible eyeball: the lids meet in a crease that runs on to each commissure (medially past the
+    lacrimal lake), so en and ex are the medial and lateral ends of the fissure together with that crease: the
+    skin lying more than CREASE_MM below the mean of the lid skin CREASE_SPAN above and below it."""
+    from scipy import ndimage
+
     eye_probe = Probe(eyes)
-    r = 16.0
-    gx, gy = np.meshgrid(np.arange(centre[0] - r, centre[0] + r, 0.2), np.arange(centre[1] - r, centre[1] + r, 0.2))
+    r, step = 16.0, 0.2
+    xs, ys = np.arange(centre[0] - r, centre[0] + r, step), np.arange(centre[1] - r, centre[1] + r, step)
+    gx, gy = np.meshgrid(xs, ys)                         # (ny, nx): rows are heights
     xy = np.column_stack([gx.ravel(), gy.ravel()])
     origins = np.column_stack([xy, np.full(len(xy), 500.0)])
-    t_skin, _ = probe.cast(origins, np.broadcast_to([0, 0, -1.0], origins.shape))
+    t_skin, hit_skin = probe.cast(origins, np.broadcast_to([0, 0, -1.0], origins.shape))
     t_eye, hit_eye = eye_probe.cast(origins, np.broadcast_to([0, 0, -1.0], origins.shape))
     open_ = np.isfinite(t_eye) & (t_eye < t_skin)
     if open_.sum() < 20:
         raise LandmarkError("the palpebral fissure of the reference eye could not be found (no visible eyeball).")
     fis = hit_eye[open_]
-    out = {"en": fis[np.argmax(fis[:, 0])], "ex": fis[np.argmin(fis[:, 0])],
-           "ps": fis[np.argmax(fis[:, 1])], "pi": fis[np.argmin(fis[:, 1])]}
+    out = {"ps": fis[np.argmax(fis[:, 1])], "pi": fis[np.argmin(fis[:, 1])]}
+    depth = np.where(np.isfinite(t_skin), 500.0 - t_skin, np.nan).reshape(gx.shape)   # skin z seen from the front
+    k = int(round(CREASE_SPAN / step))
+    crease = np.full(gx.shape, -np.inf)
+    crease[k:-k] = 0.5 * (depth[2 * k:] + depth[:-2 * k]) - depth[k:-k]
+    crease = np.nan_to_num(crease, nan=-np.inf)
+    opening = open_.reshape(gx.shape) | (crease > CREASE_MM)
+    labels, _ = ndimage.label(opening)
+    keep = np.unique(labels[open_.reshape(gx.shape)])
+    fissure = np.isin(labels, keep[keep > 0])
+    cols = np.flatnonzero(fissure.any(axis=0))
+    for name, col in (("en", cols.max()), ("ex", cols.min())):      # right eye: medial is +x
+        rows = np.flatnonzero(fissure[:, col])
+        row = rows[np.argmax(np.where(open_.reshape(gx.shape)[rows, col], np.inf, crease[rows, col]))]
+        i = row * len(xs) + col
+        out[name] = hit_eye[i] if open_[i] else hit_skin[i]
     used = np.unique(eyes.faces)
     out["pu"] = eyes.vertices[used[np.argmax(eyes.vertices[used, 2])]]     # corneal apex of this eye
     # Lid points lie on the skin next to the fissure's extreme: snap each to the closest skin point.
@@ -203,7 +253,10 @@ def right_landmarks(probe: Probe, skin: Mesh, regions: dict, eyes_r: Mesh, eye_c
     out["sbal"] = base[np.argmin(base[:, 1])]
     # ch: mouth corner: the mouth-region vertex the MakeHuman mouth-width target moves furthest sideways.
     out["ch"] = _corner(skin, regions["mouth_width"])
-    out["cph"] = probe.from_front([[CPH_X_FRACTION * out["ch"][0], mid["ls"][1] + CPH_ABOVE_LS]])[0]
+    # cph: on the philtrum column (CPH_X_FRACTION of the mouth half-width), where it meets the upper vermilion
+    # line: going up that column from the mouth corners' height, the first sample off the red lip.
+    col = front_profile(probe, out["ch"][1], mid["ls"][1] + CPH_SEARCH_ABOVE_LS, x=CPH_X_FRACTION * out["ch"][0])
+    out["cph"] = col[_lip_edge(np.arange(len(col))[::-1], _profile_weights(skin, col, regions["lips"]), "cph")]
     # go: the lateral surface (seen from the side) halfway in height between subaurale and gnathion,
     # GO_IN_FRONT_OF_SBA in front of subaurale: over the mandibular angle.
     go = probe.from_side([[0.5 * (out["sba"][1] + mid["gn"][1]), out["sba"][2] + GO_IN_FRONT_OF_SBA]], side=-1.0)[0]
@@ -261,7 +314,7 @@ def turning_point(skin: Mesh, y: float) -> np.ndarray:
 def place_skin_landmarks(skin: Mesh, regions: dict, eyes: Mesh, eye_centres: np.ndarray) -> dict:
     """name -> (3,) position for all 60 skin landmarks (snapped onto the skin)."""
     probe = Probe(skin)
-    mid = midline_landmarks(probe, skin, _corner(skin, regions["mouth_width"])[1])
+    mid = midline_landmarks(probe, skin, _corner(skin, regions["mouth_width"])[1], regions["lips"])
     side = eyes.vertex_data["side"]
     eyes_r = Mesh(eyes.vertices, eyes.faces[np.all(side[eyes.faces] == 0, axis=1)], "eye_r")
     right = right_landmarks(probe, skin, regions, eyes_r, eye_centres[0], mid)
