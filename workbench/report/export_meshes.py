@@ -8,8 +8,8 @@ import numpy as np
 
 from workbench.core.errors import InputError
 from workbench.core.io.atomic import atomic_open
+from workbench.core.io.gltf import GlbBuilder
 from workbench.core.model.head import PARTS
-from workbench.report.gltf import GlbBuilder
 
 ALIASES = {"teeth": ("upper_teeth", "lower_teeth"), "all": PARTS}
 # Same colours as the pictures (workbench.render.scene.COLOURS), kept here so exports need no VTK.
@@ -84,9 +84,8 @@ def write_glb_scene(head, path, parts=PARTS) -> list[Path]:
     glb = GlbBuilder()
     for p in _nonempty(head, parts):
         mesh = head.part(p)
-        glb.add_mesh(p, mesh.vertices, mesh.faces, glb.material(p, COLOURS.get(p, (0.8, 0.8, 0.8))))
-    with atomic_open(path, "wb") as fh:
-        fh.write(glb.to_bytes())
+        glb.add_mesh(p, mesh.vertices, mesh.faces, material=glb.material(p, COLOURS.get(p, (0.8, 0.8, 0.8))))
+    glb.write(path)
     return [Path(path)]
 
 
@@ -109,10 +108,10 @@ def write_age_series_glb(heads: list, path, parts=("skin",), names=None) -> list
             raise InputError(f"the heads of the age series do not share the {p} topology; they must all derive "
                              "from one head.")
         node = glb.add_mesh(p, base.part(p).vertices, base.part(p).faces,
-                            glb.material(p, COLOURS.get(p, (0.8, 0.8, 0.8))), shapes, names)
+                            material=glb.material(p, COLOURS.get(p, (0.8, 0.8, 0.8))), targets_mm=shapes,
+                            target_names=names)
         glb.doc["nodes"][node]["extras"] = {"base_age": base_age, "target_ages": [a for a, _ in heads[1:]]}
-    with atomic_open(path, "wb") as fh:
-        fh.write(glb.to_bytes())
+    glb.write(path)
     return [Path(path)]
 
 

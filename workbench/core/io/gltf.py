@@ -1,7 +1,8 @@
-"""glTF 2.0 reading (.gltf with .bin files or data: URIs, and binary .glb), plain or KHR_draco_mesh_compression.
+"""glTF 2.0 reading (.gltf with .bin files or data: URIs, and binary .glb), plain or KHR_draco_mesh_compression,
+and the one GLB writer (:class:`GlbBuilder`: named nodes, coloured materials, morph targets, weight animations).
 
-Every mesh primitive of the default scene is placed by its node's world transform and all are joined into one
-Mesh, in the file's units (glTF's are metres).
+Reading: every mesh primitive of the default scene is placed by its node's world transform and all are joined into
+one Mesh, in the file's units (glTF's are metres).
 """
 from __future__ import annotations
 
@@ -13,9 +14,13 @@ import numpy as np
 
 from workbench.core.errors import MeshReadError
 from workbench.core.geometry.mesh import Mesh
+from workbench.core.io.atomic import atomic_open
 
 _COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
 _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
+MM_PER_M = 1000.0
+FLOAT, UINT = 5126, 5125
+ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
 
 
 def read_gltf(path) -> Mesh:
@@ -162,3 +167,109 @@ def _accessor(doc, buffers, index: int) -> np.ndarray:
     raw = np.frombuffer(data, np.uint8, need - start, start)
     idx = np.arange(count)[:, None] * stride + np.arange(dtype.itemsize * width)[None, :]
     return np.ascontiguousarray(raw[idx]).view(dtype).reshape(count, width)
+
+
+class GlbBuilder:
+    """A glTF 2.0 binary (GLB) put together node by node, written by the spec
+    (https://registry.khronos.org/glTF/specs/2.0/glTF-2.0.html): one BIN chunk, float32 positions with the min/max
+    the spec requires, uint32 indices. trimesh writes plain scenes but not morph targets; this writes both.
+    """
+
+    def __init__(self, generator: str = "Head Shop"):
+        self.doc: dict = {"asset": {"version": "2.0", "generator": generator}, "scene": 0, "scenes": [{"nodes": []}],
+                          "nodes": [], "meshes": [], "materials": [], "accessors": [], "bufferViews": [],
+                          "buffers": []}
+        self.blob = bytearray()
+
+    def _view(self, data: bytes, target: int | None) -> int:
+        while len(self.blob) % 4:
+            self.blob.append(0)
+        view = {"buffer": 0, "byteOffset": len(self.blob), "byteLength": len(data)}
+        if target is not None:
+            view["target"] = target
+        self.doc["bufferViews"].append(view)
+        self.blob.extend(data)
+        return len(self.doc["bufferViews"]) - 1
+
+    def _accessor(self, array: np.ndarray, kind: str, target: int | None, bounds: bool) -> int:
+        """An accessor over ``array`` (float32 or uint32; (N, 3) for VEC3, flat for SCALAR)."""
+        comp = FLOAT if array.dtype == np.float32 else UINT
+        count = int(len(array) if kind == "VEC3" else array.size)
+        acc = {"bufferView": self._view(np.ascontiguousarray(array).tobytes(), target), "componentType": comp,
+               "count": count, "type": kind}
+        if bounds:
+            flat = array.reshape(count, -1)
+            acc["min"] = flat.min(axis=0).tolist()
+            acc["max"] = flat.max(axis=0).tolist()
+        self.doc["accessors"].append(acc)
+        return len(self.doc["accessors"]) - 1
+
+    def material(self, name: str, rgb) -> int:
+        """A double-sided, non-metallic material of colour ``rgb`` (3 floats 0..1); returns its index."""
+        self.doc["materials"].append({"name": name, "pbrMetallicRoughness": {
+            "baseColorFactor": [float(c) for c in rgb] + [1.0], "metallicFactor": 0.0, "roughnessFactor": 0.7},
+            "doubleSided": True})
+        return len(self.doc["materials"]) - 1
+
+    def add_mesh(self, name: str, vertices_mm: np.ndarray, faces: np.ndarray, *, material: int | None = None,
+                 targets_mm: list | np.ndarray | None = None, target_names: list | None = None,
+                 in_metres: bool = True) -> int:
+        """A node ``name`` with one triangle primitive; returns the node's index.
+
+        ``vertices_mm`` (V, 3) and ``faces`` (F, 3); ``targets_mm``: absolute vertex positions (V, 3) per morph
+        target (stored as displacements from the base, glTF 2.0 §3.7.2.2). ``in_metres``: positions stored in
+        metres (the glTF unit); else stored in mm under a node scale of 0.001, so a reader of the raw accessors
+        gets the mm values unrounded.
+        """
+        vertices_mm = np.asarray(vertices_mm, dtype=np.float64)
+        unit = MM_PER_M if in_metres else 1.0
+        v = (vertices_mm / unit).astype(np.float32)
+        prim = {"attributes": {"POSITION": self._accessor(v, "VEC3", ARRAY_BUFFER, True)},
+                "indices": self._accessor(np.asarray(faces, dtype=np.uint32).reshape(-1), "SCALAR",
+                                          ELEMENT_ARRAY_BUFFER, False), "mode": 4}
+        if material is not None:
+            prim["material"] = material
+        mesh: dict = {"name": name, "primitives": [prim]}
+        if targets_mm is not None:
+            prim["targets"] = [{"POSITION": self._accessor(
+                ((np.asarray(t, dtype=np.float64) - vertices_mm) / unit).astype(np.float32), "VEC3",
+                ARRAY_BUFFER, True)} for t in targets_mm]
+            mesh["weights"] = [0.0] * len(prim["targets"])
+            mesh["extras"] = {"targetNames": list(target_names or [])}
+        self.doc["meshes"].append(mesh)
+        node: dict = {"name": name, "mesh": len(self.doc["meshes"]) - 1}
+        if not in_metres:
+            node["scale"] = [1.0 / MM_PER_M] * 3
+        self.doc["nodes"].append(node)
+        self.doc["scenes"][0]["nodes"].append(len(self.doc["nodes"]) - 1)
+        return len(self.doc["nodes"]) - 1
+
+    def animate_weights(self, node: int, times_s: np.ndarray, weights: np.ndarray, name: str) -> int:
+        """An animation of ``node``'s morph weights: ``weights`` (T, targets) at ``times_s`` (T,), linear between
+        keys; returns the animation's index."""
+        t_acc = self._accessor(np.asarray(times_s, dtype=np.float32), "SCALAR", None, True)
+        w_acc = self._accessor(np.asarray(weights, dtype=np.float32).reshape(-1), "SCALAR", None, False)
+        self.doc.setdefault("animations", []).append(
+            {"name": name, "samplers": [{"input": t_acc, "output": w_acc, "interpolation": "LINEAR"}],
+             "channels": [{"sampler": 0, "target": {"node": node, "path": "weights"}}]})
+        return len(self.doc["animations"]) - 1
+
+    def to_bytes(self) -> bytes:
+        """The GLB file: header, JSON chunk (space-padded), BIN chunk (zero-padded)."""
+        while len(self.blob) % 4:
+            self.blob.append(0)
+        doc = dict(self.doc)
+        doc["buffers"] = [{"byteLength": len(self.blob)}]
+        if not doc["materials"]:
+            doc.pop("materials")
+        text = json.dumps(doc, separators=(",", ":")).encode()
+        text += b" " * (-len(text) % 4)
+        total = 12 + 8 + len(text) + 8 + len(self.blob)
+        return (struct.pack("<4sII", b"glTF", 2, total) + struct.pack("<I4s", len(text), b"JSON") + text
+                + struct.pack("<I4s", len(self.blob), b"BIN\0") + bytes(self.blob))
+
+    def write(self, path) -> Path:
+        """Write the GLB to ``path`` atomically (a temporary file, then renamed)."""
+        with atomic_open(path, "wb") as fh:
+            fh.write(self.to_bytes())
+        return Path(path)

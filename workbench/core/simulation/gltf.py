@@ -1,5 +1,5 @@
 """A simulated sequence as a glTF 2.0 binary (GLB): the rest skin plus one morph target per frame, and an
-animation whose weights switch the targets on in turn (written by hand to the glTF 2.0 specification)."""
+animation whose weights switch the targets on in turn (built by core/io/gltf.GlbBuilder, the one GLB writer)."""
 from __future__ import annotations
 
 import json
@@ -8,15 +8,9 @@ import struct
 import numpy as np
 
 from workbench.core.errors import InputError
-from workbench.core.io.atomic import atomic_open
+from workbench.core.io.gltf import FLOAT, GlbBuilder
 
 MAX_TARGETS = 240          # more frames are subsampled evenly (viewers slow down with many targets)
-_FLOAT, _UINT = 5126, 5125
-_ARRAY, _ELEMENTS = 34962, 34963
-
-
-def _pad(data: bytes, fill: bytes = b"\0") -> bytes:
-    return data + fill * (-len(data) % 4)
 
 
 def write_glb(path, faces: np.ndarray, frames: np.ndarray, times: np.ndarray, name: str = "skin") -> int:
@@ -28,57 +22,15 @@ def write_glb(path, faces: np.ndarray, frames: np.ndarray, times: np.ndarray, na
     keep = np.arange(1, len(frames))
     if len(keep) > MAX_TARGETS:
         keep = np.unique(np.linspace(1, len(frames) - 1, MAX_TARGETS).round().astype(int))
-    base = frames[0].astype(np.float32)
-    blobs, views, accessors = [], [], []
-
-    def add(array: np.ndarray, comp: int, kind: str, target: int | None, minmax: bool = False) -> int:
-        data = np.ascontiguousarray(array).tobytes()
-        offset = sum(len(b) for b in blobs)
-        blobs.append(_pad(data))
-        view = {"buffer": 0, "byteOffset": offset, "byteLength": len(data)}
-        if target:
-            view["target"] = target
-        views.append(view)
-        acc = {"bufferView": len(views) - 1, "componentType": comp,
-               "count": int(len(array) if kind != "SCALAR" else array.size), "type": kind}
-        if minmax:
-            flat = array.reshape(len(array), -1) if kind != "SCALAR" else array.reshape(-1, 1)
-            acc["min"] = [float(v) for v in flat.min(0)]
-            acc["max"] = [float(v) for v in flat.max(0)]
-        accessors.append(acc)
-        return len(accessors) - 1
-
-    pos = add(base, _FLOAT, "VEC3", _ARRAY, minmax=True)
-    idx = add(np.asarray(faces, dtype=np.uint32).reshape(-1), _UINT, "SCALAR", _ELEMENTS)
-    targets = [{"POSITION": add((frames[k] - frames[0]).astype(np.float32), _FLOAT, "VEC3", _ARRAY, True)}
-               for k in keep]
-    anim_times = np.concatenate([[times[0]], times[keep]]).astype(np.float32)
+    glb = GlbBuilder(generator="Head Shop simulate")
+    # The mesh is kept in mm (the node scales it to glTF's metres), so the targets are the frames' mm offsets.
+    node = glb.add_mesh(name, frames[0], faces, targets_mm=frames[keep],
+                        target_names=[f"t={times[k]:.4f}s" for k in keep], in_metres=False)
+    anim_times = np.concatenate([[times[0]], times[keep]])
     weights = np.zeros((len(anim_times), len(keep)), np.float32)
     weights[np.arange(1, len(anim_times)), np.arange(len(keep))] = 1.0
-    t_acc = add(anim_times, _FLOAT, "SCALAR", None, minmax=True)
-    w_acc = add(weights.reshape(-1), _FLOAT, "SCALAR", None)
-    doc = {
-        "asset": {"version": "2.0", "generator": "Head Shop simulate"},
-        "scene": 0, "scenes": [{"nodes": [0]}],
-        # The mesh is in mm; the node scales it to glTF's metres.
-        "nodes": [{"mesh": 0, "name": name, "scale": [0.001, 0.001, 0.001]}],
-        "meshes": [{"name": name, "primitives": [{"attributes": {"POSITION": pos}, "indices": idx,
-                                                  "targets": targets, "mode": 4}],
-                    "weights": [0.0] * len(keep),
-                    "extras": {"targetNames": [f"t={times[k]:.4f}s" for k in keep]}}],
-        "animations": [{"name": "simulation", "samplers": [{"input": t_acc, "output": w_acc,
-                                                            "interpolation": "LINEAR"}],
-                        "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}]}],
-        "buffers": [{"byteLength": sum(len(b) for b in blobs)}],
-        "bufferViews": views, "accessors": accessors,
-    }
-    js = _pad(json.dumps(doc, separators=(",", ":")).encode(), b" ")
-    binary = b"".join(blobs)
-    total = 12 + 8 + len(js) + 8 + len(binary)
-    with atomic_open(path, "wb") as fh:
-        fh.write(struct.pack("<4sII", b"glTF", 2, total))
-        fh.write(struct.pack("<I4s", len(js), b"JSON") + js)
-        fh.write(struct.pack("<I4s", len(binary), b"BIN\0") + binary)
+    glb.animate_weights(node, anim_times, weights, "simulation")
+    glb.write(path)
     return len(keep)
 
 
@@ -96,7 +48,7 @@ def read_glb(path) -> dict:
     def get(i):
         acc = doc["accessors"][i]
         view = doc["bufferViews"][acc["bufferView"]]
-        dtype = np.float32 if acc["componentType"] == _FLOAT else np.uint32
+        dtype = np.float32 if acc["componentType"] == FLOAT else np.uint32
         width = {"SCALAR": 1, "VEC3": 3}[acc["type"]]
         arr = np.frombuffer(binary, dtype, acc["count"] * width, view["byteOffset"])
         return arr.reshape(-1, 3) if width == 3 else arr
