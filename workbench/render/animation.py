@@ -6,10 +6,9 @@ from pathlib import Path
 import numpy as np
 
 from workbench.core.errors import InputError
+from workbench.core.model.parts import JAW_PARTS
 from workbench.core.simulation.jaw import jaw_rotation
 from workbench.render.pictures import build_scene, offscreen_plotter, snapshot, write_video
-
-JAW_PARTS = ("mandible", "lower_teeth", "tongue")
 
 
 def render_frames(head, animation, view="front", size=(480, 480), frames=None, progress=None) -> list:

@@ -6,6 +6,7 @@ import numpy as np
 from workbench.core.errors import WarpError
 from workbench.core.geometry.warp import SimilarityWarp, ThinPlateSpline
 from workbench.core.model.muscles import rebuild_muscles
+from workbench.core.model.parts import PARTS
 
 _STEP = 0.5  # mm: finite-difference step for the warp's local Jacobian
 
@@ -77,7 +78,7 @@ def warp_head(head, warp, thickness_scale: dict | None = None):
     names, b_old, b_new = skull_targets(head, warp, thickness_scale)
     # The skull follows its own landmarks, so tissue depth changes land on the bone, not the skin.
     bone_warp = _bone_warp(b_old, b_new, names)
-    for part in ("skull", "mandible", "upper_teeth", "lower_teeth", "tongue"):
+    for part in (p for p in PARTS if p not in ("skin", "eyes")):    # the skin and eyes follow their own rules
         mesh = head.part(part)
         setattr(out, part, mesh.with_vertices(bone_warp.transform(mesh.vertices)))
     out.jaw_hinge = bone_warp.transform(head.jaw_hinge)

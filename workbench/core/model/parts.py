@@ -17,6 +17,7 @@ class HasParts(Protocol):
 
 PARTS = ("skin", "skull", "mandible", "eyes", "upper_teeth", "lower_teeth", "tongue")
 BONES = ("skull", "mandible")
+JAW_PARTS = ("mandible", "lower_teeth", "tongue")     # the parts the jaw carries when it turns
 
 
 @dataclass

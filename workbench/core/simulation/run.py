@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from workbench.core.errors import Cancelled, InputError
+from workbench.core.model.parts import JAW_PARTS
 from workbench.core.simulation.integrator import Simulator
 from workbench.core.simulation.jaw import jaw_rotation
 from workbench.core.simulation.keyframes import Timeline
@@ -33,7 +34,7 @@ class Animation:
         """The head with frame ``frame``'s skin and the mandible, lower teeth and tongue turned by the jaw."""
         out = head.with_skin_vertices(self.skin[frame])
         rot, t = jaw_rotation(head.jaw_hinge, float(self.jaw[frame]))
-        for part in ("mandible", "lower_teeth", "tongue"):
+        for part in JAW_PARTS:
             mesh = head.part(part)
             if mesh.n_vertices:
                 setattr(out, part, mesh.with_vertices(mesh.vertices @ rot.T + t))
