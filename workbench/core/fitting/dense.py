@@ -218,141 +218,198 @@ def dense_fit(skin: Mesh, scan: Surface, *, reference: Mesh | None = None, sampl
     ``keep``: (V,) True for vertices that must not take data terms (beyond the neck cut, which is automatic).
     ``pins``: (SurfacePoints on the skin, targets (P, 3)) held there with weight ``PIN_WEIGHT`` (the landmarks
     the analyst placed: the dense pulls must not slide them along the surface).
+    ``stiffness``, ``bounds``, ``iterations``: per level (default STIFFNESS, BOUND_MM, ITERATIONS).
     Vertex count, order and triangles are kept; the result has no fold or new self-intersection relative to
     ``skin``: where a step would make one, the neighbourhood loses its data terms and is stiffened ×10, and the
-    step is solved again (the regulariser then carries it smoothly with its surroundings).
+    step is solved again (the regulariser then carries it smoothly with its surroundings). See :class:`DenseFit`.
     """
-    stiffness = STIFFNESS if stiffness is None else stiffness
-    bounds = BOUND_MM if bounds is None else bounds
-    iterations = ITERATIONS if iterations is None else iterations
-    t0 = time.perf_counter()
-    n, faces = skin.n_vertices, skin.faces
-    x0 = skin.vertices.copy()
-    x0_normals = skin.face_normals()
-    ref_normals = x0_normals if reference is None else reference.face_normals()
-    # a triangle already over in the start cannot be undone here: only its turning from the start counts
-    ref_normals = np.where(((ref_normals * x0_normals).sum(1) < 0)[:, None], x0_normals, ref_normals)
-    edges = unique_edges(faces)
-    no_data = _rings(faces, border_vertices(faces, n), BORDER_RINGS, n)
-    no_data |= _rings(faces, occluded(skin), OCCLUDED_RINGS, n)
-    if keep is not None:
-        no_data |= keep
-    if samples is None:
-        pts, f = scan.sample(SCAN_SAMPLES, seed=3, mask=~scan.border)
-        samples = (pts, scan.normals[f])
-    base_self = metrics.self_intersecting_faces(skin, edges)
-    x = x0.copy()
-    off = np.zeros(n, bool)
-    stiff = np.ones(n)
-    anchor = np.zeros(n)
-    levels: list = []
-    accepted = np.zeros(n, bool)   # filled by solve()
-    timings = {"correspond_s": 0.0, "solve_s": 0.0, "check_s": 0.0}
+    fit = DenseFit(skin, scan, reference=reference, samples=samples, keep=keep, pins=pins)
+    return fit.run(STIFFNESS if stiffness is None else stiffness, BOUND_MM if bounds is None else bounds,
+                   ITERATIONS if iterations is None else iterations)
 
-    cache: dict = {}
-    make_reg = _Regulariser(edges, n)
-    order: dict = {}                                   # one fill-reducing ordering for every solve
-    if pins is not None and len(pins[1]):
-        tri = faces[pins[0].triangles]
-        m = len(tri)
-        pin_b = sp.csr_matrix((pins[0].barycentric.ravel(), (np.repeat(np.arange(m), 3), tri.ravel())), shape=(m, n))
-        pin_t, pin_w = np.asarray(pins[1], float), np.full(m, PIN_WEIGHT)
-    else:
-        pin_b, pin_t, pin_w = sp.csr_matrix((0, n)), np.zeros((0, 3)), np.zeros(0)
 
-    def reg_of(stiff):                                 # rebuilt only after a back-off changed the stiffness
+@dataclass
+class Correspondence:
+    """Counterparts both ways at one skin shape, for one step's solve and its back-off re-solves."""
+
+    ok: np.ndarray                     # (V,) bool: the vertex has an accepted scan counterpart
+    w: np.ndarray                      # (V,) its robust weight (0 without one)
+    pull: np.ndarray                   # (V, 3) mm: where the vertex is pulled (its start where none)
+    dist: np.ndarray                   # (V,) mm to the counterpart (NaN where none)
+    b: sp.csr_matrix                   # (m, V) barycentric rows of the accepted scan → skin pulls
+    tb: np.ndarray                     # (m, 3) mm: their targets
+    wb: np.ndarray                     # (m,) their robust weights
+    tri: np.ndarray                    # (m, 3) the skin triangle each pull acts on
+    bound: float                       # mm: the step's largest accepted distance
+
+
+class DenseFit:
+    """The dense stage on one skin and one scan (:func:`dense_fit`): set up here, then :meth:`run` anneals the
+    stiffness level by level; each step finds counterparts (:meth:`correspond`), solves (:meth:`solve`) and backs
+    off around folds and crossings (:meth:`bad_faces`, :meth:`back_off`); :meth:`finish` makes the result
+    fold-free. The skin's state (positions, backed-off vertices, stiffness and anchor multipliers) lives here.
+    """
+
+    def __init__(self, skin: Mesh, scan: Surface, *, reference: Mesh | None = None, samples: tuple | None = None,
+                 keep: np.ndarray | None = None, pins: tuple | None = None):
+        self.t0 = time.perf_counter()
+        self.scan = scan
+        self.n, self.faces = n, faces = skin.n_vertices, skin.faces
+        self.x0 = skin.vertices.copy()
+        self.x0_normals = skin.face_normals()
+        ref_normals = self.x0_normals if reference is None else reference.face_normals()
+        # a triangle already over in the start cannot be undone here: only its turning from the start counts
+        self.ref_normals = np.where(((ref_normals * self.x0_normals).sum(1) < 0)[:, None], self.x0_normals,
+                                    ref_normals)
+        self.edges = unique_edges(faces)
+        self.no_data = _rings(faces, border_vertices(faces, n), BORDER_RINGS, n)
+        self.no_data |= _rings(faces, occluded(skin), OCCLUDED_RINGS, n)
+        if keep is not None:
+            self.no_data |= keep
+        if samples is None:
+            pts, f = scan.sample(SCAN_SAMPLES, seed=3, mask=~scan.border)
+            samples = (pts, scan.normals[f])
+        self.samples = samples
+        self.base_self = metrics.self_intersecting_faces(skin, self.edges)
+        self.x = self.x0.copy()
+        self.off = np.zeros(n, bool)              # backed off: no data terms, held at the TPS skin
+        self.stiff = np.ones(n)                   # per-vertex stiffness multiplier (×10 per back-off)
+        self.anchor = np.zeros(n)                 # weight holding a backed-off vertex at the TPS skin
+        self.accepted = np.zeros(n, bool)         # the last solve's vertices with a counterpart
+        self.levels: list = []
+        self.timings = {"correspond_s": 0.0, "solve_s": 0.0, "check_s": 0.0}
+        self.make_reg = _Regulariser(self.edges, n)
+        self.reg_key: bytes | None = None         # the stiffness the cached regulariser was built for
+        self.reg: sp.csr_matrix | None = None
+        self.order: dict = {}                     # one fill-reducing ordering for every solve
+        if pins is not None and len(pins[1]):
+            tri = faces[pins[0].triangles]
+            m = len(tri)
+            self.pin_b = sp.csr_matrix((pins[0].barycentric.ravel(), (np.repeat(np.arange(m), 3), tri.ravel())),
+                                       shape=(m, n))
+            self.pin_t, self.pin_w = np.asarray(pins[1], float), np.full(m, PIN_WEIGHT)
+        else:
+            self.pin_b, self.pin_t, self.pin_w = sp.csr_matrix((0, n)), np.zeros((0, 3)), np.zeros(0)
+        # Lower bounds of the distances between skin vertices and the scan, and between scan samples and the
+        # skin: a point of the skin moves no farther than its vertices, so a distance shrinks by at most that
+        # motion. What is certainly beyond a step's bound (shoulders, hair, the back of the head of a face scan)
+        # is not queried.
+        self.low_v = np.zeros(n)                  # per vertex, a distance to the scan it is not closer than …
+        self.low_v_at = self.x0.copy()            # … measured at these positions
+        self.low_s = np.zeros(len(samples[0]))    # per scan sample, the same towards the skin …
+        self.low_s_at = np.zeros(len(samples[0]))  # … at this much skin motion so far
+        self.moved = 0.0                          # mm: the most any vertex moved, summed over the queries
+        self.last_x = self.x0.copy()              # the skin of the last query
+
+    def run(self, stiffness, bounds, iterations) -> DenseResult:
+        """Every level (stiff → soft), each ``iterations`` steps, then :meth:`finish`."""
+        per_level = list(iterations) if np.ndim(iterations) else [int(iterations)] * len(stiffness)
+        for alpha, bound, count in zip(stiffness, bounds, per_level):
+            for _ in range(count):
+                self.step(alpha, bound)
+        return self.finish()
+
+    def step(self, alpha: float, bound: float) -> None:
+        """Counterparts, one solve, and re-solves that back off around folds and crossings."""
+        c = self.correspond(bound, self.x)
+        new = self.solve(alpha, c)
+        # undo folds and crossings before going softer: a fold that comes back takes a wider neighbourhood;
+        # crossings are looked for after the first solve of a step, and again while they persist
+        crossed = True
+        for round_ in range(BACKOFF_ROUNDS):
+            bad, crossed = self.bad_faces(new, crossed)
+            if not bad.any():
+                break
+            self.back_off(bad, BACKOFF_RING0 + round_ // 2)
+            new = self.solve(alpha, c)
+        self.x = new
+
+    def regulariser(self, stiff: np.ndarray) -> sp.csr_matrix:
+        """The regulariser for ``stiff``, rebuilt only after a back-off changed the stiffness."""
         key = stiff.tobytes()
-        if cache.get("key") != key:
-            cache["key"], cache["reg"] = key, make_reg(stiff)
-        return cache["reg"]
+        if self.reg_key != key:
+            self.reg_key, self.reg = key, self.make_reg(stiff)
+        return self.reg
 
-    # Lower bounds of the distances between skin vertices and the scan, and between scan samples and the skin:
-    # a point of the skin moves no farther than its vertices, so a distance shrinks by at most that motion. What
-    # is certainly beyond a step's bound (shoulders, hair, the back of the head of a face scan) is not queried.
-    low = {"v": np.zeros(n), "v_at": x0.copy(), "s": np.zeros(len(samples[0])), "s_at": np.zeros(len(samples[0])),
-           "moved": 0.0, "x": x0.copy()}
-
-    def correspond(bound, x) -> dict:
-        """Counterparts both ways at the current skin (reused by back-off re-solves of the same step)."""
+    def correspond(self, bound: float, x: np.ndarray) -> Correspondence:
+        """Counterparts both ways at skin ``x`` (V, 3) (reused by back-off re-solves of the same step)."""
         ta = time.perf_counter()
-        cur = Mesh(x, faces)
+        n = self.n
+        cur = Mesh(x, self.faces)
         nrm = cur.vertex_normals()
-        ask = (low["v"] - np.linalg.norm(x - low["v_at"], axis=1) <= bound + QUERY_MARGIN) & ~no_data
+        ask = (self.low_v - np.linalg.norm(x - self.low_v_at, axis=1) <= bound + QUERY_MARGIN) & ~self.no_data
         target, tn, dist, ok = x.copy(), nrm.copy(), np.full(n, np.nan), np.zeros(n, bool)
-        target[ask], tn[ask], dist[ask], ok[ask], low["v"][ask] = _counterparts(x[ask], nrm[ask], scan, bound)
-        low["v_at"][ask] = x[ask]
-        low["moved"] += float(np.linalg.norm(x - low["x"], axis=1).max())
-        low["x"] = x.copy()
-        ask = low["s"] - (low["moved"] - low["s_at"]) <= bound + QUERY_MARGIN
-        b, tb, wb, tri, low["s"][ask] = _scan_pulls(cur, samples[0][ask], samples[1][ask], bound, no_data)
-        low["s_at"][ask] = low["moved"]
-        timings["correspond_s"] += time.perf_counter() - ta
-        return {"ok": ok, "w": np.where(ok, _robust(np.nan_to_num(dist), bound), 0.0),
-                "pull": np.where(ok[:, None], _pull(x, target, tn), x0), "dist": dist,
-                "b": b, "tb": tb, "wb": wb, "tri": tri, "bound": bound}
+        target[ask], tn[ask], dist[ask], ok[ask], self.low_v[ask] = _counterparts(x[ask], nrm[ask], self.scan,
+                                                                                  bound)
+        self.low_v_at[ask] = x[ask]
+        self.moved += float(np.linalg.norm(x - self.last_x, axis=1).max())
+        self.last_x = x.copy()
+        ask = self.low_s - (self.moved - self.low_s_at) <= bound + QUERY_MARGIN
+        b, tb, wb, tri, self.low_s[ask] = _scan_pulls(cur, self.samples[0][ask], self.samples[1][ask], bound,
+                                                      self.no_data)
+        self.low_s_at[ask] = self.moved
+        self.timings["correspond_s"] += time.perf_counter() - ta
+        return Correspondence(ok=ok, w=np.where(ok, _robust(np.nan_to_num(dist), bound), 0.0),
+                              pull=np.where(ok[:, None], _pull(x, target, tn), self.x0), dist=dist,
+                              b=b, tb=tb, wb=wb, tri=tri, bound=bound)
 
-    def solve(alpha, c) -> np.ndarray:
+    def solve(self, alpha: float, c: Correspondence) -> np.ndarray:
+        """The skin (V, 3) mm at membrane weight ``alpha`` with the data terms of ``c`` (less backed-off ones)."""
         tb_ = time.perf_counter()
-        ok = c["ok"] & ~off
-        w = np.where(ok, c["w"], 0.0)
-        w_all = w + anchor                             # backed-off vertices are held at the TPS skin
-        rhs_v = (w[:, None] * c["pull"] + anchor[:, None] * x0) / np.maximum(w_all, 1e-12)[:, None]
-        rows = ~off[c["tri"]].any(1)
+        ok = c.ok & ~self.off
+        w = np.where(ok, c.w, 0.0)
+        w_all = w + self.anchor                        # backed-off vertices are held at the TPS skin
+        rhs_v = (w[:, None] * c.pull + self.anchor[:, None] * self.x0) / np.maximum(w_all, 1e-12)[:, None]
+        rows = ~self.off[c.tri].any(1)
         # the softest levels are for the skin the scan sees: a vertex without a counterpart of its own stays stiffer
-        s_eff = stiff * np.where(ok, 1.0, NODATA_STIFFNESS / alpha) if NODATA_STIFFNESS > alpha else stiff
-        new = _solve(alpha * reg_of(s_eff), w_all, rhs_v, sp.vstack([c["b"][rows], pin_b]).tocsr(),
-                     np.r_[SCAN_WEIGHT * c["wb"][rows], pin_w], np.vstack([c["tb"][rows], pin_t]), x0, order)
-        timings["solve_s"] += time.perf_counter() - tb_
-        accepted[:] = ok
-        levels.append({"stiffness": alpha, "bound_mm": c["bound"], "vertices": int(ok.sum()),
-                       "scan_pulls": int(rows.sum()), "backed_off": int(off.sum()),
-                       "median_pull_mm": float(np.nanmedian(c["dist"][ok])) if ok.any() else float("nan")})
+        s_eff = self.stiff * np.where(ok, 1.0, NODATA_STIFFNESS / alpha) if NODATA_STIFFNESS > alpha else self.stiff
+        new = _solve(alpha * self.regulariser(s_eff), w_all, rhs_v, sp.vstack([c.b[rows], self.pin_b]).tocsr(),
+                     np.r_[SCAN_WEIGHT * c.wb[rows], self.pin_w], np.vstack([c.tb[rows], self.pin_t]), self.x0,
+                     self.order)
+        self.timings["solve_s"] += time.perf_counter() - tb_
+        self.accepted[:] = ok
+        self.levels.append({"stiffness": alpha, "bound_mm": c.bound, "vertices": int(ok.sum()),
+                            "scan_pulls": int(rows.sum()), "backed_off": int(self.off.sum()),
+                            "median_pull_mm": float(np.nanmedian(c.dist[ok])) if ok.any() else float("nan")})
         return new
 
-    def bad_faces(x, self_check: bool) -> tuple:
-        """Folded faces (and, with ``self_check``, faces newly crossing another); whether any crossed."""
+    def bad_faces(self, x: np.ndarray, self_check: bool) -> tuple[np.ndarray, bool]:
+        """Folded faces (F,) of skin ``x`` (and, with ``self_check``, faces newly crossing another); whether any
+        crossed."""
         tc = time.perf_counter()
-        bad = _folds(x0_normals, ref_normals, faces, x)
+        bad = _folds(self.x0_normals, self.ref_normals, self.faces, x)
         crossed = False
         if self_check:
-            cross = np.setdiff1d(metrics.self_intersecting_faces(Mesh(x, faces), edges), base_self)
+            cross = np.setdiff1d(metrics.self_intersecting_faces(Mesh(x, self.faces), self.edges), self.base_self)
             bad[cross] = True
             crossed = len(cross) > 0
-        timings["check_s"] += time.perf_counter() - tc
+        self.timings["check_s"] += time.perf_counter() - tc
         return bad, crossed
 
-    def back_off(bad, rings: int) -> None:
-        near = _rings(faces, np.isin(np.arange(n), faces[bad].ravel()), rings, n)
-        off[near] = True
-        stiff[near] *= 10.0
-        anchor[near] = np.maximum(anchor[near] * 10.0, ANCHOR)
+    def back_off(self, bad: np.ndarray, rings: int) -> None:
+        """The vertices of the ``bad`` faces and ``rings`` edges around: data terms dropped, stiffened ×10, held
+        at the TPS skin ×10 harder."""
+        near = _rings(self.faces, np.isin(np.arange(self.n), self.faces[bad].ravel()), rings, self.n)
+        self.off[near] = True
+        self.stiff[near] *= 10.0
+        self.anchor[near] = np.maximum(self.anchor[near] * 10.0, ANCHOR)
 
-    per_level = list(iterations) if np.ndim(iterations) else [int(iterations)] * len(stiffness)
-    for _level, (alpha, bound, count) in enumerate(zip(stiffness, bounds, per_level)):
-        for _it in range(count):
-            c = correspond(bound, x)
-            new = solve(alpha, c)
-            # undo folds and crossings before going softer: a fold that comes back takes a wider neighbourhood;
-            # crossings are looked for after the first solve of a step, and again while they persist
-            crossed = True
-            for round_ in range(BACKOFF_ROUNDS):
-                bad, crossed = bad_faces(new, crossed)
-                if not bad.any():
-                    break
-                back_off(bad, BACKOFF_RING0 + round_ // 2)
-                new = solve(alpha, c)
-            x = new
-    bad = bad_faces(x, True)[0]
-    if bad.any():   # still folded: blend back to the fold-free TPS skin around it, over three rings
-        seed = np.isin(np.arange(n), faces[bad].ravel())
-        hold = sum(_rings(faces, seed, r, n).astype(float) for r in (1, 2, 3)) / 3.0   # 1, 2/3, 1/3 by ring
-        x = x0 + (1.0 - hold)[:, None] * (x - x0)
-        off |= hold > 0
-        if bad_faces(x, True)[0].any():   # last resort: the stage is dropped rather than a folded skin returned
-            x, off[:] = x0.copy(), True
-            accepted[:] = False
-    timings["total_s"] = time.perf_counter() - t0
-    return DenseResult(x, x0, accepted & ~off, off, timings, levels)
+    def finish(self) -> DenseResult:
+        """Still folded: blend back to the fold-free TPS skin around it, over three rings; as a last resort, the
+        stage is dropped rather than a folded skin returned."""
+        x, off, faces, n = self.x, self.off, self.faces, self.n
+        bad = self.bad_faces(x, True)[0]
+        if bad.any():
+            seed = np.isin(np.arange(n), faces[bad].ravel())
+            hold = sum(_rings(faces, seed, r, n).astype(float) for r in (1, 2, 3)) / 3.0   # 1, 2/3, 1/3 by ring
+            x = self.x0 + (1.0 - hold)[:, None] * (x - self.x0)
+            off |= hold > 0
+            if self.bad_faces(x, True)[0].any():
+                x, off[:] = self.x0.copy(), True
+                self.accepted[:] = False
+        self.x = x
+        self.timings["total_s"] = time.perf_counter() - self.t0
+        return DenseResult(x, self.x0, self.accepted & ~off, off, self.timings, self.levels)
 
 
 def follow_warp(ref_skin: Mesh, fitted: np.ndarray, landmarks_ref: np.ndarray, landmarks_fit: np.ndarray,
