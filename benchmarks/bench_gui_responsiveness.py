@@ -147,12 +147,12 @@ def wait(app, trace, seconds: float = 0.0, until=None, timeout: float = 300.0) -
 
 
 def run_fit(app, w, trace, scan, truth) -> tuple:
-    w.open_path(scan)
+    w.files.open(scan)
     wait(app, trace, 0.5)
     w.landmark_panel.auto_predict.setChecked(True)
     for name in ("prn", "en_r", "en_l"):
-        w.place_landmark(name, truth[name])
-    w.accept_predicted()
+        w.landmark_panel.place(name, truth[name])
+    w.landmarking.accept_predicted()
     wait(app, trace, 0.5)
     panel = w.refinement_panel
     panel.iterations.setValue(2)
@@ -172,7 +172,7 @@ def run_fit(app, w, trace, scan, truth) -> tuple:
 
 
 def run_sim(app, w, trace) -> tuple:
-    w.open_reference()
+    w.files.open_reference()
     wait(app, trace, 0.5)
     panel = w.simulation_panel
     w.raise_panel("simulation")
@@ -229,7 +229,7 @@ def main() -> None:
     w = MainWindow()
     w.resize(1500, 950)
     w.show()
-    w.open_reference()
+    w.files.open_reference()
     wait(app, trace, 1.0)
     a = time.perf_counter()
     wait(app, trace, 2.0)
@@ -263,7 +263,7 @@ def main() -> None:
 
     for what, run, during, after, accepted, load in rows:
         print(f"| {what} | {run} | {during:.0f} | {cell(after)} | {cell(accepted)} | {load:.2f} |")
-    w._force_close = True
+    w.messages.unattended = True
     w.close()
 
 

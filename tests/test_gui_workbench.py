@@ -27,7 +27,7 @@ def window(qtbot):
     w.show()
     qtbot.waitExposed(w)
     yield w
-    w._force_close = True
+    w.messages.unattended = True
     w.close()
 
 
@@ -96,18 +96,18 @@ def _display_point(window, world) -> QPoint:
 
 
 def test_window_opens_on_the_reference_head_and_renders_it(window, qtbot, tmp_path):
-    window.open_reference()
+    window.files.open_reference()
     qtbot.wait(300)
     arr = _image_array(window.viewer.widget)
     assert _skin_pixels(arr) > 0.05, "the 3D view shows no skin: a black or empty view"
     shot = window.save_screenshot(tmp_path / "window.png")
     assert shot.stat().st_size > 20_000
     assert window.viewer.scene is not None and "skin" in window.viewer.scene.actors
-    assert "Reference head" in window.status_label.text()
+    assert "Reference head" in window.messages.label.text()
 
 
 def test_views_and_toggles_change_the_picture(window, qtbot):
-    window.open_reference()
+    window.files.open_reference()
     qtbot.wait(200)
     front = _image_array(window.viewer.widget)
     window.viewer.view("profile_right")
@@ -149,12 +149,12 @@ def synthetic_scan(tmp_path_factory):
 
 def test_landmark_clicks_prediction_fit_age_undo_save_reopen(window, qtbot, tmp_path, synthetic_scan):
     path, truth = synthetic_scan
-    assert window.open_path(path)
+    assert window.files.open(path)
     qtbot.wait(300)
-    assert window.scan_mesh is not None and window.case.scan is not None
-    unit = window.scan_mesh.extent().max()
+    assert window.case.scan_mesh is not None and window.case.scan is not None
+    unit = window.case.scan_mesh.extent().max()
     assert 120 < unit < 400, f"scan read as {unit:.0f} mm across: the cm scan was not converted to mm"
-    scale = window.scan_mesh.extent().max() / (np.ptp(np.array(list(truth.values())), axis=0).max())
+    scale = window.case.scan_mesh.extent().max() / (np.ptp(np.array(list(truth.values())), axis=0).max())
     truth_mm = {n: p * scale for n, p in truth.items()}
     window.viewer.view("front")
     qtbot.wait(300)
@@ -166,12 +166,12 @@ def test_landmark_clicks_prediction_fit_age_undo_save_reopen(window, qtbot, tmp_
         assert placed.status == "placed"
         assert np.linalg.norm(placed.position - truth_mm[name]) < 6.0, f"{name} placed far from the click"
     # From three placed landmarks the others are predicted by the warp, in a job process (the window stays free).
-    qtbot.waitUntil(lambda: len(window.case.landmarks) >= 53 and not window.predicting(), timeout=60_000)
+    qtbot.waitUntil(lambda: len(window.case.landmarks) >= 53 and not window.landmarking.predicting(), timeout=60_000)
     predicted = [lm for lm in window.case.landmarks.values() if lm.status in ("predicted", "mid-air")]
     assert len(predicted) >= 50
     err = [np.linalg.norm(lm.position - truth_mm[lm.name]) for lm in predicted if lm.status == "predicted"]
     assert np.median(err) < 10.0
-    window.accept_predicted()
+    window.landmarking.accept_predicted()
     # The fit runs in the worker: the progress bar moves and the event loop stays responsive.
     seen = []
     panel = window.refinement_panel
@@ -223,22 +223,22 @@ def test_landmark_clicks_prediction_fit_age_undo_save_reopen(window, qtbot, tmp_
     assert window.case.head is aged
     # Save, reopen in a fresh window, compare.
     out = tmp_path / "case.hcase"
-    assert window.save_to(out)
+    assert window.files.save_to(out)
     assert not window.case.dirty
     from workbench.gui.main_window import MainWindow
 
     other = MainWindow()
     qtbot.addWidget(other)
-    assert other.open_path(out)
+    assert other.files.open(out)
     np.testing.assert_allclose(other.case.head.skin.vertices, aged.skin.vertices, atol=1e-9)
     assert set(other.case.landmarks) == set(window.case.landmarks)
     assert other.case.head.age == pytest.approx(5.0)
-    other._force_close = True
+    other.messages.unattended = True
     other.close()
 
 
 def test_simulation_runs_in_a_thread_without_blocking_the_window(window, qtbot):
-    window.open_reference()
+    window.files.open_reference()
     panel = window.simulation_panel
     window.raise_panel("simulation")
     rest = window.case.head.skin.vertices.copy()
@@ -257,26 +257,26 @@ def test_simulation_runs_in_a_thread_without_blocking_the_window(window, qtbot):
 
 
 def test_unreadable_files_are_reported_and_the_case_is_kept(window, qtbot, tmp_path):
-    window.open_reference()
+    window.files.open_reference()
     before = window.case
     bad = tmp_path / "broken.ply"
     bad.write_bytes(b"ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n")
-    assert not window.open_path(bad)
+    assert not window.files.open(bad)
     assert window.case is before
-    assert "broken.ply" in window.last_error[0]
+    assert "broken.ply" in window.messages.last_error[0]
     newer = tmp_path / "newer.hcase"
     import json
     import zipfile
 
     with zipfile.ZipFile(newer, "w") as zf:
         zf.writestr("manifest.json", json.dumps({"format": "headshop-case", "version": 999}))
-    assert not window.open_path(newer)
-    assert "newer" in window.last_error[1]
+    assert not window.files.open(newer)
+    assert "newer" in window.messages.last_error[1]
     assert window.case is before
 
 
 def test_norm_table_editor_refuses_a_negative_sd_naming_the_row(window, qtbot):
-    window.open_reference()
+    window.files.open_reference()
     panel = window.norms_panel
     assert panel.validate()
     col = panel.model.columns.index("sd_mm")
@@ -292,17 +292,17 @@ def test_prediction_runs_as_a_job_and_follows_the_last_placement(window, qtbot, 
     from workbench.document.operations import predict_case_landmarks
 
     path, truth = synthetic_scan
-    assert window.open_path(path)
-    scale = window.scan_mesh.extent().max() / (np.ptp(np.array(list(truth.values())), axis=0).max())
+    assert window.files.open(path)
+    scale = window.case.scan_mesh.extent().max() / (np.ptp(np.array(list(truth.values())), axis=0).max())
     for name in ("prn", "en_r", "en_l", "ch_r", "ch_l"):      # placed faster than the predictions run
-        assert window.place_landmark(name, truth[name] * scale)
+        assert window.landmark_panel.place(name, truth[name] * scale)
         if name == "en_l":
-            assert window.predicting()                          # the third placement started a job …
+            assert window.landmarking.predicting()                          # the third placement started a job …
     assert "pg" not in window.case.landmarks                    # … and the window did not wait for it
-    qtbot.waitUntil(lambda: "pg" in window.case.landmarks and not window.predicting(), timeout=60_000)
+    qtbot.waitUntil(lambda: "pg" in window.case.landmarks and not window.landmarking.predicting(), timeout=60_000)
     placed = {n: lm.position for n, lm in window.case.landmarks.items() if lm.status == "placed"}
     assert sorted(placed) == ["ch_l", "ch_r", "en_l", "en_r", "prn"]
-    want = predict_case_landmarks(window.case, window.scan_mesh, placed)
+    want = predict_case_landmarks(window.case, window.case.scan_mesh, placed)
     for n in ("pg", "ex_r", "sn", "al_l"):                     # predicted from all five, not from the first three
         np.testing.assert_allclose(window.case.landmarks[n].position, want[n].position, atol=1e-6)
 
@@ -311,11 +311,11 @@ def _open_and_place_three(window, synthetic_scan):
     """Open the synthetic scan and place prn, en_r and en_l (the third starts a prediction job).
     Returns the scan's path and a function that places one more landmark at its true position."""
     path, truth = synthetic_scan
-    assert window.open_path(path)
-    scale = window.scan_mesh.extent().max() / (np.ptp(np.array(list(truth.values())), axis=0).max())
+    assert window.files.open(path)
+    scale = window.case.scan_mesh.extent().max() / (np.ptp(np.array(list(truth.values())), axis=0).max())
 
     def place(name):
-        return window.place_landmark(name, truth[name] * scale)
+        return window.landmark_panel.place(name, truth[name] * scale)
 
     for name in ("prn", "en_r", "en_l"):
         assert place(name)
@@ -326,51 +326,51 @@ def test_prediction_of_a_case_replaced_meanwhile_is_dropped(window, qtbot, synth
     # the result of a prediction that was running when another case was opened belongs to the old case: it must
     # neither land in the new one nor ask for a prediction there (which would report "0 landmark(s) placed")
     path, place = _open_and_place_three(window, synthetic_scan)
-    assert window.predicting() and place("ch_r")
-    assert window._predict_again                             # the old case asked again meanwhile
-    old, window.last_error = window.case, None
-    assert window.open_path(path) and window.case is not old
-    qtbot.waitUntil(lambda: window._predict_handle is None, timeout=60_000)
+    assert window.landmarking.predicting() and place("ch_r")
+    assert window.landmarking.asked_again                             # the old case asked again meanwhile
+    old, window.messages.last_error = window.case, None
+    assert window.files.open(path) and window.case is not old
+    qtbot.waitUntil(lambda: not window.landmarking.pending, timeout=60_000)
     qtbot.wait(200)
     assert len(window.case.landmarks) == 0, dict(window.case.landmarks)
-    assert window.last_error is None, window.last_error
+    assert window.messages.last_error is None, window.messages.last_error
     assert not any(lm.status == "predicted" for lm in old.landmarks.values())
 
 
 def test_closing_the_window_waits_for_a_running_prediction(window, qtbot, synthetic_scan):
     _open_and_place_three(window, synthetic_scan)
-    handle = window._predict_handle
+    handle = window.landmarking._predict_handle
     assert handle is not None and handle.is_running()
-    window._force_close = True
+    window.messages.unattended = True
     window.close()
     assert not handle.is_running()          # its thread ended with the window, not after it
 
 
 def test_landmark_undo_redo_and_lock(window, qtbot, synthetic_scan):
     path, _truth = synthetic_scan
-    assert window.open_path(path)
-    p = window.scan_mesh.vertices[100]
+    assert window.files.open(path)
+    p = window.case.scan_mesh.vertices[100]
     window.landmark_panel.auto_predict.setChecked(False)
-    assert window.place_landmark("prn", p)
+    assert window.landmark_panel.place("prn", p)
     first = window.case.landmarks["prn"].position.copy()
-    assert window.place_landmark("prn", window.scan_mesh.vertices[200])
+    assert window.landmark_panel.place("prn", window.case.scan_mesh.vertices[200])
     window.undo_stack.undo()
     np.testing.assert_allclose(window.case.landmarks["prn"].position, first)
     window.undo_stack.redo()
     assert not np.allclose(window.case.landmarks["prn"].position, first)
-    window.toggle_lock("prn")
+    window.landmarking.toggle_lock("prn")
     assert window.case.landmarks["prn"].locked
     moved_to = window.case.landmarks["prn"].position.copy()
-    window._force_close = True   # no modal box in the test
-    assert not window.place_landmark("prn", window.scan_mesh.vertices[300])
+    window.messages.unattended = True   # no modal box in the test
+    assert not window.landmark_panel.place("prn", window.case.scan_mesh.vertices[300])
     np.testing.assert_allclose(window.case.landmarks["prn"].position, moved_to)
 
 
 def test_automatic_initialisation_proposes_landmarks_near_the_truth(window, qtbot, synthetic_scan):
     path, truth = synthetic_scan
-    assert window.open_path(path)
-    scale = window.scan_mesh.extent().max() / (np.ptp(np.array(list(truth.values())), axis=0).max())
-    window.auto_initialise()
+    assert window.files.open(path)
+    scale = window.case.scan_mesh.extent().max() / (np.ptp(np.array(list(truth.values())), axis=0).max())
+    window.landmarking.auto_initialise()
     qtbot.waitUntil(lambda: len(window.case.landmarks) >= 40, timeout=120_000)
     on_scan = [lm for lm in window.case.landmarks.values() if lm.status == "predicted"]
     err = [np.linalg.norm(lm.position - truth[lm.name] * scale) for lm in on_scan]

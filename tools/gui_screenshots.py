@@ -56,7 +56,7 @@ def main(out: Path) -> None:
     w.resize(1600, 1000)
     w.show()
     settle(app)
-    w.open_reference()
+    w.files.open_reference()
     w.viewer.view("three_quarter")
     w.raise_panel("norms")
     w.norms_panel.plot_measurement("zy-zy")
@@ -76,17 +76,17 @@ def main(out: Path) -> None:
     settle(app)
     w.save_screenshot(out / "gui-aging.png")
     with tempfile.TemporaryDirectory() as tmp:
-        w._force_close = True
+        w.messages.unattended = True
         path, truth = synthetic_scan(Path(tmp))
-        w.open_path(path)
-        w._force_close = False
+        w.files.open(path)
+        w.messages.unattended = False
         settle(app)
         w.viewer.view("front")
         w.raise_panel("landmarks")
         ref = w.refinement_panel
         for name in ("prn", "en_r", "en_l"):      # three clicks' worth: the rest is predicted by the warp
             w.landmark_panel.select(name)
-            w.place_landmark(name, truth[name])
+            w.landmark_panel.place(name, truth[name])
         w.landmark_panel.select("ex_r")
         settle(app)
         w.save_screenshot(out / "gui-landmarking.png")
@@ -98,7 +98,7 @@ def main(out: Path) -> None:
             settle(app, 100)
         settle(app)
         w.save_screenshot(out / "gui-refinement.png")
-    w._force_close = True
+    w.messages.unattended = True
     w.close()
     print(f"screenshots written to {out}")
 

@@ -1,4 +1,4 @@
-"""`headshop gui [CASE|SCAN] [--screenshot OUT.png --exit]`: the Qt workbench."""
+"""`headshop gui [CASE|HEAD|SCAN] [--screenshot OUT.png --exit]`: the Qt workbench."""
 from __future__ import annotations
 
 import sys
@@ -6,7 +6,8 @@ import sys
 
 def register(sub) -> None:
     p = sub.add_parser("gui", help="open the workbench window (on the reference head when no file is given)")
-    p.add_argument("path", nargs="?", help="a case file, a head file or a scan mesh to open")
+    p.add_argument("path", nargs="?", help="a case file (.hcase), a head file (.head; `reference` or `reference:m` "
+                   "for the bundled heads) or a scan mesh to open")
     p.add_argument("--screenshot", metavar="OUT.png", help="save a picture of the whole window once it has rendered")
     p.add_argument("--exit", action="store_true", help="close the window after the screenshot (for automation)")
     p.add_argument("--panel", help="bring this panel to the front: landmarks, refinement, norms, aging, simulation")

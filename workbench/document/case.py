@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.core.errors import InputError, LandmarkError
+from workbench.core.geometry.mesh import Mesh
 from workbench.core.model.head import HeadModel
 from workbench.document.audit import AuditLog, file_sha256
 from workbench.document.events import EventEmitter
@@ -99,6 +100,7 @@ class Case:
 
     def __init__(self):
         self.scans: list[ScanInput] = []
+        self.scan_mesh: Mesh | None = None           # the first scan as read (scan frame, mm); not in the case file
         self.sources: list[ScanInput] = []           # other input files: head files, norm tables
         self.reference: str = "reference:f"          # the head the fit starts from
         self.head: HeadModel | None = None            # the current head (what the view shows)
@@ -117,7 +119,13 @@ class Case:
         self.audit = AuditLog()
         self.events = EventEmitter()
         self.path: Path | None = None
+        # The saved file's digest and signature as read or written (workbench/document/integrity.py); {} if none.
+        self.integrity: dict = {}
         self._dirty = False
+
+    def __getstate__(self) -> dict:
+        """A case sent to a job process travels without its scan mesh: the jobs read the scan file, or are given it."""
+        return {**self.__dict__, "scan_mesh": None}
 
     # -- construction -----------------------------------------------------------------------------
     @staticmethod

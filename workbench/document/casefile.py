@@ -3,6 +3,9 @@
 Top level: the current head exactly as in a head file (``manifest.json``, ``arrays/``, ``meshes/``), with
 format ``headshop-case`` and the case state under ``manifest["case"]``. Other heads (fitted, aged, ...) lie
 under ``heads/<key>/`` with their own manifest and checksums. Documented in docs/file-formats.md ("Case file").
+The manifest's ``integrity`` holds the digest of the whole file (core/io/headfile.py) and, once the examiner has
+signed the case, an Ed25519 signature of it (workbench/document/integrity.py); opening refuses a file whose content
+no longer matches its digest, and a case state that breaks the schema (workbench/document/case_schema.py).
 """
 from __future__ import annotations
 
@@ -12,9 +15,19 @@ from pathlib import Path
 
 from workbench.core.errors import HeadFileError
 from workbench.core.io.atomic import atomic_path
-from workbench.core.io.headfile import head_from_payload, head_to_payload
+from workbench.core.io.headfile import (
+    check_format,
+    check_integrity,
+    head_from_payload,
+    head_to_payload,
+    open_archive,
+    parse_manifest,
+    read_member,
+    with_integrity,
+)
 from workbench.document.audit import AuditLog, head_sha256, jsonable
 from workbench.document.case import AgingSettings, Case, CaseInfo, PlacedLandmark, ScanInput, SimulationSettings
+from workbench.document.case_schema import check_case_state
 
 FORMAT = "headshop-case"
 HEAD_FORMAT = "headshop-head"
@@ -64,7 +77,8 @@ def case_payload(case: Case) -> tuple[dict, dict]:
             sub_manifest, sub_members = head_to_payload(head)
             # Only the exact arrays: the PLY copies are for other tools and the top-level head has them.
             members.update({prefix + k: v for k, v in sub_members.items() if k.startswith("arrays/")})
-            members[prefix + "manifest.json"] = json.dumps(sub_manifest, default=jsonable).encode()
+            # sorted keys: the same head gives the same bytes however its dicts were built (a digest covers them)
+            members[prefix + "manifest.json"] = json.dumps(sub_manifest, default=jsonable, sort_keys=True).encode()
             stored[sha] = prefix
         locations[role] = stored[sha]
     from workbench import __version__
@@ -77,40 +91,30 @@ def case_payload(case: Case) -> tuple[dict, dict]:
 def write_case(case: Case, path, compresslevel: int = 6) -> Path:
     """Write the case to ``path`` atomically; the case itself (path, dirty flag) is not changed."""
     manifest, members = case_payload(case)
+    manifest = with_integrity(jsonable(manifest), members)
+    signature = case.integrity.get("signature")
+    if signature and case.integrity.get("digest") == manifest["integrity"]["digest"]:
+        manifest["integrity"]["signature"] = signature        # same content: the examiner's signature still holds
     path = Path(path)
     with atomic_path(path, suffix=".tmp") as tmp:
         with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=compresslevel) as zf:
-            zf.writestr("manifest.json", json.dumps(jsonable(manifest), indent=1))
+            zf.writestr("manifest.json", json.dumps(manifest, indent=1))
             for name in sorted(members):
                 zf.writestr(name, members[name])
     return path
 
 
 def _read_manifest(path: Path) -> tuple[dict, zipfile.ZipFile]:
-    if not path.is_file():
-        raise HeadFileError(f"{path}: no such file.")
+    zf = open_archive(path, "case or head file")
     try:
-        zf = zipfile.ZipFile(path)
-    except (zipfile.BadZipFile, OSError) as exc:
-        raise HeadFileError(f"{path} is not a Head Shop case or head file (not a zip archive: {exc}).") from exc
-    try:
-        manifest = json.loads(zf.read("manifest.json"))
-    except KeyError as exc:
+        if "manifest.json" not in zf.NameToInfo:
+            raise HeadFileError(f"{path} is a zip archive but not a Head Shop case or head file "
+                                "(no manifest.json).")
+        manifest = parse_manifest(read_member(zf, "manifest.json", str(path)), str(path))
+        check_format(manifest, str(path), (FORMAT, HEAD_FORMAT), "case or head file")
+    except BaseException:
         zf.close()
-        raise HeadFileError(f"{path} is a zip archive but not a Head Shop case or head file "
-                            "(no manifest.json).") from exc
-    except (json.JSONDecodeError, UnicodeDecodeError, zipfile.BadZipFile, OSError, EOFError) as exc:
-        zf.close()
-        raise HeadFileError(f"{path} is damaged: manifest.json cannot be read ({exc}).") from exc
-    fmt = manifest.get("format") if isinstance(manifest, dict) else None
-    if fmt not in (FORMAT, HEAD_FORMAT):
-        zf.close()
-        raise HeadFileError(f"{path} is not a Head Shop case or head file (format {fmt!r}).")
-    version = manifest.get("version")
-    if not isinstance(version, int) or version > VERSION:
-        zf.close()
-        raise HeadFileError(f"{path} was written by a newer Head Shop (file version {version}; this version reads "
-                            f"up to {VERSION}); update Head Shop to open it. The file was not changed.")
+        raise
     return manifest, zf
 
 
@@ -124,13 +128,18 @@ def open_case(path) -> Case:
     with zf:
         if manifest["format"] == HEAD_FORMAT:
             head = head_from_payload(manifest, zf, str(path))
+            check_integrity(manifest, zf, str(path))
             return _case_from_head_file(head, path)
         try:
             case = _case_from_state(manifest, zf, path)
         except HeadFileError:
             raise
-        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
             raise HeadFileError(f"{path} is damaged or incomplete: {type(exc).__name__}: {exc}.") from exc
+        digest = check_integrity(manifest, zf, str(path))
+    block = manifest.get("integrity")
+    case.integrity = {"digest": digest, **({"signature": block["signature"]} if isinstance(block, dict)
+                                            and isinstance(block.get("signature"), dict) else {})} if digest else {}
     case.path = path
     case.dirty = False
     return case
@@ -176,17 +185,13 @@ def _case_from_head_file(head, path: Path) -> Case:
 def _load_head_at(manifest: dict, zf: zipfile.ZipFile, prefix: str, where: str):
     if prefix == "":
         return head_from_payload(manifest, zf, where)
-    try:
-        sub = json.loads(zf.read(prefix + "manifest.json"))
-    except KeyError as exc:
-        raise HeadFileError(f"{where} is damaged: {prefix}manifest.json is missing.") from exc
-    except (json.JSONDecodeError, UnicodeDecodeError, zipfile.BadZipFile, OSError, EOFError) as exc:
-        raise HeadFileError(f"{where} is damaged: {prefix}manifest.json cannot be read ({exc}).") from exc
+    sub = parse_manifest(read_member(zf, prefix + "manifest.json", where), where, prefix + "manifest.json")
     return head_from_payload(sub, _Prefixed(zf, prefix), f"{where} ({prefix.rstrip('/')})")
 
 
 def _case_from_state(manifest: dict, zf: zipfile.ZipFile, path: Path) -> Case:
-    st = manifest["case"]
+    st = manifest.get("case")
+    check_case_state(st, str(path))
     case = Case()
     loaded: dict[str, object] = {}
     heads = {}
@@ -215,11 +220,20 @@ def _case_from_state(manifest: dict, zf: zipfile.ZipFile, path: Path) -> Case:
     return case
 
 
-def is_case_file(path) -> bool:
+def _format_of(path) -> str | None:
     try:
         manifest, zf = _read_manifest(Path(path))
     except HeadFileError:
-        return False
+        return None
     zf.close()
-    return manifest["format"] == FORMAT
+    return manifest["format"]
+
+
+def is_case_file(path) -> bool:
+    return _format_of(path) == FORMAT
+
+
+def is_case_or_head_file(path) -> bool:
+    """A case file or a head file this version reads (``open_case`` opens both)."""
+    return _format_of(path) in (FORMAT, HEAD_FORMAT)
 

@@ -23,10 +23,7 @@ def run_gui(path: str | None = None, screenshot: str | None = None, exit_after: 
     window = MainWindow()
     window.resize(1600, 1000)
     window.show()
-    if path:
-        window.open_path(path)
-    else:
-        window.open_reference()
+    window.files.open(path or "reference")
     if panel:
         window.raise_panel(panel)
     result = {"rc": 0}

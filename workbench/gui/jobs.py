@@ -5,8 +5,8 @@ freeze the window for hundreds of milliseconds. A child process cannot.
 """
 from __future__ import annotations
 
-import importlib
 import traceback
+from collections.abc import Callable
 
 
 def _leave_a_core_for_the_window() -> None:
@@ -24,14 +24,12 @@ def _leave_a_core_for_the_window() -> None:
         pass
 
 
-def run_job(target: str, kwargs: dict, queue, cancel_event) -> None:
-    """Call ``module:function`` with progress/cancel wired to the parent; post the outcome on ``queue``."""
+def run_job(fn: Callable, kwargs: dict, queue, cancel_event) -> None:
+    """Call ``fn`` (a module-level function: it travels by name) with progress/cancel wired to the parent; post
+    the outcome on ``queue``."""
     from workbench.core.errors import Cancelled, HeadShopError
 
     _leave_a_core_for_the_window()    # (the parent has lowered this process's priority: see workers.start_child)
-
-    module, name = target.split(":")
-    fn = getattr(importlib.import_module(module), name)
 
     def progress(fraction: float, message: str = "") -> None:
         queue.put(("progress", float(fraction), str(message)))

@@ -4,6 +4,7 @@ from __future__ import annotations
 import multiprocessing
 import queue as queue_mod
 import time
+from collections.abc import Callable
 
 from PySide6.QtCore import QObject, QThread, Signal
 
@@ -75,11 +76,11 @@ class JobSignals(QObject):
 
 
 class ProcessJob(QThread):
-    """Runs ``module:function`` in a child process (never forked from this one: safe beside Qt's threads). This
-    thread only waits on the child's queue, so the GUI thread keeps the GIL and stays responsive however heavy
-    the numerics."""
+    """Runs ``target`` (a module-level function, e.g. ``operations.run_fit_preview``) in a child process (never
+    forked from this one: safe beside Qt's threads). This thread only waits on the child's queue, so the GUI
+    thread keeps the GIL and stays responsive however heavy the numerics."""
 
-    def __init__(self, target: str, signals: JobSignals, parent=None, **kwargs):
+    def __init__(self, target: Callable, signals: JobSignals, parent=None, **kwargs):
         super().__init__(parent)
         self.target, self.signals, self.kwargs = target, signals, kwargs
         self.context = job_context()
@@ -134,7 +135,7 @@ class ProcessJob(QThread):
 class ProcessWorkerHandle:
     """The panels' handle on a ProcessJob: ``worker`` carries the signals, as for WorkerHandle."""
 
-    def __init__(self, target: str, parent=None, **kwargs):
+    def __init__(self, target: Callable, parent=None, **kwargs):
         self.worker = JobSignals(parent)
         self.thread = ProcessJob(target, self.worker, parent, **kwargs)
 

@@ -20,17 +20,29 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from workbench.core.model.frames import in_scan_frame
+from workbench.document import operations
 from workbench.document.commands import SetParameter
+from workbench.document.events import Event
+from workbench.document.session import Session
+from workbench.gui.case_view import CaseView
+from workbench.gui.messages import StatusMessages
+from workbench.gui.undo import CaseEditor
 from workbench.gui.widgets import ProgressBar
 from workbench.gui.workers import ProcessWorkerHandle
+from workbench.report.age_series import write_age_series
 
 
 class AgingPanel(QWidget):
-    def __init__(self, window, parent=None):
+    """Ages the open case's head in a job process, previews the result on the view, applies or exports it."""
+
+    def __init__(self, session: Session, editor: CaseEditor, *, view: CaseView, messages: StatusMessages,
+                 parent=None):
         super().__init__(parent)
-        self.window = window
-        self.handle = None
+        self.session = session
+        self.editor = editor
+        self.view = view
+        self.messages = messages
+        self.handle: ProcessWorkerHandle | None = None
         self.previews: dict[float, object] = {}   # target age -> Outcome (computed, not yet applied)
         layout = QVBoxLayout(self)
         form = QFormLayout()
@@ -99,10 +111,19 @@ class AgingPanel(QWidget):
         layout.addLayout(actions)
         layout.addStretch(1)
         self._target_moved(self.target.value())
+        session.events.connect(self._on_event)
+
+    def _on_event(self, event: Event) -> None:
+        if event.kind == "loaded":
+            self.case_changed()
+        elif event.kind == "parameters":
+            self.parameters_changed()
+        elif event.kind == "head":
+            self.previews.clear()
 
     # -- parameters -------------------------------------------------------------------------------
     def case_changed(self) -> None:
-        case = self.window.case
+        case = self.session.case
         self.previews.clear()
         self.sex.setCurrentIndex(0 if case.sex == "f" else 1)
         age = case.age if case.age is not None else (case.head.age if case.head is not None else 25.0)
@@ -110,22 +131,19 @@ class AgingPanel(QWidget):
         self.message.setText("Set the subject's sex and current age, choose a target age and compute.")
 
     def parameters_changed(self) -> None:
-        case = self.window.case
+        case = self.session.case
         self.sex.setCurrentIndex(0 if case.sex == "f" else 1)
         if case.age is not None:
             self.current_age.setValue(float(case.age))
 
-    def head_changed(self) -> None:
-        self.previews.clear()
-
     def _sex_edited(self) -> None:
-        if self.sex.currentData() != self.window.case.sex:
-            self.window.push(SetParameter("sex", self.sex.currentData()))
+        if self.sex.currentData() != self.session.case.sex:
+            self.editor.push(SetParameter("sex", self.sex.currentData()))
             self.previews.clear()
 
     def _age_edited(self) -> None:
-        if self.window.case.age is None or abs(self.current_age.value() - self.window.case.age) > 1e-9:
-            self.window.push(SetParameter("age", float(self.current_age.value())))
+        if self.session.case.age is None or abs(self.current_age.value() - self.session.case.age) > 1e-9:
+            self.editor.push(SetParameter("age", float(self.current_age.value())))
             self.previews.clear()
 
     def _target_moved(self, value: int) -> None:
@@ -134,12 +152,12 @@ class AgingPanel(QWidget):
             self.show_preview()
 
     def _sync_settings(self) -> None:
-        case = self.window.case
+        case = self.session.case
         for key, value in (("aging.puffiness", float(self.puffiness.value())),
                            ("aging.samples", int(self.samples.value()))):
             section, field = key.split(".")
             if getattr(getattr(case, section), field) != value:
-                self.window.push(SetParameter(key, value))
+                self.editor.push(SetParameter(key, value))
 
     # -- computing --------------------------------------------------------------------------------
     def compute_series(self) -> None:
@@ -150,16 +168,15 @@ class AgingPanel(QWidget):
     def compute(self, ages: list[float]) -> None:
         if self.handle is not None and self.handle.is_running():
             return
-        if self.window.case.head is None:
-            self.window.show_error("Nothing to age", Exception("open a head or fit a scan first."))
+        if self.session.case.head is None:
+            self.messages.show_error("Nothing to age", Exception("open a head or fit a scan first."))
             return
         self._age_edited()
         self._sync_settings()
         self.compute_button.setEnabled(False)
         self.series_button.setEnabled(False)
         self.cancel_button.setEnabled(True)
-        self.handle = ProcessWorkerHandle("workbench.document.operations:run_ages", self, case=self.window.case,
-                                          ages=ages)
+        self.handle = ProcessWorkerHandle(operations.run_ages, self, case=self.session.case, ages=ages)
         w = self.handle.worker
         w.progress.connect(lambda f, m: (self.progress.setValue(int(100 * f)), self.message.setText(m)))
         w.finished.connect(self._finished)
@@ -175,7 +192,7 @@ class AgingPanel(QWidget):
     def _failed(self, text: str) -> None:
         self._idle()
         self.message.setText("Aging failed; the case is unchanged.")
-        self.window.show_error("Aging failed", Exception(text))
+        self.messages.show_error("Aging failed", Exception(text))
 
     def _finished(self, outcomes: dict) -> None:
         self._idle()
@@ -200,14 +217,14 @@ class AgingPanel(QWidget):
         outcome = self.current_preview()
         if outcome is None:
             return
-        v = self.window.viewer
-        before, after = self.window.case.head, outcome.head
+        v = self.view.viewer
+        before, after = self.session.case.head, outcome.head
         if v.scene is None:
             return
         mode = self.mode.currentData()
         spread = after.skin_fields.get("age_spread_mm")
         scalars = np.asarray(spread, float) if (self.uncertainty.isChecked() and spread is not None) else None
-        shown = _in_view_frame(self.window, after)
+        shown = self.view.in_view_frame(after)
         for part in ("skin", "skull", "mandible", "eyes", "upper_teeth", "lower_teeth", "tongue"):
             v.scene.set_part_vertices(part, shown.part(part).vertices)
         if scalars is not None:
@@ -215,7 +232,7 @@ class AgingPanel(QWidget):
                                 clim=(0.0, max(float(np.nanmax(scalars)), 0.1)))
         else:
             v.scene.clear_scalars()
-        base = _in_view_frame(self.window, before)
+        base = self.view.in_view_frame(before)
         if mode in ("side", "overlay"):
             shift = np.zeros(3)
             if mode == "side":   # before on the screen's right (the subject's left), both framed together
@@ -228,29 +245,29 @@ class AgingPanel(QWidget):
             v.view("front")
         else:
             v.remove("before")
-        self.message.setText(f"Preview: {self.window.case.age or before.age:g} → {self.target.value()} years"
+        self.message.setText(f"Preview: {self.session.case.age or before.age:g} → {self.target.value()} years"
                              + (f", spread up to {np.nanmax(scalars):.1f} mm" if scalars is not None else ""))
         v.request_render()
 
     def restore_view(self) -> None:
         """Show the case's own head again (after previews)."""
-        self.window.viewer.remove("before")
-        self.window.viewer.reset_bounds()
-        self.window.refresh_view()
+        self.view.viewer.remove("before")
+        self.view.viewer.reset_bounds()
+        self.view.refresh()
 
     def apply(self) -> None:
         outcome = self.current_preview()
         if outcome is None:
-            self.window.show_error("Nothing to apply", Exception("compute the target age first."))
+            self.messages.show_error("Nothing to apply", Exception("compute the target age first."))
             return
-        self.window.viewer.remove("before")
-        self.window.viewer.reset_bounds()
-        self.window.apply_outcome(outcome, make_current=True)
+        self.view.viewer.remove("before")
+        self.view.viewer.reset_bounds()
+        self.editor.apply_outcome(outcome, make_current=True)
         self.message.setText(f"Aged head ({self.target.value()} years) is now the case's current head.")
 
     def export_series(self) -> None:
         if not self.previews:
-            self.window.show_error("No age series", Exception("compute a series first."))
+            self.messages.show_error("No age series", Exception("compute a series first."))
             return
         path, _ = QFileDialog.getSaveFileName(self, "Export age series", "age-series.glb",
                                               "glTF binary (*.glb);;Video (*.mp4 *.gif)")
@@ -259,25 +276,8 @@ class AgingPanel(QWidget):
 
     def export_to(self, path: Path) -> Path:
         try:
-            return export_age_series({a: o.head for a, o in self.previews.items()}, path)
+            return write_age_series({a: o.head for a, o in self.previews.items()}, path)
         except Exception as exc:
-            self.window.show_error("The age series was not exported", exc)
+            self.messages.show_error("The age series was not exported", exc)
             raise
 
-
-def _in_view_frame(window, head):
-    return in_scan_frame(head) if window.scan_mesh is not None else head
-
-
-def export_age_series(heads: dict, path: Path) -> Path:
-    """An age series as a GLB with one morph target per age, or a video (.mp4/.gif)."""
-    path = Path(path)
-    ordered = [heads[a] for a in sorted(heads)]
-    if path.suffix.lower() in (".mp4", ".gif"):
-        from workbench.report.export_media import write_age_video
-
-        return write_age_video(ordered, path)
-    from workbench.report.export_meshes import write_age_series_glb
-
-    write_age_series_glb(ordered, path, names=[f"age {a:g}" for a in sorted(heads)])
-    return path

@@ -17,15 +17,21 @@ from PySide6.QtWidgets import (
 )
 
 from workbench.core.model.landmarks import catalogue
+from workbench.document.events import Event
+from workbench.document.session import Session
+from workbench.gui.case_view import CaseView
+from workbench.gui.landmarking import Landmarking
 from workbench.gui.viewer import STATE_COLOURS
 
 
 class LandmarkPanel(QWidget):
-    """Talks to the window's controller; holds no landmark data of its own."""
+    """The landmarks of the open case and the landmarking actions; a click on the scan places the selected one.
+    Holds no landmark data of its own."""
 
-    def __init__(self, controller, parent=None):
+    def __init__(self, session: Session, landmarking: Landmarking, view: CaseView, parent=None):
         super().__init__(parent)
-        self.controller = controller
+        self.session = session
+        self.controller = landmarking
         self.catalogue = catalogue()
         self.names = list(self.catalogue.names_of("skin"))
         layout = QVBoxLayout(self)
@@ -82,6 +88,29 @@ class LandmarkPanel(QWidget):
         QShortcut(QKeySequence("P"), self, activated=lambda: self.step(-1))
         self.table.selectRow(0)
         self.refresh({})
+        session.events.connect(self._on_event)
+        view.viewer.picked.connect(self._on_pick)
+
+    def _on_event(self, event: Event) -> None:
+        if event.kind in ("landmarks", "loaded"):
+            self.refresh(self._states())
+
+    def _states(self) -> dict:
+        return {n: (lm.position, lm.state) for n, lm in self.session.case.landmarks.items()}
+
+    # -- placing -----------------------------------------------------------------------------------
+    def _on_pick(self, point) -> None:
+        name = self.current_name()
+        if self.session.case.scan_mesh is not None and self.place_mode.isChecked() and name:
+            self.place(name, point)
+
+    def place(self, name: str, point) -> bool:
+        """Place (or move) ``name`` at the scan point nearest ``point``, predicting the others when that is on;
+        then select the next landmark still to place."""
+        ok = self.controller.place_landmark(name, point, predict=self.auto_predict.isChecked())
+        if ok:
+            self.next_unplaced(self._states())
+        return ok
 
     # -- selection --------------------------------------------------------------------------------
     def current_name(self) -> str | None:

@@ -25,6 +25,13 @@ from PySide6.QtWidgets import (
 
 from workbench.core.anthropometry import norms as norms_mod
 from workbench.core.errors import HeadShopError
+from workbench.document import operations
+from workbench.document.commands import SetParameter
+from workbench.document.events import Event
+from workbench.document.session import Session
+from workbench.gui.messages import StatusMessages
+from workbench.gui.turns import TurnQueue
+from workbench.gui.undo import CaseEditor
 
 
 class NormTableModel(QAbstractTableModel):
@@ -147,10 +154,17 @@ class GrowthCurve(QWidget):
 
 
 class NormsPanel(QWidget):
-    def __init__(self, window, parent=None):
+    """The norm table editor, its growth curves and the open case's measurements with z-scores."""
+
+    def __init__(self, session: Session, editor: CaseEditor, *, messages: StatusMessages, turns: TurnQueue,
+                 parent=None):
         super().__init__(parent)
-        self.window = window
+        self.session = session
+        self.editor = editor
+        self.messages = messages
+        self.turns = turns
         self.table_path: Path | None = None
+        self._values: dict[str, float] = {}     # the case's measurements by id, for the curve's marker
         layout = QVBoxLayout(self)
         row = QHBoxLayout()
         row.addWidget(QLabel("Norm table:"))
@@ -186,6 +200,13 @@ class NormsPanel(QWidget):
         split.setSizes([330, 230, 230])
         layout.addWidget(split, 1)
         self._fill_selector()
+        session.events.connect(self._on_event)
+
+    def _on_event(self, event: Event) -> None:
+        if event.kind in ("loaded", "parameters"):
+            self.refresh_measurements()
+        elif event.kind == "head":       # after the view has taken the new head, in a later turn
+            self.turns.later(self.refresh_measurements)
 
     # -- tables -----------------------------------------------------------------------------------
     def _fill_selector(self) -> None:
@@ -206,7 +227,7 @@ class NormsPanel(QWidget):
             table = norms_mod.read_table(path)
         except HeadShopError as exc:
             self.validation.setText(f"<span style='color:#b00'>{exc}</span>")
-            self.window.show_error("The norm table has errors", exc)
+            self.messages.show_error("The norm table has errors", exc)
             return False
         self.table_path = path
         self.model.beginResetModel()
@@ -247,7 +268,7 @@ class NormsPanel(QWidget):
 
     def export_csv(self) -> None:
         if not self.validate():
-            self.window.show_error("Not exported", HeadShopError(self.validation.text()))
+            self.messages.show_error("Not exported", HeadShopError(self.validation.text()))
             return
         path, _ = QFileDialog.getSaveFileName(self, "Export norm table", "norms.csv", "Norm tables (*.csv)")
         if path:
@@ -263,20 +284,18 @@ class NormsPanel(QWidget):
 
     def use_for_case(self) -> None:
         """Select this table for the case (an undoable parameter edit)."""
-        from workbench.document.commands import SetParameter
-
         if self.table_path is None or not self.validate():
             return
         spec = self.table_path.stem if self.table_path.parent == norms_mod.bundled_dir() else str(self.table_path)
-        self.window.push(SetParameter("norm_table", spec))
+        self.editor.push(SetParameter("norm_table", spec))
 
     # -- curves and the case's measurements -------------------------------------------------------
     def _row_clicked(self, index) -> None:
         row = self.model.rows[index.row()]
-        self.plot_measurement(row.get("id", ""), row.get("sex") or self.window.case.sex)
+        self.plot_measurement(row.get("id", ""), row.get("sex") or self.session.case.sex)
 
     def plot_measurement(self, mid: str, sex: str | None = None) -> None:
-        sex = sex or self.window.case.sex
+        sex = sex or self.session.case.sex
         pts = sorted((float(r["age_years"]), float(r["mean_mm"]), float(r["sd_mm"]))
                      for r in self.model.rows if r.get("id") == mid and r.get("sex") == sex and _num(r))
         if len(pts) < 2:
@@ -284,22 +303,20 @@ class NormsPanel(QWidget):
             return
         ages, means, sds = zip(*pts)
         marker = None
-        value = self._values.get(mid) if hasattr(self, "_values") else None
-        age = self.window.case.age
+        value = self._values.get(mid)
+        age = self.session.case.age
         if value is not None and age is not None:
             marker = (float(np.clip(age, ages[0], ages[-1])), value)
         self.plot.set_curve(f"{mid} ({'female' if sex == 'f' else 'male'})", ages, means, sds, marker)
 
     def refresh_measurements(self) -> None:
-        from workbench.document import operations
-
         self._values = {}
-        head = self.window.case.head
+        head = self.session.case.head
         self.measurements.setRowCount(0)
         if head is None:
             return
         try:
-            rows = operations.measure_case(self.window.case, head)
+            rows = operations.measure_case(self.session.case, head)
         except Exception as exc:
             self.validation.setText(f"<span style='color:#b00'>Measurements unavailable: {exc}</span>")
             return
@@ -314,15 +331,6 @@ class NormsPanel(QWidget):
                 if m.skipped and j == 0:
                     item.setToolTip(m.skipped)
                 self.measurements.setItem(i, j, item)
-
-    def case_changed(self) -> None:
-        self.refresh_measurements()
-
-    def head_changed(self) -> None:
-        self.refresh_measurements()
-
-    def parameters_changed(self) -> None:
-        self.refresh_measurements()
 
 
 def _num(r: dict) -> bool:

@@ -17,18 +17,31 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from workbench.core.model.frames import in_scan_frame
+from workbench.document import operations
+from workbench.document.events import Event
+from workbench.document.session import Session
+from workbench.gui.case_view import CaseView
+from workbench.gui.messages import StatusMessages
+from workbench.gui.undo import CaseEditor
 from workbench.gui.widgets import ProgressBar
 from workbench.gui.workers import ProcessWorkerHandle
 
 
 class RefinementPanel(QWidget):
-    def __init__(self, window, parent=None):
+    """Runs the fit of the open case, previews its iterations on the view, and accepts or reverts it."""
+
+    def __init__(self, session: Session, editor: CaseEditor, *, view: CaseView, messages: StatusMessages,
+                 parent=None):
         super().__init__(parent)
-        self.window = window
-        self.handle = None
+        self.session = session
+        self.editor = editor
+        self.view = view
+        self.messages = messages
+        self.handle: ProcessWorkerHandle | None = None
         self.result = None          # (Outcome, FitResult) of the last finished fit, until accepted/reverted
         self.preview_done = False   # the chosen iteration is fully drawn (its overlays come one per frame)
+        self.finished_at = 0.0      # perf_counter when the last fit's result arrived (before its preview is drawn)
+        self._overlay_serial = 0    # the newest preview's overlays; older ones stop
         layout = QVBoxLayout(self)
         form = QFormLayout()
         self.iterations = QSpinBox(minimum=0, maximum=8, value=3)
@@ -77,19 +90,24 @@ class RefinementPanel(QWidget):
             row2.addWidget(b)
         layout.addLayout(row2)
         layout.addStretch(1)
+        session.events.connect(self._on_event)
+
+    def _on_event(self, event: Event) -> None:
+        if event.kind == "loaded":
+            self.case_changed()
 
     # -- running ----------------------------------------------------------------------------------
     def start_fit(self) -> None:
         if self.handle is not None and self.handle.is_running():
             return
-        if self.window.case.scan is None:
-            self.window.show_error("No scan", Exception("open a scan first (File ▸ New case from scan)."))
+        if self.session.case.scan is None:
+            self.messages.show_error("No scan", Exception("open a scan first (File ▸ New case from scan)."))
             return
         self.run_button.setEnabled(False)
         self.cancel_button.setEnabled(True)
         self.progress.setValue(0)
         self.message.setText("Fitting…")
-        self.handle = ProcessWorkerHandle("workbench.document.operations:run_fit_preview", self, case=self.window.case,
+        self.handle = ProcessWorkerHandle(operations.run_fit_preview, self, case=self.session.case,
                                           iterations=self.iterations.value())
         w = self.handle.worker
         w.progress.connect(self._on_progress)
@@ -111,17 +129,17 @@ class RefinementPanel(QWidget):
     def _done(self) -> None:
         self.run_button.setEnabled(True)
         self.cancel_button.setEnabled(False)
-        self.window.show_progress(None)
+        self.messages.show_progress(None)
 
     def _on_progress(self, fraction: float, message: str) -> None:
         self.progress.setValue(int(round(100 * fraction)))
         self.message.setText(message or "Fitting…")
-        self.window.show_progress(fraction, message)
+        self.messages.show_progress(fraction, message)
 
     def _on_failed(self, text: str) -> None:
         self._done()
         self.message.setText("The fit failed; the case is unchanged.")
-        self.window.show_error("The fit failed", Exception(text))
+        self.messages.show_error("The fit failed", Exception(text))
 
     def _on_cancelled(self) -> None:
         self._done()
@@ -153,12 +171,12 @@ class RefinementPanel(QWidget):
             return
         self.preview_done = False
         outcome, fit = self.result
-        view = fit_iteration_view(fit, k, self.window.scan_mesh is not None)
-        v = self.window.viewer
+        view = fit_iteration_view(fit, k, self.view.over_scan)
+        v = self.view.viewer
         if v.scene is None or v.scene.head.skin.n_vertices != len(view["skin"]):
             # Preview the fitted head over the scan until it is accepted or reverted; its actors are built off
             # the GUI thread (a scene build is ~0.1-0.3 s of work) and the overlays follow once it is shown.
-            shown = in_scan_frame(fit.head) if self.window.scan_mesh is not None else fit.head
+            shown = self.view.in_view_frame(fit.head)
             self.step_label.setText("Drawing the fitted head…")
             result = self.result
             v.show_head(shown, shading="plain", done=lambda error: self._preview_ready(result, error))
@@ -166,7 +184,7 @@ class RefinementPanel(QWidget):
         # One overlay per event-loop turn: the window handles input and timers between them.
         steps = [lambda: self._show_distance(view), lambda: self._show_features(view),
                  lambda: self._show_added(view)]
-        self._overlay_serial = getattr(self, "_overlay_serial", 0) + 1
+        self._overlay_serial += 1
         self._run_steps(steps, self._overlay_serial, self.result)
 
     def _run_steps(self, steps: list, serial: int, result) -> None:
@@ -176,17 +194,17 @@ class RefinementPanel(QWidget):
             self.preview_done = True
             return
         steps[0]()
-        self.window.viewer.after_next_render(lambda: self._run_steps(steps[1:], serial, result))
+        self.view.viewer.after_next_render(lambda: self._run_steps(steps[1:], serial, result))
 
     def _preview_ready(self, result, error) -> None:
         if error is not None:
-            self.window.show_error("The fitted head cannot be drawn", error)
+            self.messages.show_error("The fitted head cannot be drawn", error)
             return
         if result is self.result:
             self.show_iteration(self.step.value())
 
     def _show_distance(self, view: dict) -> None:
-        scene = self.window.viewer.scene
+        scene = self.view.viewer.scene
         scene.clear_scalars()             # the colour map's own copy of the skin is drawn fresh below
         scene.set_skin_vertices(view["skin"])
         if self.show_distance.isChecked():
@@ -194,7 +212,7 @@ class RefinementPanel(QWidget):
         self.step_label.setText(view["text"])
 
     def _show_features(self, view: dict) -> None:
-        v = self.window.viewer
+        v = self.view.viewer
         for layer in ("feature_mesh", "feature_target"):
             if layer in v.scene.actors:
                 v.plotter.remove_actor(v.scene.actors.pop(layer), reset_camera=False)
@@ -203,14 +221,14 @@ class RefinementPanel(QWidget):
 
     def _show_added(self, view: dict) -> None:
         added = view["added"]
-        self.window.viewer.set_points("refined", added, ["#00c8c8"] * len(added), radius=view["marker"])
+        self.view.viewer.set_points("refined", added, ["#00c8c8"] * len(added), radius=view["marker"])
 
     def accept(self) -> None:
         if self.result is None:
             return
         outcome, _ = self.result
         self._clear_overlays()
-        self.window.apply_outcome(outcome)
+        self.editor.apply_outcome(outcome)
         self.result = None
         self.accept_button.setEnabled(False)
         self.revert_button.setEnabled(False)
@@ -219,27 +237,27 @@ class RefinementPanel(QWidget):
     def revert(self) -> None:
         self.result = None
         self._clear_overlays()
-        self.window.refresh_view()
+        self.view.refresh()
         self.accept_button.setEnabled(False)
         self.revert_button.setEnabled(False)
         self.step.setEnabled(False)
         self.message.setText("Fit discarded; the case is unchanged.")
 
     def _clear_overlays(self) -> None:
-        self.window.viewer.remove("refined")
-        scene = self.window.viewer.scene
+        self.view.viewer.remove("refined")
+        scene = self.view.viewer.scene
         if scene is not None:
             scene.clear_scalars()
             for layer in ("feature_mesh", "feature_target"):
                 if layer in scene.actors:
-                    self.window.viewer.plotter.remove_actor(scene.actors.pop(layer), reset_camera=False)
+                    self.view.viewer.plotter.remove_actor(scene.actors.pop(layer), reset_camera=False)
 
     def case_changed(self) -> None:
         self.result = None
         self.accept_button.setEnabled(False)
         self.revert_button.setEnabled(False)
         self.progress.setValue(0)
-        has_scan = self.window.case.scan is not None
+        has_scan = self.session.case.scan is not None
         self.run_button.setEnabled(has_scan)
         self.message.setText("Place landmarks (or run automatic initialisation), then fit." if has_scan
                              else "Open a scan (File ▸ New case from scan) to fit the reference head to it.")

@@ -21,6 +21,13 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from workbench.document import operations
+from workbench.document.events import Event
+from workbench.document.session import Session
+from workbench.gui.case_view import CaseView
+from workbench.gui.messages import StatusMessages
+from workbench.gui.turns import TurnQueue
+
 FRAME_S = 1.0 / 30.0
 SLOW_FRAME_S = 0.05   # a frame slower than this (software rendering) switches animation to plain shading
 
@@ -88,11 +95,17 @@ class SimulationLoop(QThread):
 
 
 class SimulationPanel(QWidget):
-    def __init__(self, window, parent=None):
+    """Animates the open case's head in real time: muscle and jaw sliders, expressions, keyframes."""
+
+    def __init__(self, session: Session, view: CaseView, *, messages: StatusMessages, turns: TurnQueue,
+                 parent=None):
         super().__init__(parent)
-        self.window = window
-        self.thread = None
-        self.loop = None
+        self.session = session
+        self.view = view
+        self.messages = messages
+        self.turns = turns
+        self.thread: SimulationLoop | None = None
+        self.loop: SimulationLoop | None = None
         self.sliders: dict[str, QSlider] = {}
         self.frames = 0
         self.last_frame_time = 0.0
@@ -103,7 +116,7 @@ class SimulationPanel(QWidget):
         self._pending_frame = None       # newest (skin, time) not yet drawn
         self._awaiting_render = False    # a frame was applied; the simulation waits until it is rendered
         self._update_s = 0.0
-        window.viewer.rendered.connect(self._on_rendered)
+        view.viewer.rendered.connect(self._on_rendered)
         layout = QVBoxLayout(self)
         top = QHBoxLayout()
         self.run_button = QPushButton("Start simulation")
@@ -147,11 +160,16 @@ class SimulationPanel(QWidget):
         self._keyframes = None
         self._keyframe_t = 0.0
         self._fill_expressions()
+        session.events.connect(self._on_event)
+
+    def _on_event(self, event: Event) -> None:
+        if event.kind == "loaded":
+            self.case_changed()
+        elif event.kind == "head":       # after the view has taken the new head, in a later turn
+            self.turns.later(self.case_changed)
 
     # -- building the controls --------------------------------------------------------------------
     def _fill_expressions(self) -> None:
-        from workbench.document import operations
-
         for i, name in enumerate(operations.expression_names()):
             b = QPushButton(name.replace("_", " "))
             b.clicked.connect(lambda _=False, n=name: self.apply_expression(n))
@@ -175,11 +193,8 @@ class SimulationPanel(QWidget):
 
     def case_changed(self) -> None:
         self.stop()
-        head = self.window.case.head
+        head = self.session.case.head
         self._fill_muscles([m.name for m in head.muscles] if head is not None else [])
-
-    def head_changed(self) -> None:
-        self.case_changed()
 
     # -- running ----------------------------------------------------------------------------------
     def _toggle_running(self, on: bool) -> None:
@@ -191,19 +206,19 @@ class SimulationPanel(QWidget):
     def start(self) -> bool:
         if self.thread is not None:
             return True
-        head = self.window.case.head
+        head = self.session.case.head
         if head is None:
             self.run_button.setChecked(False)
             return False
         if not head.muscles:
             self.run_button.setChecked(False)
-            self.window.show_error("The simulation cannot start", Exception(
+            self.messages.show_error("The simulation cannot start", Exception(
                 "this head has no muscles; use a head derived from the reference head."))
             return False
         from workbench.gui.workers import quiet_garbage_collector
 
         quiet_garbage_collector()
-        self.loop = SimulationLoop(head, self, view=_view_matrix(self.window))
+        self.loop = SimulationLoop(head, self, view=self.view.view_matrix(head))
         self.thread = self.loop
         self.loop.frame.connect(self._on_frame)
         self.loop.failed.connect(self._on_failed)
@@ -238,7 +253,7 @@ class SimulationPanel(QWidget):
         if self.loop is None:
             return
         self._pending_frame = (skin, normals, sim_time)
-        self.window.viewer.request_render(before=self._draw_pending)
+        self.view.viewer.request_render(before=self._draw_pending)
 
     def _draw_pending(self) -> None:
         if self._pending_frame is None or self.loop is None:
@@ -247,7 +262,7 @@ class SimulationPanel(QWidget):
         self._pending_frame = None
         self.frames += 1
         self.last_frame_time = sim_time
-        scene = self.window.viewer.scene
+        scene = self.view.viewer.scene
         if scene is not None:
             start = time.perf_counter()
             scene.set_skin_vertices(skin, normals)      # computed by the child: copies only
@@ -264,7 +279,7 @@ class SimulationPanel(QWidget):
         if not self._awaiting_render:
             return
         self._awaiting_render = False
-        scene = self.window.viewer.scene
+        scene = self.view.viewer.scene
         if scene is not None:
             self._adapt_quality(scene, self._update_s + seconds)
         if self.loop is not None:
@@ -283,7 +298,7 @@ class SimulationPanel(QWidget):
     def _lighten_scene(self) -> None:
         """Before the first frame: landmark spheres hidden (they cost a quarter of a software-rendered frame) and,
         on a software renderer or a view that already renders slowly, plain shading from the first frame."""
-        viewer = self.window.viewer
+        viewer = self.view.viewer
         scene = viewer.scene
         if scene is None:
             return
@@ -302,20 +317,21 @@ class SimulationPanel(QWidget):
         viewer.request_render()
 
     def _restore_quality(self) -> None:
-        scene = self.window.viewer.scene
+        viewer = self.view.viewer
+        scene = viewer.scene
         if scene is not None and (self._downgraded or self._hid_landmarks):
-            if self._downgraded and self.window.shader_action.isChecked():
+            if self._downgraded and self.view.skin_shader:
                 scene.set_shading("skin")
-            if self._hid_landmarks and self.window.viewer.visible.get("landmarks", True):
+            if self._hid_landmarks and viewer.visible.get("landmarks", True):
                 scene.set_visible("landmarks", True)
-            self.window.viewer.request_render()
+            viewer.request_render()
         self._downgraded = False
         self._hid_landmarks = False
         self._frame_seconds = []
 
     def _on_failed(self, text: str) -> None:
         self.stop()
-        self.window.show_error("The simulation stopped", Exception(text))
+        self.messages.show_error("The simulation stopped", Exception(text))
 
     # -- controls ---------------------------------------------------------------------------------
     def contractions(self) -> dict:
@@ -337,12 +353,10 @@ class SimulationPanel(QWidget):
         self._controls_changed()
 
     def apply_expression(self, name: str) -> None:
-        from workbench.document import operations
-
         try:
-            contraction, jaw = operations.expression_controls(name, self.window.case.head)
+            contraction, jaw = operations.expression_controls(name, self.session.case.head)
         except Exception as exc:
-            self.window.show_error(f"Expression {name} cannot be used", exc)
+            self.messages.show_error(f"Expression {name} cannot be used", exc)
             return
         self.apply_contractions(contraction, jaw)
         if self.loop is None:
@@ -350,33 +364,22 @@ class SimulationPanel(QWidget):
         self.message.setText(f"Expression: {name}")
 
     def _toggle_play(self, on: bool) -> None:
-        from workbench.document import operations
-
         if not on:
             self._keyframe_timer.stop()
             return
         if self.loop is None and not self.start():
             self.play_button.setChecked(False)
             return
-        self._keyframes = operations.demo_keyframes(self.window.case.head)
+        self._keyframes = operations.demo_keyframes(self.session.case.head)
         self._keyframe_t = 0.0
         self._keyframe_timer.start()
 
     def _keyframe_tick(self) -> None:
-        from workbench.document import operations
-
         self._keyframe_t += FRAME_S
         contraction, jaw, length = operations.keyframes_at(self._keyframes, self._keyframe_t)
         if self._keyframe_t > length:
             self._keyframe_t = 0.0
         self.apply_contractions(contraction, jaw)
-
-
-def _view_matrix(window):
-    """The 4x4 matrix to the frame the view shows the head in (the scan's frame when a scan is open), or None."""
-    if window.scan_mesh is None:
-        return None
-    return np.asarray(window.case.head.standard_to_scan, dtype=float)
 
 
 def _fixed_label(widest: str) -> QLabel:

@@ -1,0 +1,127 @@
+"""The File menu's work: open (reference, cases, heads, scans), recover an autosave, save, save as, autosave."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from PySide6.QtCore import QObject, QTimer
+from PySide6.QtGui import QUndoStack
+from PySide6.QtWidgets import QFileDialog, QMessageBox, QWidget
+
+from workbench.document import autosave as autosave_mod
+from workbench.document import recent as recent_mod
+from workbench.document.casefile import is_case_file
+from workbench.document.opening import is_reference, load_scan_mesh, open_document, opened_message
+from workbench.document.saving import save_case
+from workbench.document.session import Session
+from workbench.gui.messages import StatusMessages
+
+SCAN_PATTERNS = "*.obj *.ply *.stl *.off *.glb *.gltf *.vtk *.vtp"
+MESH_FILTER = f"Scans and meshes ({SCAN_PATTERNS});;All files (*)"
+OPEN_FILTER = (f"Cases, heads and scans (*.hcase *.head {SCAN_PATTERNS});;Head Shop cases and heads (*.hcase *.head);;"
+               f"Scans and meshes ({SCAN_PATTERNS});;All files (*)")
+SAVE_FILTER = "Head Shop cases (*.hcase);;All files (*)"
+AUTOSAVE_MS = 60_000
+
+
+class CaseFiles(QObject):
+    """Opens and saves the session's case; on any failure the open case stays as it is and the error is shown."""
+
+    def __init__(self, session: Session, undo_stack: QUndoStack, messages: StatusMessages, *, parent: QWidget):
+        super().__init__(parent)
+        self.session = session
+        self.undo_stack = undo_stack
+        self.messages = messages
+        self.dialog_parent = parent
+        self.autosave_timer = QTimer(self, interval=AUTOSAVE_MS, timeout=self.autosave)
+        self.autosave_timer.start()
+
+    # -- opening -----------------------------------------------------------------------------------
+    def open(self, spec) -> bool:
+        """Open ``reference``/``reference:m``, a case, a head file or a scan; False (and the error shown) when it
+        cannot be opened."""
+        name = str(spec) if is_reference(spec) else Path(spec).name
+        try:
+            recover = (not is_reference(spec) and is_case_file(spec) and autosave_mod.find_recovery(spec) is not None
+                       and self.messages.ask("Recover unsaved work?",
+                                             f"An autosave newer than {name} exists. Recover it?"))
+            case = open_document(spec, recover=recover)
+        except Exception as exc:
+            self.messages.show_error(f"Cannot open {name}", exc)
+            return False
+        try:
+            load_scan_mesh(case)
+        except Exception as exc:  # the case opens without its scan drawn
+            self.messages.show_error("The case's scan cannot be read", exc)
+        self.session.open(case)
+        if case.path is not None:
+            recent_mod.add_recent(case.path)
+        self.messages.status(opened_message(spec, case))
+        return True
+
+    def open_reference(self, sex: str = "f") -> bool:
+        return self.open(f"reference:{sex}")
+
+    def confirm_discard(self) -> bool:
+        case = self.session.case
+        if not case.dirty or not self.messages.interactive:
+            return True
+        answer = QMessageBox.question(self.dialog_parent, "Unsaved changes",
+                                      f"Save the changes to {case.title.rstrip(' *')}?",
+                                      QMessageBox.Save | QMessageBox.Discard | QMessageBox.Cancel, QMessageBox.Save)
+        if answer == QMessageBox.Save:
+            return self.save()
+        return answer == QMessageBox.Discard
+
+    def new_case_dialog(self) -> None:
+        self._open_dialog("New case from scan", MESH_FILTER)
+
+    def open_dialog(self) -> None:
+        self._open_dialog("Open a case, a head or a scan", OPEN_FILTER)
+
+    def _open_dialog(self, title: str, filters: str) -> None:
+        if self.confirm_discard():
+            path, _ = QFileDialog.getOpenFileName(self.dialog_parent, title, "", filters)
+            if path:
+                self.open(path)
+
+    def fill_recent(self, menu) -> None:
+        menu.clear()
+        for p in recent_mod.recent_files():
+            menu.addAction(str(p), lambda p=p: self.confirm_discard() and self.open(p))
+        if not menu.actions():
+            menu.addAction("(none)").setEnabled(False)
+
+    # -- saving ------------------------------------------------------------------------------------
+    def save(self) -> bool:
+        if self.session.case.path is None:
+            return self.save_as()
+        return self.save_to(self.session.case.path)
+
+    def save_as(self) -> bool:
+        path, _ = QFileDialog.getSaveFileName(self.dialog_parent, "Save case", "case.hcase", SAVE_FILTER)
+        return bool(path) and self.save_to(Path(path))
+
+    def save_to(self, path) -> bool:
+        case = self.session.case
+        try:
+            save_case(case, Path(path))
+        except Exception as exc:
+            self.messages.show_error("The case was not saved", exc)
+            return False
+        autosave_mod.discard_autosave(case.path)
+        recent_mod.add_recent(case.path)
+        self.undo_stack.setClean()
+        self.messages.status(f"Saved {Path(path).name}")
+        return True
+
+    def autosave(self) -> None:
+        try:
+            autosave_mod.autosave(self.session.case)
+        except Exception as exc:  # autosave must never interrupt work; say so in the status bar
+            self.messages.status(f"Autosave failed: {exc}")
+
+    def close(self, *, keep_autosave: bool) -> None:
+        """The window closes: no more autosaves; the sidecar goes unless the close was forced (automation)."""
+        self.autosave_timer.stop()
+        if not keep_autosave:
+            autosave_mod.discard_autosave(self.session.case.path)
