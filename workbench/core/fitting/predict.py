@@ -123,7 +123,8 @@ def patch_affine(reference_skin: Mesh, moved_vertices: np.ndarray, ref_points: n
     size = np.maximum(np.bincount(gid, minlength=k), 1)
     centre = _group_mean(gid, pts, np.ones(len(gid)), k)
     local = pts - centre[gid]                  # patch coordinates about their centre: A and t decouple
-    a, t, cover = np.tile(np.eye(3), (k, 1, 1)), np.zeros((k, 3)), np.zeros(k)
+    a: np.ndarray = np.tile(np.eye(3), (k, 1, 1))
+    t, cover = np.zeros((k, 3)), np.zeros(k)
     for _ in range(PATCH_ITERATIONS):
         pos, ok = _partners(scan, np.einsum("nij,nj->ni", a[gid], local) + centre[gid] + t[gid], nrm)
         w = ok.astype(float)

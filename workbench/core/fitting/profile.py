@@ -52,13 +52,13 @@ def midline(vertices: np.ndarray, faces: np.ndarray, to_std: np.ndarray) -> tupl
     tri, side = tri[cut], side[cut]
     if not len(tri):
         return np.zeros((0, 2)), np.zeros((0, 3))
-    ends = []
+    crossings = []
     for a, b in ((0, 1), (1, 2), (2, 0)):                 # the two crossing edges of each cut triangle
         cross = side[:, a] != side[:, b]
         pa, pb = tri[:, a], tri[:, b]
         t = pa[:, 0] / np.where(cross, pa[:, 0] - pb[:, 0], 1.0)
-        ends.append(np.where(cross[:, None], pa + t[:, None] * (pb - pa), np.nan))
-    ends = np.stack(ends, 1)                                # (T, 3 edges, 3); exactly two are finite
+        crossings.append(np.where(cross[:, None], pa + t[:, None] * (pb - pa), np.nan))
+    ends = np.stack(crossings, 1)                               # (T, 3 edges, 3); exactly two are finite
     order = np.argsort(np.isnan(ends[..., 0]), axis=1, kind="stable")[:, :2]
     p0 = ends[np.arange(len(ends)), order[:, 0], 1:]
     p1 = ends[np.arange(len(ends)), order[:, 1], 1:]

@@ -156,8 +156,8 @@ class ThinPlateSpline:
             redo = np.flatnonzero(near | ~np.isfinite(out).all(axis=1))
             p = self.source - self._centre
             for s in range(0, len(redo), 1024):
-                rows = redo[s:s + 1024]
-                out[rows] = cdist(q[rows], p) @ self.coefficients + q[rows] @ self.linear.T + self.translation
+                block = redo[s:s + 1024]
+                out[block] = cdist(q[block], p) @ self.coefficients + q[block] @ self.linear.T + self.translation
         return out
 
     def _evaluate(self, x_aug: np.ndarray, out: np.ndarray, lo: int, hi: int) -> None:

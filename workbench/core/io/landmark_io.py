@@ -33,7 +33,7 @@ class LandmarkFile:
 
     names: list[str]
     positions: np.ndarray
-    layers: list[str] | None = None
+    layers: list[str] | None = None     # None: every landmark on the skin; a list after __post_init__
     status: list[str] | None = None
     unknown: list[str] = field(default_factory=list)
     coordinate_system: str | None = None
@@ -46,12 +46,18 @@ class LandmarkFile:
             self.layers = ["skin"] * len(self.names)
         self.layers = [str(x) for x in self.layers]
 
+    @property
+    def layer_list(self) -> list[str]:
+        """``layers`` as __post_init__ leaves it: one layer name per landmark."""
+        assert self.layers is not None
+        return self.layers
+
     def __len__(self) -> int:
         return len(self.names)
 
     def layer(self, layer: str) -> tuple[list[str], np.ndarray]:
         """Names and positions on one layer, in file order."""
-        keep = [i for i, lay in enumerate(self.layers) if lay == layer]
+        keep = [i for i, lay in enumerate(self.layer_list) if lay == layer]
         return [self.names[i] for i in keep], self.positions[keep]
 
     def as_dict(self, layer: str = "skin") -> dict[str, np.ndarray]:
@@ -72,9 +78,10 @@ class LandmarkFile:
 def check(lm: LandmarkFile, where: str) -> LandmarkFile:
     """Refuse NaN and duplicates, fill in ``unknown``; returns the same object."""
     n = len(lm.names)
-    if lm.positions.shape != (n, 3) or len(lm.layers) != n or (lm.status is not None and len(lm.status) != n):
-        raise LandmarkError(f"{where}: {n} names but {len(lm.positions)} positions / {len(lm.layers)} layers.")
-    bad_layer = sorted({x for x in lm.layers if x not in LAYERS})
+    layers = lm.layer_list
+    if lm.positions.shape != (n, 3) or len(layers) != n or (lm.status is not None and len(lm.status) != n):
+        raise LandmarkError(f"{where}: {n} names but {len(lm.positions)} positions / {len(layers)} layers.")
+    bad_layer = sorted({x for x in layers if x not in LAYERS})
     if bad_layer:
         raise LandmarkError(f"{where}: unknown layer(s) {', '.join(bad_layer)}; use skin or skull.")
     empty = [i + 1 for i, name in enumerate(lm.names) if not name.strip()]
@@ -87,14 +94,14 @@ def check(lm: LandmarkFile, where: str) -> LandmarkFile:
                             "coordinates; place them or remove them from the file.")
     seen: dict[tuple[str, str], int] = {}
     dup = []
-    for key in zip(lm.layers, lm.names):
+    for key in zip(layers, lm.names):
         seen[key] = seen.get(key, 0) + 1
         if seen[key] == 2:
             dup.append(f"{key[1]} ({key[0]})")
     if dup:
         raise LandmarkError(f"{where}: duplicate landmark name(s) {', '.join(dup[:10])}; keep one of each.")
     cat = catalogue()
-    lm.unknown = [name for name, lay in zip(lm.names, lm.layers) if name not in cat.names_of(lay)]
+    lm.unknown = [name for name, lay in zip(lm.names, layers) if name not in cat.names_of(lay)]
     lm.source = lm.source or where
     return lm
 
@@ -144,7 +151,7 @@ def write_csv(lm: LandmarkFile, path) -> None:
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(["name", "layer", "x", "y", "z"] + (["status"] if lm.status is not None else []))
     for i, name in enumerate(lm.names):
-        row = [name, lm.layers[i]] + [repr(float(v)) for v in lm.positions[i]]
+        row = [name, lm.layer_list[i]] + [repr(float(v)) for v in lm.positions[i]]
         writer.writerow(row + ([lm.status[i]] if lm.status is not None else []))
     with open(path, "w", encoding="utf-8", newline="") as fh:
         fh.write(buf.getvalue())
@@ -179,15 +186,15 @@ def read_mrk_json(path) -> LandmarkFile:
             layers.append(desc if desc in LAYERS else node_layer if node_layer in LAYERS else None)
             status.append(str(cp.get("positionStatus", "defined")))
     inferred = _infer_layers(names)
-    layers = [lay or inf for lay, inf in zip(layers, inferred)]
+    filled = [lay or inf for lay, inf in zip(layers, inferred)]
     system = "/".join(sorted(systems)) if systems else None
-    return LandmarkFile(names, np.array(pos).reshape(-1, 3), layers, status, coordinate_system=system)
+    return LandmarkFile(names, np.array(pos).reshape(-1, 3), filled, status, coordinate_system=system)
 
 
 def write_mrk_json(lm: LandmarkFile, path) -> None:
     """One Slicer 'Fiducial' markup in file order; each point's description carries its layer."""
     points = [{
-        "id": str(i + 1), "label": name, "description": lm.layers[i], "associatedNodeID": "",
+        "id": str(i + 1), "label": name, "description": lm.layer_list[i], "associatedNodeID": "",
         "position": [float(v) for v in lm.positions[i]],
         "orientation": [-1.0, -0.0, -0.0, -0.0, -1.0, -0.0, 0.0, 0.0, 1.0],
         "selected": True, "locked": False, "visibility": True,
@@ -239,7 +246,7 @@ def write_fcsv(lm: LandmarkFile, path) -> None:
     writer = csv.writer(buf, lineterminator="\n")
     for i, name in enumerate(lm.names):
         x, y, z = (repr(float(v)) for v in lm.positions[i])
-        writer.writerow([f"vtkMRMLMarkupsFiducialNode_{i}", x, y, z, 0, 0, 0, 1, 1, 1, 0, name, lm.layers[i], ""])
+        writer.writerow([f"vtkMRMLMarkupsFiducialNode_{i}", x, y, z, 0, 0, 0, 1, 1, 1, 0, name, lm.layer_list[i], ""])
     with open(path, "w", encoding="utf-8", newline="") as fh:
         fh.write(buf.getvalue())
 
@@ -259,7 +266,7 @@ def read_pp(path) -> LandmarkFile:
     names = [p.get("name", "") for p in points]
     pos = np.array([[_number(p.get(a), f"{a} of {p.get('name')!r}", str(path)) for a in "xyz"] for p in points])
     status = ["active" if p.get("active", "1") != "0" else "inactive" for p in points]
-    layers = [p.get("layer") if p.get("layer") in LAYERS else inf for p, inf in zip(points, _infer_layers(names))]
+    layers = [p.get("layer", "") if p.get("layer") in LAYERS else inf for p, inf in zip(points, _infer_layers(names))]
     return LandmarkFile(names, pos.reshape(-1, 3), layers, status)
 
 
@@ -272,7 +279,7 @@ def write_pp(lm: LandmarkFile, path, mesh_name: str = "") -> None:
         x, y, z = (repr(float(v)) for v in lm.positions[i])
         active = "0" if lm.status and lm.status[i] == "inactive" else "1"
         # 'layer' is our own attribute; MeshLab ignores it, our reader also infers it from the catalogue.
-        ET.SubElement(root, "point", x=x, y=y, z=z, active=active, name=name, layer=lm.layers[i])
+        ET.SubElement(root, "point", x=x, y=y, z=z, active=active, name=name, layer=lm.layer_list[i])
     ET.indent(root)
     with open(path, "w", encoding="utf-8") as fh:
         fh.write("<!DOCTYPE PickedPoints>\n" + ET.tostring(root, encoding="unicode") + "\n")

@@ -11,6 +11,7 @@ from __future__ import annotations
 import io
 import re
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -147,7 +148,8 @@ def write_obj(mesh: Mesh, path) -> None:
 def _trimesh_load(path, file_type: str):
     import trimesh
 
-    loaded = trimesh.load(str(path), file_type=file_type, process=False, force=None)
+    # a Trimesh, PointCloud, Path or Scene (whose concatenated dump is one geometry, not the list its stub says)
+    loaded: Any = trimesh.load(str(path), file_type=file_type, process=False, force=None)
     if isinstance(loaded, trimesh.Scene):
         loaded = loaded.dump(concatenate=True) if loaded.geometry else None
     if loaded is None or not hasattr(loaded, "vertices"):
@@ -215,6 +217,7 @@ def write_glb(mesh: Mesh, path) -> None:
 def read_vtk(path) -> Mesh:
     """Legacy .vtk (polydata or unstructured grid surface) and XML .vtp, through VTK's own readers."""
     from vtkmodules.util.numpy_support import vtk_to_numpy
+    from vtkmodules.vtkCommonCore import vtkCommand
     from vtkmodules.vtkFiltersCore import vtkTriangleFilter
     from vtkmodules.vtkFiltersGeometry import vtkGeometryFilter
     from vtkmodules.vtkIOLegacy import vtkDataSetReader
@@ -224,7 +227,7 @@ def read_vtk(path) -> Mesh:
     reader = vtkXMLPolyDataReader() if path.suffix.lower() == ".vtp" else vtkDataSetReader()
     errors: list[str] = []
     # VTK reports bad files through events, not exceptions.
-    reader.AddObserver("ErrorEvent", lambda obj, event: errors.append(event))
+    reader.AddObserver(vtkCommand.ErrorEvent, lambda obj, event: errors.append(event))
     reader.SetFileName(str(path))
     reader.Update()
     data = reader.GetOutput()

@@ -5,6 +5,7 @@ The CSV is the only list of names in the project; this module loads it, checks i
 from __future__ import annotations
 
 import csv
+from collections import Counter
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -113,8 +114,7 @@ def _validate(cat: Catalogue) -> None:
     where = cat.source
     problems: list[str] = []
     if len(cat._entries) != len(cat.entries):
-        seen: set[str] = set()
-        dup = sorted({e.name for e in cat.entries if e.name in seen or seen.add(e.name)})
+        dup = sorted(name for name, count in Counter(e.name for e in cat.entries).items() if count > 1)
         problems.append(f"duplicate names {', '.join(dup)}")
     if (len(cat.skin_names), len(cat.skull_names)) != (N_SKIN, N_SKULL):
         problems.append(f"{len(cat.skin_names)} skin and {len(cat.skull_names)} skull landmarks "

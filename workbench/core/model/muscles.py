@@ -134,7 +134,7 @@ def _project(skin: Mesh, scene, points: np.ndarray, centre: np.ndarray) -> np.nd
 
 
 def _landmark_point(expr: dict, lm: dict) -> np.ndarray:
-    return sum(float(w) * lm[n] for n, w in expr.items())
+    return np.asarray(sum(float(w) * lm[n] for n, w in expr.items()))   # a (3,) array: no copy
 
 
 def _linear_layout(spec, lm, scale, centre, project) -> np.ndarray:
@@ -337,7 +337,7 @@ def rebuild_muscles(head) -> list[Muscle]:
     scenes = bone_scenes(head, reach_box(pos, scale))
     depth = tissue_depth(head, pos, nrm, scale, scenes)
     starts = np.cumsum([0] + [len(g) for g in grids])
-    origin_queries = {b: [] for b in BONES}
+    origin_queries: dict[str, list] = {b: [] for b in BONES}
     for k, m in enumerate(head.muscles):
         sl = slice(starts[k], starts[k + 1])
         d = depth[sl].reshape(m.rows, m.cols)

@@ -44,7 +44,8 @@ class Simulator:
         self._kl = system.k1 * system.len1
         self._damping = np.full((system.n_dyn, 1), system.params.damping)
         self._clearance = np.where(np.isfinite(system.clearance), system.clearance, -1e30)   # kernel: no inf
-        self._coeffs = None           # (dt, keep, gain) of the damped leapfrog, rebuilt when dt or damping change
+        # (dt, keep, gain) of the damped leapfrog, rebuilt when dt or damping change
+        self._coeffs: tuple[float, np.ndarray, np.ndarray] | None = None
         self._since_check = 0
         self._apply()
 
@@ -177,13 +178,16 @@ class Simulator:
         return self.x[:V]
 
     def _step_compiled(self, n: int, cancel):
+        assert self._coeffs is not None, "step() sets the coefficients first"
+        steps = kernels.leapfrog_steps
+        assert steps is not None, "compiled is only set where numba is"
         s, (_, keep, gain) = self.system, self._coeffs
         V = s.n_skin
         clearance = self._clearance
         done = 0
         while done < n or (n == 0 and done == 0):                 # n == 0 only compiles the kernel
             chunk = min(256, n - done)
-            kernels.leapfrog_steps(
+            steps(
                 chunk, self.x, self.v, keep[:, 0], gain[:, 0], self.dt, s.edge_a, s.edge_b, s.dx1.indptr,
                 s.dx1.indices, s.dx1.data, self._c1, s.k1, self._kl, s.a2.indptr, s.a2.indices, s.a2.data,
                 self._r2, s.lap.indptr, s.lap.indices, s.lap.data, s.bend_k, self._delta, self._anchor,

@@ -8,12 +8,15 @@ goal on one core, the compiled one is not. Without numba the numpy path runs (sa
 """
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 try:
     from numba import njit
+    HAVE_NUMBA = True
 except ImportError:          # numba is optional: Simulator falls back to numpy/scipy
-    njit = None
+    HAVE_NUMBA = False
 
 
 def _row(ip, ix, dv, x, r):
@@ -112,7 +115,8 @@ def _steps(n, x, v, keep, gain, dt, ea, eb, ip1, ix1, dv1, c1, k1, kl, ip2, ix2,
         _skull(x, v, anchor, normal, clearance, n_skin)
 
 
-if njit is not None:
+leapfrog_steps: Callable[..., None] | None   # the compiled _steps, None without numba
+if HAVE_NUMBA:
     _row = njit(cache=True, fastmath=True, nogil=True, error_model="numpy")(_row)   # called from the kernel
     _skull = njit(cache=True, fastmath=True, nogil=True, error_model="numpy")(_skull)
     leapfrog_steps = njit(cache=True, fastmath=True, nogil=True, error_model="numpy")(_steps)

@@ -75,7 +75,7 @@ def simulate(head, timeline: Timeline, seconds: float = 1.0, fps: float = 30.0, 
     rec_c, rec_j = [c0[0]], [j0[0]]
     sim.step(0)                                                  # compiles the kernel outside the timing
     clock = time.perf_counter()
-    for k, start in enumerate(ticks):
+    for k, start in enumerate(ticks.tolist()):               # Python ints for range()
         if cancel is not None and cancel():
             raise Cancelled("simulation cancelled; no output was written.")
         sim.set_controls(contraction[k], float(jaw[k]), shift[k])
