@@ -133,120 +133,182 @@ def _closest_on_segments(points, a, b):
     return seg, u[np.arange(len(points)), seg]
 
 
-def build_muscle_layer(muscles, skin_vertices: np.ndarray, params, size_scale: float = 1.0) -> MuscleLayer:
+def build_muscle_layer(muscles, skin_vertices: np.ndarray, *, size_scale: float = 1.0) -> MuscleLayer:
     """Turn the head's Muscle records into simulation nodes, fibre tables, axis springs and attachments.
 
-    ``size_scale`` (the head's breadth over the reference's) scales the lip centres' travel in mm.
+    ``skin_vertices`` (V, 3) mm; ``size_scale`` (the head's breadth over the reference's) scales the lip centres'
+    travel in mm. See :class:`MuscleLayerBuilder`.
     """
-    if not muscles:
-        raise InputError("the head has no muscles, so it cannot be animated; use a head derived from the "
-                         "reference head (its muscles are rebuilt by every deformation).")
-    names = [m.name for m in muscles]
-    if len(set(names)) != len(names):
-        dup = sorted({n for n in names if names.count(n) > 1})
-        raise InputError(f"muscle names repeat ({', '.join(dup)}); each muscle needs its own name.")
-    for m in muscles:
-        _check(m, len(skin_vertices))
-        for other in m.merged_with:
-            if other not in names:
-                raise InputError(f"muscle {m.name!r} is merged with {other!r}, which the head does not have.")
-    rest, node_m, node_jaw, lin_nodes, lin_tab, sph_nodes, sph_c = [], [], [], [], [], [], []
-    origins, origin_m, centres, centre_m, centre_dir, centre_span = [], [], [], [], [], []
-    axis = []            # (a, b, length, muscle)
-    mid_nodes = {}       # muscle name -> node refs of its middle axis
-    att = []             # (skin, a, b, u, w, muscle)
-    levels = np.linspace(0.0, MAX_FRACTION, N_LEVELS)
-    offset = 0
-    for k, m in enumerate(muscles):
-        fib = np.asarray(m.fibres, dtype=float)
+    return MuscleLayerBuilder(muscles, skin_vertices, size_scale=size_scale).build()
+
+
+class MuscleLayerBuilder:
+    """:func:`build_muscle_layer` in stages: the muscles checked in ``__init__``; :meth:`build` adds each muscle's
+    nodes (:meth:`add_linear` / :meth:`add_sphincter`: fibre tables or centres, the middle axis) and skin
+    attachments (:meth:`attach`), then assembles the layer with its axis springs and merged-muscle couplings.
+    The per-muscle pieces gather in the attributes until :meth:`build` joins them.
+    """
+
+    def __init__(self, muscles, skin_vertices: np.ndarray, *, size_scale: float = 1.0):
+        if not muscles:
+            raise InputError("the head has no muscles, so it cannot be animated; use a head derived from the "
+                             "reference head (its muscles are rebuilt by every deformation).")
+        self.muscles = list(muscles)
+        self.names = [m.name for m in self.muscles]
+        if len(set(self.names)) != len(self.names):
+            dup = sorted({n for n in self.names if self.names.count(n) > 1})
+            raise InputError(f"muscle names repeat ({', '.join(dup)}); each muscle needs its own name.")
+        for m in self.muscles:
+            _check(m, len(skin_vertices))
+            for other in m.merged_with:
+                if other not in self.names:
+                    raise InputError(f"muscle {m.name!r} is merged with {other!r}, which the head does not have.")
+        self.skin_vertices = skin_vertices
+        self.size_scale = size_scale
+        self.levels = np.linspace(0.0, MAX_FRACTION, N_LEVELS)   # shortening fractions of the target tables
+        self.rest: list[np.ndarray] = []           # per muscle: its nodes' rest positions (rows*cols, 3)
+        self.node_muscle: list[np.ndarray] = []
+        self.node_mandible: list[np.ndarray] = []
+        self.lin_nodes: list[np.ndarray] = []
+        self.lin_table: list[np.ndarray] = []
+        self.sph_nodes: list[np.ndarray] = []
+        self.sph_centre: list[np.ndarray] = []
+        self.origins: list[np.ndarray] = []        # one (3,) per linear fibre
+        self.origin_muscle: list[int] = []
+        self.centres: list[np.ndarray] = []
+        self.centre_muscle: list[int] = []
+        self.centre_dir: list[np.ndarray] = []
+        self.centre_span: list[tuple[float, float]] = []
+        self.axis: list[tuple] = []                # (a, b, muscle) node refs along each middle axis
+        self.mid_nodes: dict[str, np.ndarray] = {}  # muscle name -> node refs of its middle axis
+        self.attachments: list[tuple] = []         # per muscle: (skin, a, b, u, w, muscle) arrays
+        self.offset = 0                            # nodes added so far
+
+    def build(self) -> MuscleLayer:
+        """Every muscle's nodes and attachments, then the layer with springs and couplings."""
+        for k, m in enumerate(self.muscles):
+            fib = np.asarray(m.fibres, dtype=float)
+            rows, cols = m.rows, m.cols
+            ids = self.offset + np.arange(rows * cols).reshape(rows, cols)
+            self.rest.append(fib.reshape(-1, 3))
+            self.node_muscle.append(np.full(rows * cols, k))
+            self.node_mandible.append(np.full(rows * cols, m.bone == "mandible"))
+            if m.kind == "linear":
+                chain, segs_a, segs_b = self.add_linear(k, m, fib, ids)
+            else:
+                chain, segs_a, segs_b = self.add_sphincter(k, m, ids)
+            self.mid_nodes[m.name] = chain
+            for a, b in zip(chain[:-1], chain[1:]):
+                self.axis.append((a, b, k))
+            self.attach(k, m, segs_a, segs_b)
+            self.offset += rows * cols
+        layer = self.assemble()
+        self.add_axis_springs(layer)
+        self.add_couplings(layer)
+        self.add_attachments(layer)
+        return layer
+
+    def add_linear(self, k: int, m, fib: np.ndarray, ids: np.ndarray) -> tuple:
+        """A linear muscle: its bone origins, the target table along each fibre; (axis chain, segment ends)."""
         rows, cols = m.rows, m.cols
-        ids = offset + np.arange(rows * cols).reshape(rows, cols)
-        rest.append(fib.reshape(-1, 3))
-        node_m.append(np.full(rows * cols, k))
-        node_jaw.append(np.full(rows * cols, m.bone == "mandible"))
-        if m.kind == "linear":
-            o0 = len(origins)
-            origins.extend(np.asarray(m.origin, dtype=float))
-            origin_m.extend([k] * cols)
-            orefs = -1 - (o0 + np.arange(cols))                         # origin refs (kinematic)
-            poly = np.concatenate([np.asarray(m.origin, float)[None], fib], axis=0)   # (rows+1, cols, 3)
-            seg = np.linalg.norm(np.diff(poly, axis=0), axis=2)                        # (rows, cols)
-            s = np.concatenate([np.zeros((1, cols)), np.cumsum(seg, axis=0)], axis=0)  # arc length
-            # Target of node (r, c) at shortening f: the point at arc length s(1-f) on its rest polyline.
-            tab = np.empty((N_LEVELS, rows, cols, 3))
-            for c in range(cols):
-                for d in range(3):
-                    tab[:, :, c, d] = np.interp(s[1:, c][None] * (1 - levels[:, None]), s[:, c], poly[:, c, d])
-            lin_nodes.append(ids.reshape(-1))
-            lin_tab.append(tab.reshape(N_LEVELS, -1, 3))
-            mid = cols // 2
-            chain = np.concatenate([[orefs[mid]], ids[:, mid]])
-            segs_a = np.concatenate([orefs[None], ids[:-1]], axis=0)     # along every fibre
-            segs_b = ids
-        else:
-            centre = np.asarray(m.centre, dtype=float)
-            centres.append(centre)
-            centre_m.append(k)
-            extra = m.extra if isinstance(m.extra, dict) else {}
-            direction = np.asarray(extra.get("centre_direction", [0.0, 0.0, 1.0]), dtype=float).reshape(3)
-            direction = direction / max(np.linalg.norm(direction), 1e-12)
-            lo, hi = (float(v) for v in extra.get("centre_line_mm", (0.0, 0.0)))   # travel at shift -1 / +1
-            centre_dir.append(direction)
-            centre_span.append((lo * size_scale, hi * size_scale))
-            sph_nodes.append(ids.reshape(-1))
-            sph_c.append(np.full(rows * cols, len(centres) - 1))
-            chain = ids[rows // 2]
-            segs_a, segs_b = ids[:, :-1], ids[:, 1:]                      # around every ring
-            if cols < 2:
-                segs_a, segs_b = ids[:-1], ids[1:]
-        mid_nodes[m.name] = chain
-        for a, b in zip(chain[:-1], chain[1:]):
-            axis.append((a, b, k))
-        # Skin attachments: each insertion vertex to the closest point of the muscle's fibre segments.
-        all_pos = np.concatenate(rest)
-        org = np.asarray(origins, float).reshape(-1, 3)
+        o0 = len(self.origins)
+        self.origins.extend(np.asarray(m.origin, dtype=float))
+        self.origin_muscle.extend([k] * cols)
+        orefs = -1 - (o0 + np.arange(cols))                         # origin refs (kinematic)
+        poly = np.concatenate([np.asarray(m.origin, float)[None], fib], axis=0)   # (rows+1, cols, 3)
+        seg = np.linalg.norm(np.diff(poly, axis=0), axis=2)                        # (rows, cols)
+        s = np.concatenate([np.zeros((1, cols)), np.cumsum(seg, axis=0)], axis=0)  # arc length
+        # Target of node (r, c) at shortening f: the point at arc length s(1-f) on its rest polyline.
+        tab = np.empty((N_LEVELS, rows, cols, 3))
+        for c in range(cols):
+            for d in range(3):
+                tab[:, :, c, d] = np.interp(s[1:, c][None] * (1 - self.levels[:, None]), s[:, c], poly[:, c, d])
+        self.lin_nodes.append(ids.reshape(-1))
+        self.lin_table.append(tab.reshape(N_LEVELS, -1, 3))
+        mid = cols // 2
+        chain = np.concatenate([[orefs[mid]], ids[:, mid]])
+        return chain, np.concatenate([orefs[None], ids[:-1]], axis=0), ids     # segments along every fibre
 
-        def pos(ref):
-            ref = np.asarray(ref).reshape(-1)
-            return np.where((ref >= 0)[:, None], all_pos[np.maximum(ref, 0)], org[np.maximum(-1 - ref, 0)]
-                            if len(org) else 0.0)
+    def add_sphincter(self, k: int, m, ids: np.ndarray) -> tuple:
+        """A sphincter: its centre and the line it travels; (axis chain, segment ends around every ring)."""
+        rows, cols = m.rows, m.cols
+        self.centres.append(np.asarray(m.centre, dtype=float))
+        self.centre_muscle.append(k)
+        extra = m.extra if isinstance(m.extra, dict) else {}
+        direction = np.asarray(extra.get("centre_direction", [0.0, 0.0, 1.0]), dtype=float).reshape(3)
+        direction = direction / max(np.linalg.norm(direction), 1e-12)
+        lo, hi = (float(v) for v in extra.get("centre_line_mm", (0.0, 0.0)))   # travel at shift -1 / +1
+        self.centre_dir.append(direction)
+        self.centre_span.append((lo * self.size_scale, hi * self.size_scale))
+        self.sph_nodes.append(ids.reshape(-1))
+        self.sph_centre.append(np.full(rows * cols, len(self.centres) - 1))
+        if cols < 2:
+            return ids[rows // 2], ids[:-1], ids[1:]
+        return ids[rows // 2], ids[:, :-1], ids[:, 1:]
 
+    def positions(self, refs: np.ndarray) -> np.ndarray:
+        """(n, 3) positions of node refs added so far (ref < 0: origin -1-ref)."""
+        all_pos = np.concatenate(self.rest)
+        org = np.asarray(self.origins, float).reshape(-1, 3)
+        refs = np.asarray(refs).reshape(-1)
+        return np.where((refs >= 0)[:, None], all_pos[np.maximum(refs, 0)], org[np.maximum(-1 - refs, 0)]
+                        if len(org) else 0.0)
+
+    def attach(self, k: int, m, segs_a, segs_b) -> None:
+        """Skin attachments: each insertion vertex to the closest point of the muscle's fibre segments."""
         sa, sb = np.asarray(segs_a).reshape(-1), np.asarray(segs_b).reshape(-1)
         ins = np.asarray(m.insertion, dtype=np.int64)
-        seg, u = _closest_on_segments(skin_vertices[ins], pos(sa), pos(sb))
-        for i, s_, uu, w in zip(ins, seg, u, np.asarray(m.insertion_weights, float)):
-            att.append((i, sa[s_], sb[s_], uu, w, k))
-        offset += rows * cols
-    layer = MuscleLayer(
-        names=names, kinds=[m.kind for m in muscles], rest=np.concatenate(rest),
-        node_muscle=np.concatenate(node_m), node_mandible=np.concatenate(node_jaw),
-        origins=np.asarray(origins, float).reshape(-1, 3), origin_muscle=np.asarray(origin_m, np.int64),
-        centres=np.asarray(centres, float).reshape(-1, 3), centre_muscle=np.asarray(centre_m, np.int64),
-        centre_dir=np.asarray(centre_dir, float).reshape(-1, 3),
-        centre_span=np.asarray(centre_span, float).reshape(-1, 2))
-    if lin_nodes:
-        layer.lin_nodes = np.concatenate(lin_nodes)
-        layer.lin_table = np.concatenate(lin_tab, axis=1)
-    if sph_nodes:
-        layer.sph_nodes = np.concatenate(sph_nodes)
-        layer.sph_centre = np.concatenate(sph_c)
-    ref_pos = lambda r: layer.rest[r] if r >= 0 else layer.origins[-1 - r]     # noqa: E731
-    if axis:
-        layer.axis_a, layer.axis_b, layer.axis_muscle = (np.array(x, np.int64) for x in zip(*axis))
-        layer.axis_len = np.array([np.linalg.norm(ref_pos(a) - ref_pos(b)) for a, b, _ in axis])
-    pairs = sorted({tuple(sorted((names.index(m.name), names.index(o)))) for m in muscles for o in m.merged_with})
-    ca, cb = [], []
-    for i, j in pairs:         # the common node: the closest pair of middle-axis nodes of the merged muscles
-        a = np.array([r for r in mid_nodes[names[i]] if r >= 0])
-        b = np.array([r for r in mid_nodes[names[j]] if r >= 0])
-        d = np.linalg.norm(layer.rest[a][:, None] - layer.rest[b][None], axis=2)
-        ia, ib = np.unravel_index(d.argmin(), d.shape)
-        ca.append(a[ia]); cb.append(b[ib])
-    layer.couple_a, layer.couple_b = np.array(ca, np.int64), np.array(cb, np.int64)
-    (layer.att_skin, layer.att_a, layer.att_b, layer.att_u, layer.att_w, layer.att_muscle) = (
-        np.array(x) for x in zip(*att))
-    layer.att_skin = layer.att_skin.astype(np.int64)
-    layer.att_a = layer.att_a.astype(np.int64)
-    layer.att_b = layer.att_b.astype(np.int64)
-    layer.att_muscle = layer.att_muscle.astype(np.int64)
-    return layer
+        seg, u = _closest_on_segments(self.skin_vertices[ins], self.positions(sa), self.positions(sb))
+        self.attachments.append((ins, sa[seg], sb[seg], u, np.asarray(m.insertion_weights, float),
+                                 np.full(len(ins), k, np.int64)))
+
+    def assemble(self) -> MuscleLayer:
+        """The layer's node, origin and centre arrays, and the fibre tables."""
+        layer = MuscleLayer(
+            names=self.names, kinds=[m.kind for m in self.muscles], rest=np.concatenate(self.rest),
+            node_muscle=np.concatenate(self.node_muscle), node_mandible=np.concatenate(self.node_mandible),
+            origins=np.asarray(self.origins, float).reshape(-1, 3),
+            origin_muscle=np.asarray(self.origin_muscle, np.int64),
+            centres=np.asarray(self.centres, float).reshape(-1, 3),
+            centre_muscle=np.asarray(self.centre_muscle, np.int64),
+            centre_dir=np.asarray(self.centre_dir, float).reshape(-1, 3),
+            centre_span=np.asarray(self.centre_span, float).reshape(-1, 2))
+        if self.lin_nodes:
+            layer.lin_nodes = np.concatenate(self.lin_nodes)
+            layer.lin_table = np.concatenate(self.lin_table, axis=1)
+        if self.sph_nodes:
+            layer.sph_nodes = np.concatenate(self.sph_nodes)
+            layer.sph_centre = np.concatenate(self.sph_centre)
+        return layer
+
+    def add_axis_springs(self, layer: MuscleLayer) -> None:
+        """Springs along each middle axis, at their rest lengths."""
+        if not self.axis:
+            return
+
+        def ref_pos(r):
+            return layer.rest[r] if r >= 0 else layer.origins[-1 - r]
+
+        layer.axis_a, layer.axis_b, layer.axis_muscle = (np.array(x, np.int64) for x in zip(*self.axis))
+        layer.axis_len = np.array([np.linalg.norm(ref_pos(a) - ref_pos(b)) for a, b, _ in self.axis])
+
+    def add_couplings(self, layer: MuscleLayer) -> None:
+        """Merged muscles share a node: the closest pair of middle-axis nodes of the two."""
+        names = self.names
+        pairs = sorted({tuple(sorted((names.index(m.name), names.index(o)))) for m in self.muscles
+                        for o in m.merged_with})
+        ca, cb = [], []
+        for i, j in pairs:
+            a = np.array([r for r in self.mid_nodes[names[i]] if r >= 0])
+            b = np.array([r for r in self.mid_nodes[names[j]] if r >= 0])
+            d = np.linalg.norm(layer.rest[a][:, None] - layer.rest[b][None], axis=2)
+            ia, ib = np.unravel_index(d.argmin(), d.shape)
+            ca.append(a[ia])
+            cb.append(b[ib])
+        layer.couple_a, layer.couple_b = np.array(ca, np.int64), np.array(cb, np.int64)
+
+    def add_attachments(self, layer: MuscleLayer) -> None:
+        """The skin attachments of every muscle, joined."""
+        skin, a, b, u, w, muscle = (np.concatenate(x) for x in zip(*self.attachments))
+        layer.att_skin, layer.att_a, layer.att_b = skin.astype(np.int64), a.astype(np.int64), b.astype(np.int64)
+        layer.att_u, layer.att_w, layer.att_muscle = u, w, muscle

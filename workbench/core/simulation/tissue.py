@@ -215,7 +215,7 @@ def build_system(head, params: TissueParameters | None = None) -> SpringSystem:
     hinge_axis(head.jaw_hinge)
     skin = head.skin.vertices
     V = len(skin)
-    layer = build_muscle_layer(head.muscles, skin, params, _size_scale(head))
+    layer = build_muscle_layer(head.muscles, skin, size_scale=_size_scale(head))
     M, O = layer.n_nodes, len(layer.origins)
     N = V + M
     anchors, on_mandible = bone_anchors(head)
