@@ -5,6 +5,16 @@ import json
 import sys
 from pathlib import Path
 
+from workbench.commands.case_log import (
+    add_case_option,
+    adopt_head,
+    open_for_update,
+    record,
+    same_file,
+    save,
+    set_parameters,
+)
+
 
 def register(sub) -> None:
     p = sub.add_parser("age", help="age (or rejuvenate) a head from anthropometric growth norms")
@@ -27,6 +37,7 @@ def register(sub) -> None:
     p.add_argument("--export-skin", metavar="MESH", help="also write the aged skin (.obj, .ply, .stl, .glb)")
     p.add_argument("--export-landmarks", metavar="CSV", help="also write the aged landmarks: name,layer,x,y,z")
     p.add_argument("--metrics", metavar="OUT.json", help="write every measurement's way to the target")
+    add_case_option(p)
     p.set_defaults(func=run)
 
 
@@ -43,7 +54,9 @@ def run(args) -> int:
 
     if args.samples < 0:
         raise InputError(f"--samples must be 0 or more; got {args.samples}.")
-    head = load_head_or_reference(args.head)
+    case = _case_for(args)
+    head = _case_head(case) if case is not None and same_file(args.head, args.case) else \
+        load_head_or_reference(args.head)
     norms = load_norms(args.table, only=args.only_table)
     start = head.age if args.age is None else args.age
     ages = series_ages(start, args.to, args.series) if args.series else [args.to]
@@ -53,7 +66,52 @@ def run(args) -> int:
         single = len(ages) == 1
         _write(result, args, (lambda p: p) if single else (lambda p, a=age: _suffixed(p, a)))
         _summary(result)
+        if case is not None:
+            _record(case, head, result, args)
+    if case is not None:
+        print(f"recorded in {save(case)}")
     return 0
+
+
+def _case_for(args):
+    """The case to record in (``--case``), refusing the options a replay of the case could not repeat."""
+    from workbench.core.errors import InputError
+
+    if not args.case:
+        return None
+    if args.only_table or len(args.table or []) > 1:
+        raise InputError("--case records one --table laid over the defaults (no --only-table), so that "
+                         "`headshop replay` can repeat the step.")
+    return open_for_update(args.case)
+
+
+def _case_head(case):
+    from workbench.core.errors import InputError
+
+    head = case.fitted if case.fitted is not None else case.head
+    if head is None:
+        raise InputError(f"the case {case.path} has no head to age yet; fit its scan first (headshop fit "
+                         f"--case {case.path}).")
+    return head
+
+
+def _record(case, head, result, args) -> None:
+    """The aging as the case's own step: the head it started from, the settings, the aged head and metrics."""
+    from workbench.document.audit import head_sha256
+    from workbench.document.commands import Outcome
+    from workbench.document.operations import norm_tables_sha256
+
+    if not same_file(args.head, args.case):
+        adopt_head(case, head, str(args.head))
+    table = (args.table or [""])[0]
+    set_parameters(case, {"sex": result.sex, "age": result.age_from, "norm_table": table,
+                          "aging.puffiness": args.puffiness, "aging.samples": args.samples,
+                          "aging.seed": args.seed})
+    params = {"sex": result.sex, "from_age": float(result.age_from), "to_age": float(result.age_to),
+              "table": table, "puffiness": float(args.puffiness), "samples": int(args.samples),
+              "seed": int(args.seed)}
+    inputs = {"head": head_sha256(head), "norm_tables": norm_tables_sha256(table)}
+    record(case, Outcome("age", result.head, params, inputs, result.metrics()), make_current=False)
 
 
 def _write(result, args, name) -> None:

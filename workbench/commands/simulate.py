@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.commands.case_log import add_case_option, adopt_head, open_for_update, record, same_file, save
 from workbench.core.errors import InputError
 
 EXPORTS = {"export_skin": (".ply", ".obj", ".stl", ".off"), "export_landmarks": (".csv",),
@@ -51,6 +52,7 @@ def register(sub) -> None:
     p.add_argument("--video", metavar="OUT.mp4|gif", help="the sequence rendered offscreen")
     p.add_argument("--view", default="front", help="camera for --video (front, right, three-quarter, ...)")
     p.add_argument("--size", default="480x480", metavar="WxH", help="--video frame size (default 480x480)")
+    add_case_option(p)
     p.set_defaults(func=run)
 
 
@@ -83,7 +85,14 @@ def run(args) -> int:
     else:
         pose = load_expression(args.expression).overridden(muscles, args.jaw, centres)
         timeline, label = Timeline.expression(pose, args.seconds), pose.name
-    head = load_head_or_reference(args.head)
+    case = open_for_update(args.case) if args.case else None
+    replayable = _replayable_parameters(args, timeline, muscles, centres) if case is not None else None
+    if case is not None and same_file(args.head, args.case):
+        head = case.head
+        if head is None:
+            raise InputError(f"the case {case.path} has no head to animate yet; fit its scan first.")
+    else:
+        head = load_head_or_reference(args.head)
     if not head.muscles:
         raise InputError(f"{args.head}: the head has no muscles, so it cannot be animated; use a head derived "
                          "from the reference head (its muscles are rebuilt by every deformation).")
@@ -113,4 +122,35 @@ def run(args) -> int:
           f"stable up to {anim.largest_stable_dt * 1000:.2f} ms); largest skin displacement {moved.max():.2f} mm")
     for item in written:
         print(f"wrote {item}")
+    if case is not None:
+        _record(case, head, anim, replayable, args)
+        print(f"recorded in {save(case)}")
     return 0
+
+
+def _replayable_parameters(args, timeline, muscles: dict, centres: dict) -> dict:
+    """What `headshop replay` needs to repeat this run (document/operations.simulate_animation); options a
+    replay cannot repeat yet are refused with --case rather than recorded wrongly."""
+    fixed = [flag for flag, used in (("--keyframes", args.keyframes), ("--lip-centre", centres),
+                                     ("--dt", args.dt is not None), ("--stiffness", args.stiffness != 1.0)) if used]
+    if fixed:
+        raise InputError(f"--case cannot record {', '.join(fixed)} yet (a replay would not repeat them); run "
+                         "without --case, or without those options.")
+    pose = timeline.poses[-1]
+    common = {"seconds": float(args.seconds), "fps": float(args.fps)}
+    if not muscles and args.jaw is None:
+        return {"expression": args.expression, "contractions": {}, "jaw": 0.0, **common}
+    if pose.centres:
+        raise InputError(f"--case cannot record --muscle/--jaw over '{args.expression}', whose lip centres a "
+                         "replay would drop; give every muscle with --expression neutral instead.")
+    return {"expression": "", "contractions": dict(pose.muscles), "jaw": float(pose.jaw), **common}
+
+
+def _record(case, head, anim, params: dict, args) -> None:
+    from workbench.document.audit import head_sha256
+    from workbench.document.commands import Outcome
+
+    if not same_file(args.head, args.case):
+        adopt_head(case, head, str(args.head))
+    metrics = {"frames": int(len(anim.times)), "dt_s": float(anim.dt), "seconds": float(params["seconds"])}
+    record(case, Outcome("simulate", anim.head_at(head, -1), params, {"head": head_sha256(head)}, metrics))
