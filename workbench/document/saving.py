@@ -7,6 +7,7 @@ from workbench.core.errors import HeadFileError
 from workbench.document.autosave import discard_autosave
 from workbench.document.case import Case
 from workbench.document.casefile import write_case
+from workbench.document.integrity import file_integrity
 from workbench.document.recent import add_recent
 
 
@@ -16,6 +17,7 @@ def save_case(case: Case, path=None) -> Path:
     if target is None:
         raise HeadFileError("this case has never been saved; choose a file name (Save As).")
     write_case(case, target)
+    case.integrity = file_integrity(target)
     old = case.path
     case.path = target
     case.dirty = False

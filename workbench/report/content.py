@@ -11,6 +11,7 @@ import numpy as np
 from workbench.core.errors import HeadShopError
 from workbench.document.audit import file_sha256, head_sha256, software_version
 from workbench.document.case import Case
+from workbench.document.integrity import reported_digest
 
 KAHLER_2002 = ("Kähler K, Haber J, Yamauchi H, Seidel H-P (2002). Head shop: Generating animated head models "
                "with anatomical structure. Proceedings of the ACM SIGGRAPH/Eurographics Symposium on Computer "
@@ -339,3 +340,20 @@ def gather(case: Case, title: str = "Head Shop case report") -> ReportContent:
         measurements=measurement_sections(case), fit=fit_section(case), audit=audit_section(case),
         missing=missing_steps(case),
         generated=datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"))
+
+
+def integrity_lines(case: Case) -> list:
+    """(label, text) lines of the case's digest and signature, printed under the audit log. Not part of ``gather``:
+    the digest is taken of the case as written, and the report content stays what it was for the same case."""
+    digest, what = reported_digest(case)
+    lines = [("Case digest (SHA-256 over manifest, every array and this audit log)", f"{digest} ({what})")]
+    sig = case.integrity.get("signature") if case.integrity.get("digest") == digest else None
+    if sig:
+        lines.append(("Case signature", f"Ed25519 by {sig.get('signer') or '(no name)'}, key "
+                                        f"{sig.get('fingerprint', '?')}, {sig.get('time', '')}; check it with "
+                                        "headshop verify CASE"))
+    else:
+        lines.append(("Case signature", "the case file is not signed (headshop sign CASE --key KEY)"))
+    lines.append(("Check", "headshop verify CASE shows the digest of a case file; headshop verify REPORT.pdf "
+                           "--case CASE checks that this report was made from it"))
+    return lines

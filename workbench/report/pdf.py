@@ -32,7 +32,8 @@ from workbench.core.errors import Cancelled
 from workbench.core.io.atomic import atomic_path
 from workbench.document.audit import software_version
 from workbench.document.case import Case
-from workbench.report.content import ReportContent, Section, gather
+from workbench.document.integrity import PDF_DIGEST_TAG
+from workbench.report.content import ReportContent, Section, gather, integrity_lines
 from workbench.report.fonts import report_fonts
 from workbench.report.pictures import Picture, report_pictures
 from workbench.report.templates import Template, get_template
@@ -144,7 +145,8 @@ def _maps(pictures: list, st, title: str, missing: str) -> list:
     return out
 
 
-def _story(content: ReportContent, pictures: list, problems: list, template: Template, st) -> list:
+def _story(content: ReportContent, pictures: list, problems: list, template: Template, st,
+           integrity: list | None = None) -> list:
     story = [_p(content.title, st["title"]), _p(f"generated {content.generated}", st["small"]), Spacer(1, 4)]
     sections = template.sections
     if "identification" in sections:
@@ -192,6 +194,9 @@ def _story(content: ReportContent, pictures: list, problems: list, template: Tem
                        else "the fit recorded no per-vertex distance, so there is no colour map.")
     if "audit" in sections:
         story += _table(content.audit, st, [8 * mm, 33 * mm, 24 * mm, TEXT_W - 115 * mm, 50 * mm], mono_cols=(4,))
+    if integrity and ({"audit", "inputs", "signature"} & set(sections)):
+        story.append(_p("Integrity of the case", st["h2"]))
+        story += [_p(f"{label}: {text}", st["small"]) for label, text in integrity]
     if problems and pictures:
         story.append(_p("Pictures that could not be made: " + "; ".join(problems), st["missing"]))
     if "signature" in sections:
@@ -236,6 +241,7 @@ def build_report(case: Case, path, template=None, progress=None, cancel=None, pi
     with atomic_path(path, suffix=".pdf") as out, tempfile.TemporaryDirectory(prefix="headshop-report-") as tmp:
         step(0.0, "gathering the case")
         content = gather(case, tpl.title)
+        integrity = integrity_lines(case)
         pics, problems = [], []
         if pictures and ({"pictures", "uncertainty", "fit"} & set(tpl.sections)):
             pics, problems = report_pictures(
@@ -248,9 +254,10 @@ def build_report(case: Case, path, template=None, progress=None, cancel=None, pi
         doc = SimpleDocTemplate(str(out), pagesize=A4, leftMargin=MARGIN, rightMargin=MARGIN,
                                 topMargin=MARGIN, bottomMargin=MARGIN + 4 * mm, title=content.title,
                                 author=case.info.examiner or "Head Shop", subject=case.info.case_number,
-                                creator=software_version())
+                                creator=software_version(),
+                                keywords=PDF_DIGEST_TAG + integrity[0][1].split(" ", 1)[0])
         decor = _page_decor(content, case.info.case_number)
-        doc.build(_story(content, pics, problems, tpl, st), onFirstPage=decor, onLaterPages=decor)
+        doc.build(_story(content, pics, problems, tpl, st, integrity), onFirstPage=decor, onLaterPages=decor)
     step(1.0, "report written")
     return path
 
