@@ -24,6 +24,7 @@ from workbench.core.aging.targets import (
     puff_factor,
     repair_triangles,
 )
+from workbench.core.aging.uncertainty import spread_field
 from workbench.core.anthropometry.measure import measure_value
 from workbench.core.anthropometry.norms import Measurement, NormSet, load_norms
 from workbench.core.errors import Cancelled, HeadShopError, InputError, NormTableError
@@ -85,8 +86,6 @@ def age_head(head, to_age: float, sex: str | None = None, from_age: float | None
              norms: NormSet | None = None, puffiness: float = 0.05, samples: int = 0, seed: int = 0,
              clamp_age: bool = False, progress=None, cancel=None) -> AgingResult:
     """The head grown (or made younger) from ``from_age`` (default: its metadata age) to ``to_age``."""
-    from workbench.core.aging.uncertainty import spread_field
-
     sex = sex or head.sex
     if sex not in ("f", "m"):
         raise InputError(f"unknown sex {sex!r}: use f or m (the norm tables are by sex).")
@@ -125,8 +124,9 @@ def age_head(head, to_age: float, sex: str | None = None, from_age: float | None
          "puffiness": puffiness, "samples": samples}]
     if samples:
         step(0.5, f"sampling {samples} plausible targets")
-        aged.skin_fields["age_spread_mm"] = spread_field(head, prep, norms, sex, age_from, age_to, samples, seed,
-                                                         puffiness, warp, step)
+        aged.skin_fields["age_spread_mm"] = spread_field(head, prep, norms, sex=sex, age_from=age_from,
+                                                         age_to=age_to, samples=samples, seed=seed,
+                                                         puffiness=puffiness, step=step)
     step(1.0, "done")
     return result
 

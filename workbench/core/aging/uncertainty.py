@@ -9,10 +9,14 @@ copies of a measurement drift together; different measurements drift independent
 """
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
-from workbench.core.aging.growth import final_warp, solve_targets
+from workbench.core.aging.growth import Prepared, final_warp, solve_targets
 from workbench.core.aging.targets import _base, build_targets, puff_factor, repair_triangles
+from workbench.core.anthropometry.norms import NormSet
+from workbench.core.model.head import HeadModel
 
 TRACKING_YEARS = 30.0
 
@@ -26,9 +30,14 @@ def sample_shifts(z_from: dict, rho: float, rng) -> dict:
     return {k: (rho - 1.0) * z + np.sqrt(1.0 - rho * rho) * rng.standard_normal() for k, z in z_from.items()}
 
 
-def spread_field(head, prep, norms, sex, age_from, age_to, samples, seed, puffiness, central_warp, step=None):
-    """(V,) RMS distance (mm) of each skin vertex over ``samples`` plausible aged heads from their mean."""
+def spread_field(head: HeadModel, prep: Prepared, norms: NormSet, *, sex: str, age_from: float, age_to: float,
+                 samples: int, seed: int, puffiness: float,
+                 step: Callable[[float, str], None] | None = None) -> np.ndarray:
+    """(V,) float64 mm: RMS distance of each skin vertex over ``samples`` plausible aged heads from their mean.
 
+    ``prep``: the head measured (growth.prepare); the targets are sampled for ``sex`` from ``age_from`` to
+    ``age_to`` (years) with ``seed``; ``puffiness`` as in age_head; ``step(fraction, message)`` reports progress.
+    """
     rng = np.random.default_rng(seed)
     rho = between_age_correlation(age_from, age_to)
     central, _ = build_targets(norms, prep.values, sex, age_from, age_to)
