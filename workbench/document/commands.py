@@ -201,6 +201,7 @@ class SetLandmarks(Command):
                 lms[lm.name] = lm.copy()
 
     def _revert(self, case: Case) -> None:
+        assert self._before is not None, "reverted before it was applied"
         case.landmark_sets[self.set_name] = {k: v.copy() for k, v in self._before.items()}
 
     def parameters(self) -> dict:
@@ -277,7 +278,7 @@ class SetParameter(Command):
         self._before = None
 
     @property
-    def event(self) -> str:
+    def event(self) -> str:   # type: ignore[override]  # a class attribute in Command, computed from the key here
         return "info" if self.key.startswith("info.") else "parameters"
 
     @property
@@ -353,7 +354,9 @@ class ApplyOutcome(Command):
         super().__init__()
         self.outcome = outcome
         self.make_current = outcome.operation != "age" if make_current is None else make_current
-        self._before = None
+        # head, fitted, fit_metrics, aged, aging_metrics as they were before _apply
+        self._before: tuple[HeadModel | None, HeadModel | None, dict, dict[float, HeadModel],
+                            dict[float, dict]] | None = None
         self._out_sha = head_sha256(outcome.head)
 
     @property
@@ -379,6 +382,7 @@ class ApplyOutcome(Command):
             case.head = o.head
 
     def _revert(self, case: Case) -> None:
+        assert self._before is not None, "reverted before it was applied"
         case.head, case.fitted, case.fit_metrics, case.aged, case.aging_metrics = self._before
 
     def parameters(self) -> dict:
