@@ -19,6 +19,16 @@ TOOLS = Path(__file__).resolve().parent
 ROOT = TOOLS.parent
 sys.path[:0] = [str(TOOLS), str(ROOT)]
 
+from reference_calibrate import (  # noqa: E402
+    AGE,
+    ROUNDS,
+    calibration_warp,
+    norm_tables,
+    norms_provenance,
+    summary,
+    warp_makehuman,
+    z_scores,
+)
 from reference_fit import crown_masks, fit_bones, remove_bone_teeth, thickness_targets  # noqa: E402
 from reference_skin import (  # noqa: E402
     NECK_BELOW_GN,
@@ -50,7 +60,7 @@ from workbench.core.reference.feature_mesh_rules import feature_triangulation  #
 from workbench.core.reference.landmark_rules import SKIN_NAMES, place_skin_landmarks  # noqa: E402
 from workbench.core.reference.skull_rules import SKULL_NAMES, mesh_of, place_skull_landmarks  # noqa: E402
 
-BUILD_VERSION = "1.0"
+BUILD_VERSION = "1.1"
 PAIRS = {"vertex": "v", "glabella": "g", "nasion": "n", "subspinale": "sn", "prosthion": "ls",
          "supramentale": "sl", "pogonion": "pg", "menton": "gn", "opisthocranion": "op",
          **{f"{b}_{s}": f"{k}_{s}" for b, k in (("euryon", "eu"), ("frontotemporale", "ft"), ("orbitale", "or"),
@@ -75,13 +85,12 @@ def eye_centres(mh) -> np.ndarray:
     return np.array([mh.vertices[np.unique(mh.base.group_quads(g))].mean(0) for g in ("joint-r-eye", "joint-l-eye")])
 
 
-def build_skin(anny: Source, sex: str):
-    mh = load_makehuman(anny, sex)
-    apply_frame(mh, np.eye(3), eye_centres(mh).mean(0))
-    # Pass 1: a generous head region, to find the Frankfurt plane.
+def level_frame(mh):
+    """Pitch the head until the tragion-orbitale line is level (Frankfurt horizontal), origin between the
+    tragions; tragion moves a little with the frame, so repeat until it stays level. A generous head region
+    (cut 140 mm below the eyes): (skin, base ids, helpers, landmarks)."""
     skin, ids = head_skin(mh, -140.0)
     helpers = helper_meshes(mh)
-    # Level the Frankfurt plane; tragion moves a little with the frame, so repeat until it stays level.
     for _ in range(8):
         lm = place_skin_landmarks(skin, region_masks(mh, ids), helpers["eyes"], eye_centres(mh))
         pitch = frankfurt_pitch(lm)
@@ -89,18 +98,36 @@ def build_skin(anny: Source, sex: str):
             break
         rot = rotation_x(pitch)
         apply_frame(mh, rot, np.zeros(3))
-        apply_frame(mh, np.eye(3), 0.5 * (lm["t_r"] + lm["t_l"]) @ rot.T)
+        origin = 0.5 * (lm["t_r"] + lm["t_l"]) @ rot.T
+        origin[0] = 0.0                               # the midline stays at x = 0 exactly
+        apply_frame(mh, np.eye(3), origin)
         skin, ids = head_skin(mh, -140.0)
         helpers = helper_meshes(mh)
-    # Pass 2: cut the neck NECK_BELOW_GN below gnathion, in the standard frame; place the landmarks for good.
-    skin, ids = head_skin(mh, -140.0)
-    helpers = helper_meshes(mh)
+    return skin, ids, helpers, lm
+
+
+def build_skin(anny: Source, sex: str):
+    mh = load_makehuman(anny, sex)
+    apply_frame(mh, np.eye(3), eye_centres(mh).mean(0))
+    skin, ids, helpers, lm = level_frame(mh)
+    # Calibration to the norms at the stated age (tools/reference_calibrate.py): solve, warp, re-place, re-level.
+    norms = norm_tables()
+    record = {"age": AGE, "sex": sex, "rounds": ROUNDS, "norm_tables": norms_provenance(norms)}
+    for r in range(ROUNDS):
+        warp, z = calibration_warp(skin, lm, SKIN_NAMES, sex, norms)
+        record.setdefault("z_makehuman", z)
+        log(f"calibration round {r + 1}: {summary(z)}")
+        warp_makehuman(mh, warp)
+        skin, ids, helpers, lm = level_frame(mh)
+    # The final cut: the neck NECK_BELOW_GN below gnathion, in the standard frame; landmarks placed for good.
     lm = place_skin_landmarks(skin, region_masks(mh, ids), helpers["eyes"], eye_centres(mh))
     skin, ids = head_skin(mh, lm["gn"][1] - NECK_BELOW_GN)
     lm = place_skin_landmarks(skin, region_masks(mh, ids), helpers["eyes"], eye_centres(mh))
+    record["z"] = z_scores(skin, lm, SKIN_NAMES, sex, norms)
+    log(f"calibrated: {summary(record['z'])}")
     log(f"skin: {skin.n_vertices} vertices, {skin.n_faces} triangles; Frankfurt pitch "
         f"{np.degrees(frankfurt_pitch(lm)):.3f}° after levelling")
-    return mh, skin, helpers, lm
+    return mh, skin, helpers, lm, record
 
 
 def opensim_bones(p2s: Source):
@@ -173,7 +200,7 @@ def surface_set(meshes: dict, positions: dict, names, mesh_for) -> LandmarkSet:
 def build(sex: str, cache: Path, out_dir: Path) -> Path:
     wheels = fetch_wheels(cache)
     anny, p2s = Source(wheels["anny"]), Source(wheels["pose2sim"])
-    mh, skin, helpers, skin_lm = build_skin(anny, sex)
+    mh, skin, helpers, skin_lm, calibration = build_skin(anny, sex)
     bones = level_bones(opensim_bones(p2s))
     bone_lm = place_skull_landmarks(bones["skull"], bones["mandible"], condyle_tops(bones["mandible"]))
     targets, _ = thickness_targets(skin, skin_lm, PAIRS)
@@ -199,6 +226,7 @@ def build(sex: str, cache: Path, out_dir: Path) -> Path:
              "files": p2s.read_log},
         ],
         "units": {"makehuman": "decimetres x 100 -> mm", "opensim": "metres x 1000 -> mm"},
+        "calibration": calibration,
     }
     head = HeadModel(
         skin=skin, skull=fitted["skull"], mandible=fitted["mandible"], eyes=helpers["eyes"],

@@ -114,15 +114,17 @@ def global_scale(targets: list[Target], rest_values: dict | None = None) -> floa
     return float(np.exp(np.mean([np.log(want / was) for _, want, was in cranial])))
 
 
-def solve_targets(prep: Prepared, targets: list[Target], dense_lstsq: bool = False):
-    """(solution, global scale, constraints) for the hard targets."""
+def solve_targets(prep: Prepared, targets: list[Target], dense_lstsq: bool = False, pairs=None):
+    """(solution, global scale, constraints) for the hard targets. ``pairs``: the soft pairs (j, k) to keep,
+    default those chosen on the bundled reference (the reference build passes its own, so it does not depend
+    on the file it replaces)."""
     constraints = _constraints(targets, prep)
     index = {n: i for i, n in enumerate(prep.names)}
     anchor = [index[n] for n in ANCHOR if n in index] or None
     midline = [i for i, n in enumerate(prep.names) if not n.endswith(("_r", "_l"))]
     rest = prep.points if prep.rest is None else prep.rest
     scale = global_scale(targets, prep.rest_values)
-    pairs = reference_pairs(prep.names, anchor)
+    pairs = reference_pairs(prep.names, anchor) if pairs is None else pairs
     return solve_landmarks(rest, constraints, scale, anchor=anchor, midline=midline, pairs=pairs,
                            dense_lstsq=dense_lstsq, start=prep.points), scale, constraints
 

@@ -170,10 +170,9 @@ def eye_landmarks(probe: Probe, eyes: Mesh, centre: np.ndarray, skin_pos) -> dic
 
     ps, pi: the highest and lowest points where a frontal ray meets the eyeball before the skin. The canthi lie
     beyond the visible eyeball: the lids meet in a crease that runs on to each commissure (medially past the
-    lacrimal lake), so en and ex are the medial and lateral ends of the fissure together with that crease: the
-    skin lying more than CREASE_MM below the mean of the lid skin CREASE_SPAN above and below it."""
-    from scipy import ndimage
-
+    lacrimal lake). From each end of the visible eyeball (at the middle of the fissure's height there) the rule
+    follows that crease outwards, column by column, while the skin lies more than CREASE_MM below the mean of
+    the lid skin CREASE_SPAN above and below it; en and ex are where the crease ends."""
     eye_probe = Probe(eyes)
     r, step = 16.0, 0.2
     xs, ys = np.arange(centre[0] - r, centre[0] + r, step), np.arange(centre[1] - r, centre[1] + r, step)
@@ -192,18 +191,26 @@ def eye_landmarks(probe: Probe, eyes: Mesh, centre: np.ndarray, skin_pos) -> dic
     crease = np.full(gx.shape, -np.inf)
     crease[k:-k] = 0.5 * (depth[2 * k:] + depth[:-2 * k]) - depth[k:-k]
     crease = np.nan_to_num(crease, nan=-np.inf)
-    opening = open_.reshape(gx.shape) | (crease > CREASE_MM)
-    labels, _ = ndimage.label(opening)
-    keep = np.unique(labels[open_.reshape(gx.shape)])
-    fissure = np.isin(labels, keep[keep > 0])
-    cols = np.flatnonzero(fissure.any(axis=0))
-    for name, col in (("en", cols.max()), ("ex", cols.min())):      # right eye: medial is +x
-        rows = np.flatnonzero(fissure[:, col])
-        row = rows[np.argmax(np.where(open_.reshape(gx.shape)[rows, col], np.inf, crease[rows, col]))]
+    seen = open_.reshape(gx.shape)
+    cols = np.flatnonzero(seen.any(axis=0))
+    for name, col, step_x in (("en", cols.max(), 1), ("ex", cols.min(), -1)):      # right eye: medial is +x
+        row = int(round(np.flatnonzero(seen[:, col]).mean()))     # the middle of the fissure at its end
         i = row * len(xs) + col
-        out[name] = hit_eye[i] if open_[i] else hit_skin[i]
-    used = np.unique(eyes.faces)
-    out["pu"] = eyes.vertices[used[np.argmax(eyes.vertices[used, 2])]]     # corneal apex of this eye
+        end = hit_eye[i]
+        # Follow the crease column by column (at most one sample up or down per column: it runs level).
+        c = col + step_x
+        while 0 <= c < len(xs):
+            near = np.arange(max(row - 1, 0), min(row + 2, len(ys)))
+            deep = near[crease[near, c] > CREASE_MM]
+            if not len(deep):
+                break
+            row = int(deep[np.argmax(crease[deep, c])])
+            end = hit_skin[row * len(xs) + c]
+            c += step_x
+        out[name] = end
+    # pu: the eye looking straight ahead has its pupil straight in front of the eyeball's centre (the low-poly
+    # MakeHuman eyeball has no cornea; its most anterior vertex lies off that axis).
+    out["pu"] = eye_probe.from_front([centre[:2]])[0]
     # Lid points lie on the skin next to the fissure's extreme: snap each to the closest skin point.
     return {k: skin_pos(p) for k, p in out.items()}
 
