@@ -9,6 +9,10 @@ from __future__ import annotations
 def register(sub) -> None:
     p = sub.add_parser("export", help="export meshes (OBJ/PLY/STL/GLB), landmarks, measurements, pictures, videos")
     p.add_argument("case", help="a case file (.hcase), a head file (.head), or 'reference'")
+    p.add_argument("dir", nargs="?", metavar="DIR",
+                   help="a folder for the usual set at once (head.obj, head.glb, landmarks.csv and .mrk.json, "
+                        "measurements.csv, head.png; scan-landmarks.csv when the case has them); the options "
+                        "below add to it or rename its files")
     p.add_argument("--head", default="current",
                    help="which head: current (default), fitted, or a target age of the case (e.g. 12)")
     p.add_argument("--frame", choices=("standard", "scan"), default="standard",
@@ -32,7 +36,24 @@ def register(sub) -> None:
                         "target per frame")
     p.add_argument("--expression", help="expression for --animation (e.g. smile; default: the case's setting)")
     p.add_argument("--seconds", type=float, help="simulated time for --animation (default: the case's, 1 s)")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, landmarks_csv=None)      # set by DIR: the landmarks also as CSV
+
+
+def _fill_from_dir(args) -> None:
+    """``export CASE DIR``: the usual set in DIR, for every output not named explicitly (DIR is made if missing)."""
+    from pathlib import Path
+
+    from workbench.core.errors import InputError
+
+    folder = Path(args.dir)
+    if folder.exists() and not folder.is_dir():
+        raise InputError(f"{folder} is a file; DIR must be a folder (it is made if missing).")
+    folder.mkdir(parents=True, exist_ok=True)
+    args.meshes = args.meshes or str(folder / "head.obj")
+    args.landmarks = args.landmarks or str(folder / "landmarks.mrk.json")
+    args.measurements = args.measurements or str(folder / "measurements.csv")
+    args.png = args.png or str(folder / "head.png")
+    args.landmarks_csv = str(folder / "landmarks.csv")
 
 
 def choose_head(case, which: str):
@@ -82,11 +103,15 @@ def _animation(case, head, args):
 
 
 def run(args) -> int:
+    from pathlib import Path
+
     from workbench.core.errors import InputError
     from workbench.core.io.atomic import check_outputs
     from workbench.document.casefile import load_case
     from workbench.report import export_media, export_meshes, export_tables
 
+    if args.dir:
+        _fill_from_dir(args)
     check_outputs([("--meshes", args.meshes, (".obj", ".ply", ".stl", ".glb")),
                    ("--age-series", args.age_series, (".glb",)), ("--landmarks", args.landmarks, None),
                    ("--scan-landmarks", args.scan_landmarks, None), ("--measurements", args.measurements, (".csv",)),
@@ -106,6 +131,10 @@ def run(args) -> int:
                                                       export_meshes.parse_parts(args.parts))
     if args.landmarks:
         written.append(export_tables.write_landmark_file(export_tables.head_landmark_file(head), args.landmarks))
+    if args.landmarks_csv:
+        written.append(export_tables.write_landmark_file(export_tables.head_landmark_file(head), args.landmarks_csv))
+        if case.landmarks and not args.scan_landmarks:
+            args.scan_landmarks = str(Path(args.dir) / "scan-landmarks.csv")
     if args.scan_landmarks:
         written.append(export_tables.write_landmark_file(export_tables.scan_landmark_file(case), args.scan_landmarks))
     if args.measurements:

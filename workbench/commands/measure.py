@@ -19,9 +19,10 @@ def register(sub) -> None:
 def run(args) -> int:
     from workbench.core.anthropometry.measure import measure_head
     from workbench.core.anthropometry.norms import load_norms
-    from workbench.core.io.atomic import atomic_open
+    from workbench.core.io.atomic import atomic_open, check_outputs
     from workbench.core.reference.heads import load_head_or_reference
 
+    check_outputs([("--json", args.json, (".json",))])        # a bad path is refused before the table prints
     head = load_head_or_reference(args.head)
     norms = load_norms(args.table, only=args.only_table)
     sex = args.sex or head.sex

@@ -93,6 +93,11 @@ def age_head(head, to_age: float, sex: str | None = None, from_age: float | None
     warnings: list[str] = []
     age_from = check_age(head.age if from_age is None else from_age, norms, sex, clamp_age, "current age", warnings)
     age_to = check_age(to_age, norms, sex, clamp_age, "target age", warnings)
+    asked_from = head.age if from_age is None else from_age
+    if clamp_age and age_from == age_to and float(asked_from) != float(to_age):
+        raise NormTableError(f"ages {float(asked_from):g} -> {float(to_age):g} both clamp to {age_to:g} years (the "
+                             "end of the norm tables), so the head would not change; no table covers that change. "
+                             "Choose ages inside the tables' range.")
     step = _stepper(progress, cancel)
     step(0.05, "measuring the head")
     prep = prepare(head, norms)
