@@ -21,10 +21,9 @@ import sys
 import zipfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from workbench.core.anthropometry.norms import COLUMNS, FORMAT_VERSION, write_table
 
-from workbench.core.anthropometry.norms import COLUMNS, FORMAT_VERSION, write_table  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 WEINBERG = ("Weinberg SM et al. (2016) The 3D Facial Norms Database: Part 1. Cleft Palate Craniofac J "
             "53(6):e185-e197; smoothed yearly curves from Cliniface data/stats")

@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 VIEWS = {"front": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)), "profile": ((-1.0, 0.0, 0.0), (0.0, 1.0, 0.0))}
 FOCUS = np.array([0.0, 0.0, -9.0])   # mm, standard frame: about the middle of the adult head

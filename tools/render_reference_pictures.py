@@ -6,13 +6,11 @@ Offscreen pyvista; the render engineer's `headshop render` is the application's 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 VIEWS = {  # camera direction from the head (standard frame: x left, y up, z forward)
     "front": (0.0, 0.0, 1.0),

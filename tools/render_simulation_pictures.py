@@ -8,12 +8,11 @@ import argparse
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from workbench.core.reference.heads import load_reference
+from workbench.core.simulation import Timeline, load_expression, simulate
+from workbench.render.animation import render_frames
 
-from workbench.core.reference.heads import load_reference  # noqa: E402
-from workbench.core.simulation import Timeline, load_expression, simulate  # noqa: E402
-from workbench.render.animation import render_frames  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 PICTURES = {"neutral": "neutral", "smile": "smile", "surprise": "surprise", "jaw-open": "jaw_open"}
 
