@@ -378,3 +378,94 @@ def test_automatic_initialisation_proposes_landmarks_near_the_truth(window, qtbo
     assert np.median(err) < 8.0, f"automatic landmarks are {np.median(err):.1f} mm from the truth (median)"
     window.undo_stack.undo()
     assert len(window.case.landmarks) == 0
+
+
+@pytest.fixture()
+def older_male_head_file(tmp_path):
+    """A head file as `headshop fit` or `headshop age` writes one: the male reference, recorded as 40 years old."""
+    from workbench.core.io.headfile import save_head
+    from workbench.core.reference.heads import load_reference
+
+    head = load_reference("m")
+    head.metadata.update(age=40.0)
+    return save_head(head, tmp_path / "humface.head")
+
+
+def _shows_the_subject(window, sex: str, age: float) -> None:
+    assert window.aging_panel.sex.currentData() == sex
+    assert window.aging_panel.current_age.value() == pytest.approx(age)
+    assert (window.case.sex, window.case.age) == (sex, age)
+
+
+def test_a_head_file_opens_drawn_with_its_own_sex_and_age(window, qtbot, older_male_head_file):
+    assert window.files.open(older_male_head_file), window.messages.last_error
+    qtbot.wait(300)
+    assert _skin_pixels(_image_array(window.viewer.widget)) > 0.05, "the 3D view does not show the head"
+    assert window.viewer.scene is not None and window.viewer.scene.head.sex == "m"
+    _shows_the_subject(window, "m", 40.0)
+    assert window.messages.label.text() == "Opened humface.head (male, 40 years)"
+    assert window.norms_panel.measurements.rowCount() > 10, "the head's measurements are missing"
+
+
+@pytest.mark.parametrize("spec, sex", [("reference", "f"), ("reference:m", "m")])
+def test_the_reference_opens_by_name(window, qtbot, spec, sex):
+    window.messages.last_error = None
+    assert window.files.open(spec), window.messages.last_error
+    qtbot.wait(200)
+    assert _skin_pixels(_image_array(window.viewer.widget)) > 0.05
+    _shows_the_subject(window, sex, 25.0)
+    assert window.messages.last_error is None
+
+
+def test_file_open_takes_scans_heads_and_cases(window, qtbot, monkeypatch, tmp_path, synthetic_scan,
+                                              older_male_head_file):
+    from PySide6.QtWidgets import QFileDialog
+
+    scan, _truth = synthetic_scan
+    open_action = next(a for a in window.menuBar().actions()[0].menu().actions() if a.text() == "Open…")
+    asked = []
+
+    def choose(path):
+        def dialog(parent, title, folder, filters):
+            asked.append(filters)
+            return str(path), filters.split(";;")[0]
+        monkeypatch.setattr(QFileDialog, "getOpenFileName", dialog)
+        open_action.trigger()
+        qtbot.wait(100)
+
+    choose(scan)
+    assert window.case.scan is not None and window.case.scan_mesh is not None
+    assert window.messages.label.text().startswith("Opened synthetic_face.ply — unit cm assumed")
+    choose(older_male_head_file)
+    _shows_the_subject(window, "m", 40.0)
+    assert window.case.scan is None and window.viewer.scene is not None
+    assert window.files.save_to(tmp_path / "case.hcase")
+    window.files.open("reference")
+    choose(tmp_path / "case.hcase")
+    assert window.case.path == tmp_path / "case.hcase"
+    _shows_the_subject(window, "m", 40.0)
+    first = asked[0].split(";;")[0]
+    assert all(f"*{s}" in first for s in (".hcase", ".head", ".ply", ".obj", ".stl")), first
+
+
+@pytest.mark.parametrize("spec", ["humface.head", "reference:m"])
+def test_headshop_gui_opens_a_head_file_or_the_reference_in_the_window(tmp_path, older_male_head_file, spec):
+    import os
+    import subprocess
+    import sys
+
+    from PySide6.QtGui import QImage
+
+    shot = tmp_path / "window.png"
+    target = str(older_male_head_file) if spec.endswith(".head") else spec
+    env = {**os.environ, "HEADSHOP_NONINTERACTIVE": "1"}
+    run = subprocess.run([sys.executable, "-m", "workbench.cli", "gui", target, "--screenshot", str(shot), "--exit",
+                          "--delay", "1500"], env=env, capture_output=True, text=True, timeout=180)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert "no reader" not in run.stderr and "no such file" not in run.stderr, run.stderr
+    image = QImage(str(shot)).convertToFormat(QImage.Format.Format_RGB888)
+    arr = np.frombuffer(image.constBits(), dtype=np.uint8, count=image.sizeInBytes()).copy()
+    arr = arr.reshape(image.height(), image.bytesPerLine())[:, : image.width() * 3].reshape(image.height(),
+                                                                                          image.width(), 3)
+    middle = arr[:, arr.shape[1] // 3: 2 * arr.shape[1] // 3]
+    assert _skin_pixels(middle) > 0.05, "the 3D view in the middle of the window shows no head"

@@ -55,15 +55,17 @@ def load_scan_mesh(case: Case) -> None:
 
 
 def opened_message(spec, case: Case) -> str:
-    """The status line after opening ``spec``: which head, or which file and the unit assumed for its scan."""
+    """The status line after opening ``spec``: whose head it is, and the unit assumed for its scan."""
     if is_reference(spec):
         return f"Reference head ({_subject(case)})"
-    name = Path(spec).name
-    if case.scan is None and case.head is not None:
-        return f"Opened {name} ({_subject(case)})"
+    text = f"Opened {Path(spec).name}" + (f" ({_subject(case)})" if case.head is not None else "")
     report = case.scan.unit_report if case.scan is not None else {}
-    return f"Opened {name}" + (f" — unit {report.get('unit')} assumed ({report.get('confidence')}); "
-                               f"{report.get('warning') or ''}" if report else "")
+    if not report:
+        return text
+    # a scan named by a head file carries the fit's unit record (unit_confidence), a new case the reader's
+    confidence = report.get("confidence") or report.get("unit_confidence")
+    text += f" — unit {report.get('unit')} assumed" + (f" ({confidence})" if confidence else "")
+    return text + (f"; {report['warning']}" if report.get("warning") else "")
 
 
 def _subject(case: Case) -> str:

@@ -48,14 +48,17 @@ class CaseFiles(QObject):
         except Exception as exc:
             self.messages.show_error(f"Cannot open {name}", exc)
             return False
+        scan_error = None
         try:
             load_scan_mesh(case)
         except Exception as exc:  # the case opens without its scan drawn
-            self.messages.show_error("The case's scan cannot be read", exc)
+            scan_error = exc
         self.session.open(case)
         if case.path is not None:
             recent_mod.add_recent(case.path)
         self.messages.status(opened_message(spec, case))
+        if scan_error is not None:           # said last, so the status line keeps it
+            self.messages.show_error("The case's scan cannot be read", scan_error)
         return True
 
     def open_reference(self, sex: str = "f") -> bool:
