@@ -91,7 +91,7 @@ def test_profile_registration_fixes_pitch_scale_and_shift(ref, setup, symmetric_
     ref_surf, _, names, pos, _, _ = setup
     surf = Surface(symmetric_scan, orient=True)
     rough = turned(pitch=14.0, scale=1.12, shift=(0.0, 9.0, -6.0))     # what a whole-surface ICP can leave
-    a = Alignment(rough, 1.0, 1.0, 1.0, hypotheses=1)
+    a = Alignment(rough, 1.0, 1.0, 1.0, searched=1)
     face_pose(surf, a, profile.reference_profile(ref_surf, dict(zip(names, pos))))
     m = a.scan_to_std
     angle = np.degrees(Rotation.from_matrix(m[:3, :3] / sim.scale_of(m)).magnitude())

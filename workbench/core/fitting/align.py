@@ -10,13 +10,21 @@ and mouth regions place the first landmarks (`regions.py`).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from workbench.core.fitting import profile as prof
 from workbench.core.fitting import regions
+from workbench.core.fitting.hypotheses import (
+    Hypothesis,
+    PoseEvidence,
+    corrected_evidence,
+    distinct,
+    margin,
+    nose_starts,
+)
 from workbench.core.fitting.surface import Surface
 from workbench.core.fitting.symmetry import Symmetry, face_samples, find_symmetry
 from workbench.core.geometry import similarity as sim
@@ -24,6 +32,10 @@ from workbench.core.geometry import similarity as sim
 _COS_NORMAL = 0.5           # normals within 60°: a correspondence on the same side of the surface
 # (points, ICP steps, hypotheses kept, exact closest points)
 _SCHEDULE = ((100, 10, 40, False), (400, 12, 8, False), (1500, 8, 4, True))
+# With a relief ranking: 16 poses after the second stage; the 4 best by cost and the 4 best by relief evidence
+# (a face mask fits the back of a head more closely than its own face: cost alone loses the right pose)
+_WIDE, _BY_RELIEF = 16, 4
+_CORRECTED = 2             # distinct rough poses and nose-tip poses each corrected by symmetry and profile
 _FAR = 1e12
 FACE_FOCUS = True         # the affine refinement pairs only on the reference face region
 _FACE_MM = 4.0             # face coverage: reference face samples with scan data this close
@@ -39,7 +51,7 @@ class Alignment:
     median_mm: float                 # median scan→reference distance of the inlier scan points (mm, reference frame)
     inlier_fraction: float           # scan samples with a close, agreeing reference point
     coverage: float                  # reference face samples with scan data close by
-    hypotheses: int
+    searched: int                    # starting hypotheses of the batched ICP
     affine: np.ndarray | None = None  # affine refinement scan → standard frame (for landmark transfer)
     face_evidence: float = float("nan")   # fraction of face landmarks that find the scan after `affine`
     symmetry: Symmetry | None = None      # the scan's symmetry plane (standard frame: x = 0 after the pose)
@@ -48,6 +60,11 @@ class Alignment:
     landmark_normals: dict | None = None  # name → reference skin normal smoothed over 12 mm (for snapping)
     trim: float = _TRIM                   # share of scan→reference pairs kept (0.3: the head is part of a bust)
     final_median_mm: float = float("nan")  # median scan→reference distance at the final (face-corrected) pose
+    # distinct candidate poses with their relief evidence (hypotheses.py), best first; margin: the evidence gap
+    # between the best and the second-best (small = ambiguous: another pose explains the scan almost as well)
+    hypotheses: list[Hypothesis] = field(default_factory=list)
+    margin: float = float("nan")
+    evidence: float = float("nan")        # relief evidence of this pose (0..1; hypotheses.Evidence.score)
 
     @property
     def scale(self) -> float:
@@ -219,52 +236,129 @@ def align_scan(scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: floa
     """Similarity from ``scan`` (its own units) onto the reference skin ``ref`` (mm, standard frame).
 
     ``face_mask`` (faces of ``ref``) marks the face region used for coverage; ``unit_mm`` fixes the size
-    guess (None: unknown units, several scales are tried). ``landmarks(affine 4×4) -> score`` ranks the final
-    hypotheses by face evidence (see fitting.fit); without it the lowest ICP cost wins.
-    ``reference_landmarks`` (name → (3,) on ``ref``) enables the face-geometry correction and the region fits.
+    guess (None: unknown units, several scales are tried). ``landmarks(affine 4×4) -> score`` gives the face
+    evidence of the not-a-head test (see fitting.fit); without it the lowest ICP cost wins.
+    ``reference_landmarks`` (name → (3,) on ``ref``) enables the pose hypotheses ranked by relief evidence
+    (`hypotheses.py`), the face-geometry correction and the region fits; the result then carries
+    ``hypotheses`` (distinct poses, best first) and ``margin``.
     """
-    cands = _coarse(scan, ref, face_mask, unit_mm, seed)
-    if landmarks is None and reference_landmarks is None:
-        return cands[0]
-    if reference_landmarks is not None:
-        shape = prof.reference_profile(ref, reference_landmarks)
-        distinct: list = []
-        for a in cands:                       # rough poses close to a better one add nothing
-            if not any(_same_pose(a.scan_to_std, b.scan_to_std, 12.0, 12.0) for b in distinct):
-                distinct.append(a)
-        seen: list = []
-        for a in distinct:                    # symmetry plane + profile: the face's own geometry sets the pose
-            face_pose(scan, a, shape)
-            if not any(_same_pose(a.scan_to_std, b.scan_to_std) for b in seen):
-                seen.append(a)
-        cands = seen
-    # The survivors are told apart by the face itself: how many face landmarks find the scan surface
-    # (near, normals agreeing). A turned bust or a skull cap loses here.
+    if reference_landmarks is None:
+        cands = _coarse(scan, ref, face_mask, unit_mm, seed)
+        if landmarks is None:
+            return cands[0]
+        return _by_face_evidence(scan, ref, face_mask, unit_mm, cands, landmarks)
+    return _HypothesisSearch(scan, ref, face_mask, unit_mm, seed=seed, landmarks=landmarks,
+                             reference_landmarks=reference_landmarks).run()
+
+
+def _by_face_evidence(scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: float | None, cands: list,
+                      landmarks) -> Alignment:
+    """The previous automatic pose (kept as bench_autoinit's baseline): 4 affine refinements ranked by how many
+    face landmarks find the scan."""
     for a in cands:
-        if reference_landmarks is None:
-            a.affine = affine_refine(scan, ref, a.scan_to_std, face_mask=face_mask if FACE_FOCUS else None)
-        else:
-            a.affine = a.scan_to_std
-        a.face_evidence = landmarks(a.affine) if landmarks is not None else -_cost(a.median_mm, a.inlier_fraction,
-                                                                                   a.coverage)
-    sized = cands
+        a.affine = affine_refine(scan, ref, a.scan_to_std, face_mask=face_mask if FACE_FOCUS else None)
+        a.face_evidence = landmarks(a.affine)
     if unit_mm:                           # a stated unit: a head far from the reference's size is the wrong unit
         sized = [a for a in cands if _SIZE_RANGE[0] <= unit_mm / a.scale <= _SIZE_RANGE[1]]
         for a in cands if not sized else []:
-            a.face_evidence = 0.0         # no head at this unit: the caller may retry with a free scale
+            a.face_evidence = 0.0
         cands = sized or cands
-    best = max(cands, key=lambda a: (round(a.face_evidence, 2),
-                                     -a.profile_mm if np.isfinite(a.profile_mm) else -np.inf))
-    if reference_landmarks is not None:
-        _score_at(scan, ref, face_mask, best, seed)
-        if landmarks is not None and sized:   # the not-a-head threshold is calibrated on affine-refined evidence
-            aff = affine_refine(scan, ref, best.scan_to_std, face_mask=face_mask if FACE_FOCUS else None)
-            best.face_evidence = max(best.face_evidence, landmarks(aff))
-        best.regions = regions.fit_regions(scan, ref, best.affine, reference_landmarks)
-        lm_names = list(reference_landmarks)
-        normals = regions.smoothed_normals(ref, np.array([reference_landmarks[n] for n in lm_names]))
+    return max(cands, key=lambda a: round(a.face_evidence, 2))
+
+
+class _HypothesisSearch:
+    """Pose hypotheses, corrected by the face's geometry and ranked by relief evidence.
+
+    Stages: rough poses by the batched ICP, where besides the best by cost the best by relief evidence reach
+    the exact stage (`rough`); the most evident distinct ones corrected by the symmetry plane and the profile
+    (`correct`); every corrected pose scored again and ranked (`rank`); the winner's regions (`finish`).
+    """
+
+    def __init__(self, scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: float | None, *,
+                 seed: int = 0, landmarks=None, reference_landmarks: dict):
+        self.scan, self.ref, self.face_mask, self.unit_mm, self.seed = scan, ref, face_mask, unit_mm, seed
+        self.landmarks, self.reference_landmarks = landmarks, reference_landmarks
+        self.evidence = PoseEvidence(ref, face_mask)
+        self.rough_poses: list[Alignment] = []
+        self.corrected: list[Alignment] = []
+
+    def run(self) -> Alignment:
+        self.rough()
+        self.correct()
+        best = self.rank()
+        self.finish(best)
+        return best
+
+    def score(self, m: np.ndarray) -> float:
+        return self.evidence.score(self.scan, m).score
+
+    def rough(self) -> None:
+        cands = _coarse(self.scan, self.ref, self.face_mask, self.unit_mm, self.seed, rank=self.score)
+        out: list = []
+        for a in cands:                       # rough poses close to a better one add nothing
+            a.evidence = self.score(a.scan_to_std)
+            if not any(_same_pose(a.scan_to_std, b.scan_to_std, 12.0, 12.0) for b in out):
+                out.append(a)
+        self.rough_poses = sorted(out, key=lambda a: -a.evidence)[:_CORRECTED]
+        self.rough_poses += self.nose_poses()
+
+    def nose_poses(self) -> list[Alignment]:
+        """The most evident poses from the scan's nose-tip candidates (hypotheses.nose_starts)."""
+        scale = self.unit_mm or float(np.median([a.scale for a in self.rough_poses]))
+        tip = self.reference_landmarks["prn"]
+        base = self.rough_poses[0]
+        out: list = []
+        for m in nose_starts(self.scan, scale, tip):
+            a = Alignment(m, base.median_mm, base.inlier_fraction, base.coverage, base.searched, trim=base.trim)
+            a.evidence = self.score(m)
+            out.append(a)
+        out.sort(key=lambda a: -a.evidence)
+        kept: list = []
+        for a in out:
+            if not any(_same_pose(a.scan_to_std, b.scan_to_std, 12.0, 12.0) for b in kept + self.rough_poses):
+                kept.append(a)
+        return kept[:_CORRECTED]
+
+    def correct(self) -> None:
+        """Symmetry plane + profile: the face's own geometry sets the pose of the most evident rough poses."""
+        shape = prof.reference_profile(self.ref, self.reference_landmarks)
+        seen: list = []
+        for a in self.rough_poses:
+            face_pose(self.scan, a, shape)
+            if not any(_same_pose(a.scan_to_std, b.scan_to_std) for b in seen):
+                seen.append(a)
+        self.corrected = seen
+
+    def rank(self) -> Alignment:
+        hyps = []
+        for a in self.corrected:
+            ev = self.evidence.score(self.scan, a.scan_to_std)
+            a.evidence = corrected_evidence(ev.score, a.profile_mm)
+            a.affine = a.scan_to_std
+            a.face_evidence = self.landmarks(a.affine) if self.landmarks is not None else ev.score
+            sized = not self.unit_mm or _SIZE_RANGE[0] <= self.unit_mm / a.scale <= _SIZE_RANGE[1]
+            hyps.append((a, Hypothesis(a.scan_to_std.copy(), a.evidence if sized else 0.0, ev, a.profile_mm,
+                                       a.symmetry.residual_mm if a.symmetry is not None else float("nan"))))
+        pool = [(a, h) for a, h in hyps if h.evidence > 0 or not self.unit_mm]
+        self.sized = bool(pool)
+        if self.unit_mm and not pool:
+            for a, _ in hyps:
+                a.face_evidence = 0.0         # no head at this unit: the caller may retry with a free scale
+        best, _ = max(pool or hyps, key=lambda ah: ah[0].evidence)
+        ranked = distinct([h for _, h in hyps])
+        best.hypotheses, best.margin = ranked, margin(ranked)
+        return best
+
+    def finish(self, best: Alignment) -> None:
+        _score_at(self.scan, self.ref, self.face_mask, best, self.seed)
+        if self.landmarks is not None and self.sized:   # the not-a-head threshold: affine-refined evidence
+            aff = affine_refine(self.scan, self.ref, best.scan_to_std,
+                                face_mask=self.face_mask if FACE_FOCUS else None)
+            best.face_evidence = max(best.face_evidence, self.landmarks(aff))
+        best.regions = regions.fit_regions(self.scan, self.ref, best.affine, self.reference_landmarks)
+        lm_names = list(self.reference_landmarks)
+        normals = regions.smoothed_normals(self.ref, np.array([self.reference_landmarks[n] for n in lm_names]))
         best.landmark_normals = dict(zip(lm_names, normals))
-    return best
 
 
 def _score_at(scan: Surface, ref: Surface, face_mask: np.ndarray, a: Alignment, seed: int) -> None:
@@ -306,8 +400,12 @@ def face_pose(scan: Surface, a: Alignment, shape) -> Alignment:
     return a
 
 
-def _coarse(scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: float | None, seed: int) -> list:
-    """Batched similarity ICP over rotation × seed × scale × overlap hypotheses; the best few, best first."""
+def _coarse(scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: float | None, seed: int,
+            rank=None) -> list:
+    """Batched similarity ICP over rotation × seed × scale × overlap hypotheses; the best few, best first.
+
+    ``rank(4×4 scan → standard) -> evidence`` (higher is better): then the second stage keeps _WIDE poses and
+    the exact stage gets the best by cost and the _BY_RELIEF best by that evidence."""
     q_all, qf_all = scan.sample(4000, seed)
     p_all, pf_all = ref.sample(4000, seed + 1, mask=face_mask)
     extent = float(np.linalg.norm(np.ptp(scan.mesh.vertices, axis=0)))
@@ -321,14 +419,24 @@ def _coarse(scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: float |
     # Two overlap guesses per start: most of the scan is head (a face, a head) or only a part (a bust).
     s, r, t = np.concatenate([s, s]), np.concatenate([r, r]), np.concatenate([t, t])
     trim = np.repeat(_TRIMS, len(s) // 2)
-    for count, steps, keep, exact in _SCHEDULE:               # coarse to fine: many rough hypotheses, few exact ones
+    searched = len(s)
+    for stage, (count, steps, keep, exact) in enumerate(_SCHEDULE):   # coarse to fine: many rough, few exact
         q, qn = q_all[:count], scan.normals[qf_all[:count]]
         p, pn = p_all[:count], ref.normals[pf_all[:count]]
         s, r, t, trim, med, inl, cov = _icp(scan, ref, q, qn, p, pn, s, r, t, trim, steps, exact)
-        best = np.argsort(_cost(med, inl, cov))[:keep]
+        best = np.argsort(_cost(med, inl, cov))
+        if rank is not None and stage == 1:
+            best = best[:_WIDE]
+            ev = np.array([rank(sim.matrix(s[i], r[i], t[i])) for i in best])
+            by_ev = [int(i) for i in best[np.argsort(-ev, kind="stable")] if i not in best[:keep // 2]]
+            best = np.concatenate([best[:keep // 2], by_ev[:_BY_RELIEF]]).astype(int)
+        elif rank is not None and stage == 2:
+            best = best[:2 * keep]                # all of them go on: the relief ranks them afterwards
+        else:
+            best = best[:keep]
         s, r, t, trim, med, inl, cov = s[best], r[best], t[best], trim[best], med[best], inl[best], cov[best]
     return [Alignment(sim.matrix(s[i], r[i], t[i]), float(med[i]), float(min(inl[i], 1.0)), float(cov[i]),
-                      hypotheses=_SCHEDULE[0][0], trim=float(trim[i])) for i in range(len(s))]
+                      searched=searched, trim=float(trim[i])) for i in range(len(s))]
 
 
 def affine_refine(scan: Surface, ref: Surface, scan_to_std: np.ndarray, steps: int = 12, seed: int = 3,
