@@ -21,19 +21,18 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-from fitting_synth import face_scan, smooth_warp, truth_landmarks  # noqa: E402
-
 from workbench.core.fitting import fit as fitmod
-from workbench.core.fitting.align import align_scan  # noqa: E402
-from workbench.core.fitting.predict import SNAP_MM, reference_landmarks, snap  # noqa: E402
-from workbench.core.fitting.regions import propose_landmarks  # noqa: E402
-from workbench.core.fitting.surface import Surface  # noqa: E402
-from workbench.core.geometry import similarity as sim  # noqa: E402
-from workbench.core.geometry.mesh import Mesh  # noqa: E402
-from workbench.core.io.meshio import read_mesh  # noqa: E402
-from workbench.core.reference.heads import load_reference  # noqa: E402
+from workbench.core.fitting.align import align_scan
+from workbench.core.fitting.predict import SNAP_MM, reference_landmarks, snap
+from workbench.core.fitting.regions import propose_landmarks
+from workbench.core.fitting.surface import Surface
+from workbench.core.geometry import similarity as sim
+from workbench.core.geometry.mesh import Mesh
+from workbench.core.io.meshio import read_mesh
+from workbench.core.reference.heads import load_reference
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))   # tests/fitting_synth.py
+from fitting_synth import face_scan, smooth_warp, truth_landmarks  # noqa: E402
 
 SCANS = Path(__file__).resolve().parents[2] / "shared" / "data" / "scans"
 RVCG7 = ["ex_r", "en_r", "en_l", "ex_l", "prn", "ch_r", "ch_l"]

@@ -26,19 +26,17 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
+from bench_fit import RVCG7, SCANS, evaluate, timed
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from workbench.core.fitting import dense, fit_head
+from workbench.core.fitting.predict import reference_landmarks
+from workbench.core.fitting.surface import Surface
+from workbench.core.geometry.mesh import Mesh
+from workbench.core.io.meshio import read_mesh
+from workbench.core.reference.heads import load_reference
 
-from bench_fit import RVCG7, SCANS, evaluate, timed  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))   # tests/fitting_synth.py
 from fitting_synth import GIVEN, face_scan, random_pose, smooth_warp, truth_landmarks  # noqa: E402
-
-from workbench.core.fitting import dense, fit_head  # noqa: E402
-from workbench.core.fitting.predict import reference_landmarks  # noqa: E402
-from workbench.core.fitting.surface import Surface  # noqa: E402
-from workbench.core.geometry.mesh import Mesh  # noqa: E402
-from workbench.core.io.meshio import read_mesh  # noqa: E402
-from workbench.core.reference.heads import load_reference  # noqa: E402
 
 CACHE = Path(tempfile.gettempdir()) / "headshop-dense-cache"
 

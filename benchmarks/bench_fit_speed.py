@@ -14,19 +14,15 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 from pathlib import Path
 
 import numpy as np
+from bench_fit import SCANS, evaluate, nricp, rvcg_error, timed
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from bench_fit import SCANS, evaluate, nricp, rvcg_error, timed  # noqa: E402
-
-from workbench.core.fitting import fit_head  # noqa: E402
-from workbench.core.fitting.surface import Surface  # noqa: E402
-from workbench.core.io.meshio import read_mesh  # noqa: E402
-from workbench.core.reference.heads import load_reference  # noqa: E402
+from workbench.core.fitting import fit_head
+from workbench.core.fitting.surface import Surface
+from workbench.core.io.meshio import read_mesh
+from workbench.core.reference.heads import load_reference
 
 CASES = ("lee-perry-smith/LeePerrySmith_decoded.obj", "rvcg/humface.obj", "rvcg/dummyhead.obj")
 

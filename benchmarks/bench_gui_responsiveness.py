@@ -25,12 +25,16 @@ import traceback
 from pathlib import Path
 
 import numpy as np
+from PySide6.QtCore import QEventLoop, QTimer
+from PySide6.QtWidgets import QApplication
 
-sys.path.insert(0, os.environ.get("HEADSHOP_BENCH_ROOT", str(Path(__file__).resolve().parents[1])))
+# Another version of the workbench to measure (an exported folder, see above) goes first on sys.path; by default
+# the installed package is measured, with tools/ of this checkout.
+OTHER_ROOT = os.environ.get("HEADSHOP_BENCH_ROOT")
+if OTHER_ROOT:
+    sys.path.insert(0, OTHER_ROOT)
+ROOT = Path(OTHER_ROOT) if OTHER_ROOT else Path(__file__).resolve().parents[1]
 os.environ.setdefault("HEADSHOP_NONINTERACTIVE", "1")
-
-from PySide6.QtCore import QEventLoop, QTimer  # noqa: E402
-from PySide6.QtWidgets import QApplication  # noqa: E402
 
 
 class Trace:
@@ -215,7 +219,7 @@ def main() -> None:
     args = ap.parse_args()
     from workbench.gui.main_window import MainWindow
 
-    sys.path.insert(0, str(Path(sys.path[0]) / "tools"))
+    sys.path.insert(0, str(ROOT / "tools"))   # gui_screenshots.py, a script beside the others (no package)
     from gui_screenshots import synthetic_scan
 
     import workbench

@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
+sys.path.insert(0, str(ROOT / "tests"))   # build_fitted_case of tests/test_report.py
 
 
 def timed(fn, repeat: int) -> tuple[float, float]:

@@ -13,16 +13,13 @@ import argparse
 import os
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from workbench.core.reference.heads import load_reference  # noqa: E402
-from workbench.core.simulation import DEFAULT_DT, Simulator, build_system, load_expression  # noqa: E402
-from workbench.core.simulation.tissue import skin_edges  # noqa: E402
+from workbench.core.reference.heads import load_reference
+from workbench.core.simulation import DEFAULT_DT, Simulator, build_system, load_expression
+from workbench.core.simulation.tissue import skin_edges
 
 
 def subdivided(head):
