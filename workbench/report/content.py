@@ -101,28 +101,69 @@ def inputs_section(case: Case) -> Section:
 
 
 def _resource_rows(case: Case) -> list:
-    """The bundled reference head the fit starts from and every norm table file in use, with their SHA-256."""
-    rows = []
-    spec = case.reference or "reference:f"
-    try:
-        from workbench.core.reference.heads import reference_head_path
+    """Every reference head and norm table the case's heads and logged steps used, read from the heads' own
+    metadata (the reference each derives from, the tables of each aging in its history) and the audit log (the
+    reference of each fit, the table of each aging step), each with its file and SHA-256."""
+    rows: list = []
+    users: dict[str, list] = {}
+    for role, head in case.heads().items():
+        name = str((head.metadata or {}).get("name", ""))
+        if name:
+            users.setdefault(name, []).append(role)
+    for entry in case.audit.effective():
+        if entry.operation == "fit" and entry.parameters.get("reference"):
+            spec = str(entry.parameters["reference"])
+            key = f"reference_{spec.split(':', 1)[1]}" if spec.startswith("reference:") else \
+                "reference_f" if spec == "reference" else spec
+            users.setdefault(key, []).append(f"fit #{entry.id}")
+    for name, used_by in users.items():
+        path = _bundled_reference(name)
+        rows.append([f"reference head {name} (used by {', '.join(used_by)})",
+                     str(path) if path else "not bundled with this Head Shop",
+                     file_sha256(path) if path else "-"])
+    for table, used_by in _norm_tables_used(case).items():
+        origin = _table_origin(table)
+        rows.append([f"norm table {table} (used by {', '.join(used_by)})", origin or "not found here",
+                     file_sha256(origin) if origin and Path(origin).is_file() else "-"])
+    return rows
 
-        ref = reference_head_path(spec.split(":", 1)[1] if spec.startswith("reference:") else "f") \
-            if spec.startswith("reference") else Path(spec)
-        if ref.is_file():
-            rows.append(["reference head", str(ref), file_sha256(ref)])
+
+def _bundled_reference(name: str) -> Path | None:
+    from workbench.core.reference.heads import reference_head_path
+
+    sex = name.rsplit("_", 1)[-1] if name.startswith("reference_") else ""
+    try:
+        path = reference_head_path(sex) if sex in ("f", "m") else Path(name)
     except HeadShopError:
-        pass
+        return None
+    return path if path.is_file() else None
+
+
+def _norm_tables_used(case: Case) -> dict[str, list]:
+    """norm table name or file -> the heads and steps that used it."""
+    used: dict[str, list] = {}
+    for role, head in case.heads().items():
+        for step in (head.metadata or {}).get("history", []):
+            if isinstance(step, dict) and step.get("operation") == "age":
+                for name in step.get("norms", []):
+                    used.setdefault(str(name), [])
+                    if role not in used[str(name)]:
+                        used[str(name)].append(role)
+    for entry in case.audit.effective():
+        if entry.operation == "age" and entry.parameters.get("table"):
+            used.setdefault(str(entry.parameters["table"]), []).append(f"age #{entry.id}")
+    return used
+
+
+def _table_origin(table: str) -> str:
     try:
         from workbench.core.anthropometry import load_norms
 
-        tables = load_norms([case.norm_table] if case.norm_table else None).tables
+        found = [t for t in load_norms([table] if Path(table).suffix else None).tables
+                 if t.name == table or str(t.origin) == table]
     except (ImportError, HeadShopError):
-        tables = []
-    for table in tables:
-        if Path(table.origin).is_file():
-            rows.append(["norm table", str(table.origin), file_sha256(table.origin)])
-    return rows
+        return ""
+    return str(found[0].origin) if found else ""
 
 
 def landmark_section(case: Case) -> Section:
@@ -237,7 +278,7 @@ def fit_section(case: Case) -> Section:
     if case.fitted is None:
         return Section("Fit quality", missing="no fit: this case has no head fitted to a scan, so there is no "
                                               "scan-to-skin distance to report.")
-    rows = []
+    rows = confidence_rows(case.fit_metrics)
     d = fit_distances(case)
     if d is not None and np.isfinite(d).any():
         d = np.abs(d[np.isfinite(d)])
@@ -246,14 +287,43 @@ def fit_section(case: Case) -> Section:
                  ["skin → scan: 95th percentile (mm)", _fmt(np.percentile(d, 95), 3)],
                  ["skin → scan: maximum (mm)", _fmt(d.max(), 3)]]
     for k, v in sorted(case.fit_metrics.items()):
+        if k in CONFIDENCE_KEYS:
+            continue
         if isinstance(v, (int, float, str, bool)):
             rows.append([FIT_LABELS.get(k, k.replace("_", " ")), _fmt(v, 3)])
         elif isinstance(v, list) and v and all(isinstance(x, (int, float)) for x in v):
             rows.append([FIT_LABELS.get(k, k.replace("_", " ")), ", ".join(_fmt(x, 3) for x in v)])
+    note = ("skin → scan: from each fitted skin vertex to the scan where the scan has data there; "
+            "scan → skin: from points sampled on the scan to the fitted skin.")
+    if case.fit_metrics.get("confidence_mark"):
+        note = (f"{case.fit_metrics['confidence_mark']}: the fit's self-check found this fit doubtful and it was "
+                f"kept on request ({case.fit_metrics.get('confidence_reasons', '')}); every measurement from it is "
+                "suspect. " + note)
+    if case.fit_metrics.get("mid_air_landmarks"):
+        note += (" Mid-air landmarks have no scan data under them: they are the reference's, carried by the warp, "
+                 "not measured.")
     return Section("Fit quality", ["statistic", "value"], rows,
-                   missing="" if rows else "the fit recorded no distance statistics.",
-                   note="skin → scan: from each fitted skin vertex to the scan where the scan has data there; "
-                        "scan → skin: from points sampled on the scan to the fitted skin.")
+                   missing="" if rows else "the fit recorded no distance statistics.", note=note)
+
+
+CONFIDENCE_KEYS = ("confidence", "confidence_threshold", "confidence_mark", "low_confidence_accepted",
+                   "face_coverage", "mid_air_landmarks", "confidence_reasons")
+
+
+def confidence_rows(metrics: dict) -> list:
+    """The self-check's rows (core/fitting/confidence.py), first in the fit table; none for older fits."""
+    if "confidence" not in metrics:
+        return []
+    mark = metrics.get("confidence_mark") or "passed"
+    rows = [["self-check confidence (0-1)", f"{_fmt(metrics['confidence'], 2)} "
+                                            f"(threshold {_fmt(metrics.get('confidence_threshold'), 2)}): {mark}"]]
+    if metrics.get("confidence_reasons"):
+        rows.append(["what looks wrong", str(metrics["confidence_reasons"])])
+    if "face_coverage" in metrics:
+        share = f"{_fmt(100 * metrics['face_coverage'], 0)} %"
+        rows.append(["face coverage (share of the face with scan data)", share])
+    rows.append(["mid-air face landmarks (no scan data)", str(metrics.get("mid_air_landmarks") or "none")])
+    return rows
 
 
 FIT_LABELS = {"median_mm": "scan → skin: median (mm)", "p95_mm": "scan → skin: 95th percentile (mm)",
