@@ -54,7 +54,6 @@ def digests() -> dict:
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, str(Path(__file__).parent))
     result = digests()
     if "--record" in sys.argv:
         RECORD.write_text(json.dumps(result, indent=1) + "\n")

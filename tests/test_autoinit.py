@@ -5,25 +5,21 @@ prn, ch r/l) are used when ../shared is present."""
 from __future__ import annotations
 
 import csv
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from fitting_synth import face_scan, random_pose, smooth_warp, truth_landmarks
 from scipy.spatial.transform import Rotation
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))   # helper beside the tests, package or not
-from fitting_synth import face_scan, random_pose, smooth_warp, truth_landmarks  # noqa: E402
 
 from workbench.core.fitting import fit as fitmod
 from workbench.core.fitting import profile
-from workbench.core.fitting.align import Alignment, align_scan, face_pose  # noqa: E402
-from workbench.core.fitting.predict import SNAP_MM, reference_landmarks, snap  # noqa: E402
-from workbench.core.fitting.regions import propose_landmarks  # noqa: E402
-from workbench.core.fitting.surface import Surface  # noqa: E402
-from workbench.core.fitting.symmetry import face_samples, find_symmetry  # noqa: E402
-from workbench.core.geometry import similarity as sim  # noqa: E402
-from workbench.core.geometry.mesh import Mesh  # noqa: E402
+from workbench.core.fitting.align import Alignment, align_scan, face_pose
+from workbench.core.fitting.predict import SNAP_MM, reference_landmarks, snap
+from workbench.core.fitting.regions import propose_landmarks
+from workbench.core.fitting.surface import Surface
+from workbench.core.fitting.symmetry import face_samples, find_symmetry
+from workbench.core.geometry import similarity as sim
+from workbench.core.geometry.mesh import Mesh
 
 RVCG7 = ["ex_r", "en_r", "en_l", "ex_l", "prn", "ch_r", "ch_l"]
 

@@ -1,15 +1,10 @@
 """Fitting the reference head to scans: synthetic scans from the reference head (truth known), bad input."""
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 import scipy.sparse as sp
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))   # helper beside the tests, package or not
-from fitting_synth import GIVEN, HELD_OUT, face_scan, random_pose, smooth_warp, truth_landmarks  # noqa: E402
+from fitting_synth import GIVEN, HELD_OUT, face_scan, random_pose, smooth_warp, truth_landmarks
 
 from workbench.core.errors import Cancelled, InputError, LandmarkError
 from workbench.core.fitting import dense, fit_head, metrics, predict_landmarks

@@ -3,14 +3,10 @@ from __future__ import annotations
 
 import csv
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))   # helper beside the tests, package or not
-from fitting_synth import GIVEN, face_scan, smooth_warp, truth_landmarks  # noqa: E402
+from fitting_synth import GIVEN, face_scan, smooth_warp, truth_landmarks
 
 from workbench.cli import main
 

@@ -1,14 +1,9 @@
 """Joint landmark fit (core/fitting/landmark_fit.py) and warp-assisted placement from few landmarks."""
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fitting_synth import GIVEN, face_scan, smooth_warp, truth_landmarks  # noqa: E402
+from fitting_synth import GIVEN, face_scan, smooth_warp, truth_landmarks
 
 from workbench.core.fitting import landmark_fit as lf
 from workbench.core.fitting.predict import landmark_warp_from, predict_landmarks, reference_landmarks

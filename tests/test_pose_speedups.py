@@ -2,20 +2,15 @@
 queries, the batched similarity fits (3D from moments, 2D profile starts in one batch)."""
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+from fitting_synth import face_scan, smooth_warp, truth_landmarks
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fitting_synth import face_scan, smooth_warp, truth_landmarks  # noqa: E402
-
 from workbench.core.fitting import align, profile
-from workbench.core.fitting.surface import DistanceBound, Surface  # noqa: E402
-from workbench.core.geometry import similarity as sim  # noqa: E402
+from workbench.core.fitting.surface import DistanceBound, Surface
+from workbench.core.geometry import similarity as sim
 
 
 @pytest.fixture(scope="module")
