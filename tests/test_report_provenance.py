@@ -31,3 +31,25 @@ def test_each_logged_fit_names_its_reference():
     rows = inputs_section(case).rows
     names = sorted(r[0] for r in rows if r[0].startswith("reference head"))
     assert names == ["reference head reference_f (used by fit #2)", "reference head reference_m (used by current)"]
+
+
+@pytest.mark.slow
+def test_a_head_aged_with_samples_carries_its_spread_into_metrics_and_report(tmp_path, capsys):
+    from workbench.cli import main
+    from workbench.document.casefile import load_case
+    from workbench.report.content import missing_steps
+    from workbench.report.pictures import report_pictures
+
+    out, metrics = tmp_path / "a8.head", tmp_path / "a8.json"
+    assert main(["age", "reference", "--to", "8", "--samples", "4", "-o", str(out), "--metrics", str(metrics)]) == 0
+    assert "spread of the aged skin over the samples" in capsys.readouterr().out
+    import json
+
+    spread = json.loads(metrics.read_text())["spread_mm"]
+    assert 0 < spread["median"] <= spread["p95"] <= spread["max"]
+    case = load_case(out)
+    assert any("keeps its uncertainty map" in line for line in missing_steps(case))
+    pictures, problems = report_pictures(case, tmp_path, size=(96, 96), views=("front",))
+    maps = [p for p in pictures if p.group == "uncertainty"]
+    assert not problems and len(maps) == 1
+    assert maps[0].scale[1] == pytest.approx(spread["max"], rel=0.25)   # the map's range is the field's

@@ -142,6 +142,10 @@ def _summary(result) -> None:
           f"worst miss {worst:.3f} mm; global scale {result.scale:.3f}; {len(result.skipped)} measurements skipped")
     for t in result.skipped:
         print(f"  skipped {t.id}: {t.skipped}")
+    spread = result.spread_summary()
+    if spread:
+        print(f"  spread of the aged skin over the samples: median {spread['median']:.2f} mm, 95th percentile "
+              f"{spread['p95']:.2f} mm, largest {spread['max']:.2f} mm (skin field age_spread_mm)")
     for line in result.contradictions:
         print(f"  contradictory: {line}")
     for line in result.warnings:

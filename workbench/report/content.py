@@ -38,6 +38,9 @@ METHOD = [
     "outputs; `headshop replay CASE` re-runs the log and reports whether the results are identical.",
 ]
 
+# Skin fields that hold an aged face's spread (mm): the first present is the uncertainty map.
+UNCERTAINTY_FIELDS = ("age_spread_mm", "aging_spread", "uncertainty", "spread", "age_spread")
+
 
 @dataclass
 class Section:
@@ -394,9 +397,11 @@ def missing_steps(case: Case) -> list:
     recorded = [e for e in case.audit if e.operation.startswith("age (recorded")]
     if not case.aged and recorded:
         p = recorded[-1].parameters
+        kept = case.head is not None and any(k in case.head.skin_fields for k in UNCERTAINTY_FIELDS)
         out.append(f"No aging step in this case: the head file was aged by a headshop command from "
                    f"{p.get('from', '?')} to {p.get('to', '?')} years (see the audit log); a head file does not "
-                   "keep the measurement table or the uncertainty map of that step.")
+                   "keep the measurement table of that step" + (" (it keeps its uncertainty map, shown below)."
+                                                                  if kept else " nor its uncertainty map."))
     elif not case.aged:
         out.append("No aging: no age change has been computed; only the current age is shown and there is no "
                    "uncertainty map.")

@@ -11,9 +11,8 @@ import numpy as np
 
 from workbench.core.errors import HeadShopError
 from workbench.document.case import Case
-from workbench.report.content import fit_distances
+from workbench.report.content import UNCERTAINTY_FIELDS, fit_distances
 
-UNCERTAINTY_FIELDS = ("age_spread_mm", "aging_spread", "uncertainty", "spread", "age_spread")
 VIEW_NAMES = {"front": "frontal", "right": "right profile", "left": "left profile"}
 
 
@@ -82,6 +81,9 @@ def report_pictures(case: Case, folder: Path, landmarks: bool = True, views=("fr
         u = uncertainty_field(head)
         if u is not None:
             jobs.append((head, f"uncertainty at age {a:g} y", "uncertainty", u))
+    current_spread = uncertainty_field(case.head) if case.head is not None and not case.aged else None
+    if current_spread is not None:                # a head file aged by `headshop age --samples` keeps its spread
+        jobs.append((case.head, f"uncertainty at age {case.head.age:g} y", "uncertainty", current_spread))
     pictures, problems = [], []
     for k, (head, label, group, scalars) in enumerate(jobs):
         if progress:

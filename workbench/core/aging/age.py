@@ -49,9 +49,23 @@ class AgingResult:
 
     def metrics(self) -> dict:
         """The ``--metrics`` JSON: one entry per measurement (skipped ones carry the reason)."""
-        return {"age_from": self.age_from, "age_to": self.age_to, "sex": self.sex, "global_scale": self.scale,
-                "measurements": [t.as_dict() for t in self.targets + self.skipped],
-                "contradictions": self.contradictions, "warnings": self.warnings}
+        out = {"age_from": self.age_from, "age_to": self.age_to, "sex": self.sex, "global_scale": self.scale,
+               "measurements": [t.as_dict() for t in self.targets + self.skipped],
+               "contradictions": self.contradictions, "warnings": self.warnings}
+        spread = self.spread_summary()
+        if spread:
+            out["spread_mm"] = spread
+        return out
+
+    def spread_summary(self) -> dict:
+        """Median, 95th percentile and largest per-vertex spread (mm) of the aged skin; {} without samples."""
+        field = (self.head.skin_fields or {}).get("age_spread_mm") if self.head is not None else None
+        if field is None or not len(field):
+            return {}
+        v = np.asarray(field, dtype=float)
+        v = v[np.isfinite(v)]
+        return {"median": float(np.median(v)), "p95": float(np.percentile(v, 95)), "max": float(v.max())} \
+            if len(v) else {}
 
 
 def aging_range(norms: NormSet, sex: str) -> tuple[float, float]:
