@@ -30,7 +30,7 @@ def read_gltf(path) -> Mesh:
     buffers = [_gltf_buffer(path, doc, i, b, binary) for i, b in enumerate(doc.get("buffers", []))]
     parts_v, parts_f, offset = [], [], 0
     for mesh_index, matrix in _gltf_instances(doc):
-        for prim in doc["meshes"][mesh_index].get("primitives", []):
+        for prim in _item(doc, "meshes", mesh_index, path).get("primitives", []):
             verts, faces = _gltf_primitive(doc, buffers, prim, path)
             parts_v.append(verts @ matrix[:3, :3].T + matrix[:3, 3])
             parts_f.append(faces + offset)
@@ -70,18 +70,50 @@ def _gltf_document(path: Path):
 
 def _gltf_buffer(path: Path, doc, index: int, buf: dict, binary):
     import base64
+    import binascii
+    from urllib.parse import unquote, urlparse
 
+    if not isinstance(buf, dict):
+        raise MeshReadError(f"{path}: buffer {index} is not a JSON object; the file is damaged.")
     uri = buf.get("uri")
     if uri is None:
         if binary is None:
             raise MeshReadError(f"{path}: buffer {index} refers to a GLB binary chunk that is missing.")
-        return binary
+        return _sized(path, index, buf, binary)
+    if not isinstance(uri, str):
+        raise MeshReadError(f"{path}: buffer {index} has a uri that is not text; the file is damaged.")
     if uri.startswith("data:"):
-        return base64.b64decode(uri.split(",", 1)[1])
-    external = path.parent / uri
+        head, comma, payload = uri.partition(",")
+        if not comma or not head.endswith(";base64"):
+            raise MeshReadError(f"{path}: buffer {index} is a data: URI that is not base64; the file is damaged.")
+        try:
+            return _sized(path, index, buf, base64.b64decode(payload, validate=True))
+        except binascii.Error as exc:
+            raise MeshReadError(f"{path}: buffer {index} has damaged base64 data ({exc}).") from None
+    # A buffer file must lie in the .gltf's own folder (or below it): a URI may not reach elsewhere on the disk.
+    name = unquote(uri)
+    if urlparse(uri).scheme or name.startswith(("/", "\\")) or ":" in name:
+        raise MeshReadError(f"{path}: buffer {index} points to {uri[:200]!r}, outside the file's folder; only "
+                            "buffer files beside the .gltf are read.")
+    folder = path.parent.resolve()
+    external = (folder / name).resolve()
+    if not external.is_relative_to(folder):
+        raise MeshReadError(f"{path}: buffer {index} points to {uri[:200]!r}, outside the file's folder "
+                            f"{folder}; refused (only buffer files beside the .gltf are read).")
     if not external.is_file():
         raise MeshReadError(f"{path}: buffer file {external} is missing; keep it beside the .gltf.")
-    return external.read_bytes()
+    return _sized(path, index, buf, external.read_bytes())
+
+
+def _sized(path: Path, index: int, buf: dict, data: bytes) -> bytes:
+    """The buffer's bytes, refused when shorter than the byteLength it declares (a cut file)."""
+    length = buf.get("byteLength", len(data))
+    if not isinstance(length, int) or isinstance(length, bool) or length < 0:
+        raise MeshReadError(f"{path}: buffer {index} declares byteLength {str(length)[:40]}; the file is damaged.")
+    if length > len(data):
+        raise MeshReadError(f"{path}: buffer {index} declares {length} bytes but holds {len(data)}; it is "
+                            "truncated.")
+    return data
 
 
 def _gltf_instances(doc):
@@ -93,6 +125,9 @@ def _gltf_instances(doc):
     seen = set()
     while stack:
         i, parent = stack.pop()
+        if not isinstance(i, int) or isinstance(i, bool) or not 0 <= i < len(nodes):
+            raise MeshReadError(f"a node index {str(i)[:20]} does not exist ({len(nodes)} nodes); the file is "
+                                "damaged.")
         if i in seen:
             raise MeshReadError("the glTF node tree has a cycle.")
         seen.add(i)
@@ -127,15 +162,13 @@ def _gltf_primitive(doc, buffers, prim, path):
     if draco is not None:
         import DracoPy
 
-        view = doc["bufferViews"][draco["bufferView"]]
-        start = view.get("byteOffset", 0)
-        blob = buffers[view["buffer"]][start:start + view["byteLength"]]
+        blob = _view_bytes(doc, buffers, draco["bufferView"], path)
         decoded = DracoPy.decode(bytes(blob))
         verts = np.asarray(decoded.points, dtype=np.float64).reshape(-1, 3)
         faces = np.asarray(getattr(decoded, "faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
         return verts, faces
-    verts = _accessor(doc, buffers, prim["attributes"]["POSITION"]).astype(np.float64).reshape(-1, 3)
-    index = (_accessor(doc, buffers, prim["indices"]).astype(np.int64).reshape(-1) if "indices" in prim
+    verts = _accessor(doc, buffers, prim["attributes"]["POSITION"], path).astype(np.float64).reshape(-1, 3)
+    index = (_accessor(doc, buffers, prim["indices"], path).astype(np.int64).reshape(-1) if "indices" in prim
              else np.arange(len(verts)))
     if mode == 4:
         faces = index[: len(index) // 3 * 3].reshape(-1, 3)
@@ -147,25 +180,63 @@ def _gltf_primitive(doc, buffers, prim, path):
     return verts, faces
 
 
-def _accessor(doc, buffers, index: int) -> np.ndarray:
-    acc = doc["accessors"][index]
+def _count(value, what: str, path, minimum: int = 0) -> int:
+    """A non-negative integer read from the glTF JSON (offsets, lengths, counts, indices), else refused."""
+    if not isinstance(value, int) or isinstance(value, bool) or value < minimum:
+        raise MeshReadError(f"{path}: {what} is {str(value)[:40]}, not an integer of at least {minimum}; the file "
+                            "is damaged.")
+    return value
+
+
+def _item(doc, key: str, index, path) -> dict:
+    items = doc.get(key)
+    i = _count(index, f"a {key} index", path)
+    if not isinstance(items, list) or i >= len(items) or not isinstance(items[i], dict):
+        raise MeshReadError(f"{path}: {key} {i} does not exist; the file is damaged.")
+    return items[i]
+
+
+def _view_bytes(doc, buffers, index, path) -> memoryview:
+    """The bytes of a bufferView, its offset and length checked against its buffer."""
+    view = _item(doc, "bufferViews", index, path)
+    b = _count(view.get("buffer"), f"bufferView {index}'s buffer", path)
+    if b >= len(buffers):
+        raise MeshReadError(f"{path}: bufferView {index} refers to buffer {b}, which does not exist.")
+    start = _count(view.get("byteOffset", 0), f"bufferView {index}'s byteOffset", path)
+    length = _count(view.get("byteLength"), f"bufferView {index}'s byteLength", path)
+    if start + length > len(buffers[b]):
+        raise MeshReadError(f"{path}: bufferView {index} runs past the end of buffer {b} ({start + length} > "
+                            f"{len(buffers[b])} bytes); the file is truncated.")
+    return memoryview(buffers[b])[start:start + length]
+
+
+def _accessor(doc, buffers, index, path) -> np.ndarray:
+    acc = _item(doc, "accessors", index, path)
     if "sparse" in acc:
-        raise MeshReadError("sparse glTF accessors are not supported; re-export without sparse data.")
+        raise MeshReadError(f"{path}: sparse glTF accessors are not supported; re-export without sparse data.")
+    if acc.get("componentType") not in _COMPONENTS or acc.get("type") not in _WIDTH:
+        raise MeshReadError(f"{path}: accessor {index} has componentType {str(acc.get('componentType'))[:20]} and "
+                            f"type {str(acc.get('type'))[:20]}; the file is damaged or uses a kind Head Shop does "
+                            "not read.")
+    if "bufferView" not in acc:
+        raise MeshReadError(f"{path}: accessor {index} has no bufferView (all zeros); nothing to read.")
     dtype = np.dtype(_COMPONENTS[acc["componentType"]]).newbyteorder("<")
-    width, count = _WIDTH[acc["type"]], acc["count"]
-    view = doc["bufferViews"][acc["bufferView"]]
-    data = buffers[view["buffer"]]
-    start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
-    stride = view.get("byteStride") or dtype.itemsize * width
-    need = start + stride * (count - 1) + dtype.itemsize * width if count else start
+    width, count = _WIDTH[acc["type"]], _count(acc.get("count"), f"accessor {index}'s count", path)
+    start = _count(acc.get("byteOffset", 0), f"accessor {index}'s byteOffset", path)
+    view = _item(doc, "bufferViews", acc["bufferView"], path)
+    data = _view_bytes(doc, buffers, acc["bufferView"], path)
+    element = dtype.itemsize * width
+    stride = _count(view.get("byteStride") or element, f"bufferView {acc['bufferView']}'s byteStride", path,
+                    minimum=element)
+    need = start + stride * (count - 1) + element if count else start
     if need > len(data):
-        raise MeshReadError(f"accessor {index} runs past the end of its buffer ({need} > {len(data)} bytes); "
-                            "the file is truncated.")
-    if stride == dtype.itemsize * width:
+        raise MeshReadError(f"{path}: accessor {index} runs past the end of its bufferView ({need} > {len(data)} "
+                            "bytes); the file is truncated or damaged.")
+    if stride == element:
         return np.frombuffer(data, dtype, count * width, start).reshape(count, width).copy()
     # Interleaved: gather each element's bytes, then view them as numbers.
     raw = np.frombuffer(data, np.uint8, need - start, start)
-    idx = np.arange(count)[:, None] * stride + np.arange(dtype.itemsize * width)[None, :]
+    idx = np.arange(count)[:, None] * stride + np.arange(element)[None, :]
     return np.ascontiguousarray(raw[idx]).view(dtype).reshape(count, width)
 
 

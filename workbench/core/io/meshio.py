@@ -18,6 +18,13 @@ import numpy as np
 from workbench.core.errors import InputError, MeshReadError
 from workbench.core.geometry.mesh import Mesh
 from workbench.core.io.atomic import atomic_path
+from workbench.core.io.mesh_checks import (
+    check_ascii_ply,
+    check_binary_stl,
+    check_extent,
+    check_off,
+    check_vtk_counts,
+)
 from workbench.core.io.units import UNITS, UnitReport, judge_units
 
 
@@ -31,8 +38,12 @@ def read_mesh(path, units="auto", format: str | None = None) -> tuple[Mesh, Unit
     reader = registry().reader_for(path, format)
     try:
         mesh = reader.func(path)
-    except MeshReadError:
-        raise
+    except MeshReadError as exc:
+        if str(path) in str(exc) or path.name in str(exc):
+            raise
+        raise MeshReadError(f"{path}: {exc}") from exc           # every refusal names its file
+    except MemoryError as exc:
+        raise MeshReadError(f"cannot read {path}: it needs more memory than there is (damaged counts?).") from exc
     except Exception as exc:  # noqa: BLE001 - any failure inside a reader means the file is unreadable
         raise MeshReadError(f"cannot read {path} as {reader.name}: the file is damaged or not a mesh "
                             f"({type(exc).__name__}: {exc}).") from exc
@@ -40,6 +51,7 @@ def read_mesh(path, units="auto", format: str | None = None) -> tuple[Mesh, Unit
         raise MeshReadError(f"the {reader.name} reader ({reader.origin}) returned {type(mesh).__name__}, "
                             "not a Mesh; the plugin is broken.")
     _check(mesh, path)
+    check_extent(mesh, path)
     report = judge_units(mesh.extent(), units, declared=reader.declared_unit)
     mesh.vertices *= report.scale_to_mm
     mesh.name = mesh.name or path.stem
@@ -163,15 +175,18 @@ def _trimesh_load(path, file_type: str):
 
 
 def read_ply(path) -> Mesh:
+    check_ascii_ply(Path(path), Path(path).read_bytes())      # an ASCII file against its header's counts
     return _trimesh_load(path, "ply")
 
 
 def read_off(path) -> Mesh:
+    check_off(Path(path), Path(path).read_bytes())
     return _trimesh_load(path, "off")
 
 
 def read_stl(path) -> Mesh:
     """STL stores every triangle on its own: corners with identical coordinates are the same vertex."""
+    check_binary_stl(Path(path), Path(path).read_bytes())
     soup = _trimesh_load(path, "stl")
     corners = soup.vertices[soup.faces].reshape(-1, 3)
     unique, first, inverse = np.unique(corners, axis=0, return_index=True, return_inverse=True)
@@ -224,6 +239,7 @@ def read_vtk(path) -> Mesh:
     from vtkmodules.vtkIOXML import vtkXMLPolyDataReader
 
     path = Path(path)
+    check_vtk_counts(path, path.read_bytes())                 # before VTK allocates what the file declares
     reader = vtkXMLPolyDataReader() if path.suffix.lower() == ".vtp" else vtkDataSetReader()
     errors: list[str] = []
     # VTK reports bad files through events, not exceptions.

@@ -90,7 +90,11 @@ def judge_units(extent, units="auto", declared: str | None = None) -> UnitReport
             report.warning = (f"with unit {name} the mesh is {size * factor:.0f} mm across, which is not the size "
                               f"of a head ({PLAUSIBLE_MM[0]:.0f}–{PLAUSIBLE_MM[1]:.0f} mm); check the unit.")
         return report
-    if not math.isfinite(size) or size <= 0:
+    if not np.isfinite(extent).all():
+        raise InputError(f"the mesh's extent is {np.array2string(extent, precision=3)} file units: coordinates so "
+                         "large that their differences overflow (e.g. ±1e308) are damage, not a size; the unit "
+                         "cannot be judged.")
+    if size <= 0:
         return UnitReport("mm", 1.0, "the mesh has no extent; assumed mm", "low", extent,
                           warning="the mesh has zero size, so its unit cannot be judged.", declared=declared)
     if declared in UNITS and _plausible(size * UNITS[declared]):
