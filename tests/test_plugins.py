@@ -36,13 +36,24 @@ def mesh() -> Mesh:
     return load_reference().skin
 
 
-def test_builtins_register_through_the_entry_point_loader():
+def test_builtins_register_first_and_are_listed_like_plugins():
     reg = plugins.registry()
     builtin = [p for p in reg.plugins if p.distribution == "headshop"]
-    assert set(plugins.BUILTIN) <= {p.group for p in builtin} and all(p.ok for p in builtin)
+    assert [p.group for p in builtin] == list(plugins.BUILTIN) == [p.group for p in reg.plugins[:len(builtin)]]
+    assert all(p.ok and p.name == "builtin" for p in builtin)
+    assert builtin[0].value == "workbench.core.io.mesh_formats:register_readers"
     assert reg.reader_for("a/b/Scan.OBJ").name == "obj"
     assert reg.find("landmark_reader", "x.mrk.json").name == "mrk.json"  # the longest suffix wins over .json
     assert {".glb", ".gltf", ".vtp", ".stl", ".off", ".ply"} <= {s for h in reg.all("reader") for s in h.suffixes}
+
+
+def test_builtins_are_functions_not_names_and_old_builtin_entry_points_are_not_plugins():
+    assert all(callable(f) for f in plugins.BUILTIN.values())
+    # An install made before the built-ins left pyproject.toml still lists them as entry points: not plugins.
+    reg = plugins.reload([EP("builtin", "workbench.core.io.meshio:register_readers", "headshop.readers"),
+                          EP("builtin", "workbench.core.io.landmark_io:register_writers", "headshop.landmark_writers")])
+    assert not reg.failed and len(reg.plugins) == len(plugins.BUILTIN)
+    assert reg.readers["obj"].origin == "headshop:builtin"
 
 
 def test_example_plugin_through_an_entry_point_object(tmp_path, monkeypatch, mesh):
@@ -114,7 +125,7 @@ def test_cli_lists_plugins_and_failures(tmp_path, monkeypatch, capsys):
     plugins.reload([EP("half", "bad_plugin:half", "headshop.readers")])
     assert main(["plugins"]) == 0
     out = capsys.readouterr().out
-    assert "headshop.readers  builtin = workbench.core.io.meshio:register_readers  [headshop]  ok" in out
+    assert "headshop.readers  builtin = workbench.core.io.mesh_formats:register_readers  [headshop]  ok" in out
     assert "provides reader gltf (.glb .gltf)" in out
     assert "half = bad_plugin:half" in out and "FAILED, skipped" in out and "configuration file missing" in out
     assert f"{len(plugins.BUILTIN) + 1} entry points, 1 failed" in out

@@ -42,7 +42,7 @@ def test_exported_skin_keeps_the_vertex_order(head, exported):
 
 
 def test_exported_landmarks_show_the_smile(head, exported):
-    from workbench.core.io.landmark_io import read_csv
+    from workbench.core.io.landmark_formats import read_csv
 
     lm = read_csv(exported / "smile.csv")
     skin = lm.as_dict("skin")
@@ -99,7 +99,7 @@ def test_jaw_and_muscle_options(tmp_path, head):
     out = tmp_path / "jaw.csv"
     assert main(["simulate", "reference", "--expression", "neutral", "--jaw", "15", "--seconds", "0.5",
                  "--muscle", "frontalis_r=0.8", "--export-landmarks", str(out)]) == 0
-    from workbench.core.io.landmark_io import read_csv
+    from workbench.core.io.landmark_formats import read_csv
 
     lm = read_csv(out)
     skin, rest = lm.as_dict("skin"), head.skin_landmark_positions()

@@ -7,8 +7,9 @@ A plugin package declares, in its pyproject.toml::
 
 and ``register(registry)`` calls ``registry.add_reader(...)`` (or any other ``add_*``). Groups:
 ``headshop.readers``, ``headshop.writers``, ``headshop.landmark_readers``, ``headshop.landmark_writers``,
-``headshop.norm_tables``, ``headshop.report_templates``. Head Shop's own formats register the same way (they come
-first, so a plugin cannot take over a built-in suffix; it can still be chosen by name). A plugin that fails to
+``headshop.norm_tables``, ``headshop.report_templates``. Head Shop's own formats (mesh_formats, landmark_formats)
+register through the same ``register(registry)`` functions, called directly, not through entry points: they come
+first, so a plugin cannot take over a built-in suffix (it can still be chosen by name). A plugin that fails to
 import or to register is recorded in ``registry().failed`` and skipped: nothing it added half-way is kept.
 See docs/plugins.md.
 """
@@ -22,16 +23,18 @@ from pathlib import Path
 from typing import Any
 
 from workbench.core.errors import InputError, MeshReadError
+from workbench.core.io import landmark_formats, mesh_formats
 
 GROUPS = ("headshop.readers", "headshop.writers", "headshop.landmark_readers", "headshop.landmark_writers",
           "headshop.norm_tables", "headshop.report_templates")
-# The built-ins, registered through the same loader even when the installed metadata is stale.
+# The built-ins: group -> register(registry), called before any plugin (no entry point, no import by name).
 BUILTIN = {
-    "headshop.readers": "workbench.core.io.meshio:register_readers",
-    "headshop.writers": "workbench.core.io.meshio:register_writers",
-    "headshop.landmark_readers": "workbench.core.io.landmark_io:register_readers",
-    "headshop.landmark_writers": "workbench.core.io.landmark_io:register_writers",
+    "headshop.readers": mesh_formats.register_readers,
+    "headshop.writers": mesh_formats.register_writers,
+    "headshop.landmark_readers": landmark_formats.register_readers,
+    "headshop.landmark_writers": landmark_formats.register_writers,
 }
+OWN_PACKAGE = "workbench"     # entry points into Head Shop itself (an older install's metadata) are no plugins
 KINDS = ("reader", "writer", "landmark_reader", "landmark_writer", "norm_table", "report_template")
 
 
@@ -117,19 +120,26 @@ class PluginRegistry:
         """Load one entry point and apply what its register() adds; any failure is recorded, never raised."""
         dist = distribution or getattr(getattr(ep, "dist", None), "name", "") or "?"
         info = PluginInfo(ep.group, ep.name, ep.value, dist)
-        recorder = _Recorder(f"{dist}:{ep.name}")
         try:
             register = ep.load()
+        except Exception as exc:  # noqa: BLE001 - a broken plugin must never stop Head Shop
+            return self._failed(info, exc)
+        return self.apply(info, register)
+
+    def add_builtin(self, group: str, register) -> PluginInfo:
+        """Head Shop's own ``register(registry)`` for ``group``, listed as the 'builtin' of distribution headshop."""
+        value = f"{register.__module__}:{register.__qualname__}"
+        return self.apply(PluginInfo(group, "builtin", value, "headshop"), register)
+
+    def apply(self, info: PluginInfo, register) -> PluginInfo:
+        """Run ``register`` on a recorder and keep what it added (all of it, or nothing if it raised)."""
+        recorder = _Recorder(f"{info.distribution}:{info.name}")
+        try:
             if not callable(register):
-                raise TypeError(f"{ep.value} is {type(register).__name__}, not a function register(registry)")
+                raise TypeError(f"{info.value} is {type(register).__name__}, not a function register(registry)")
             register(recorder)
         except Exception as exc:  # noqa: BLE001 - a broken plugin must never stop Head Shop
-            info.ok = False
-            last = traceback.extract_tb(exc.__traceback__)[-1:] if exc.__traceback__ else []
-            where = f" (at {Path(last[0].filename).name}:{last[0].lineno})" if last else ""
-            info.error = f"{type(exc).__name__}: {exc}{where}"
-            self.plugins.append(info)
-            return info
+            return self._failed(info, exc)
         for item in recorder.items:
             table = self.handlers[item.kind]
             if item.name in table:
@@ -142,15 +152,23 @@ class PluginRegistry:
         self.plugins.append(info)
         return info
 
+    def _failed(self, info: PluginInfo, exc: Exception) -> PluginInfo:
+        info.ok = False
+        last = traceback.extract_tb(exc.__traceback__)[-1:] if exc.__traceback__ else []
+        where = f" (at {Path(last[0].filename).name}:{last[0].lineno})" if last else ""
+        info.error = f"{type(exc).__name__}: {exc}{where}"
+        self.plugins.append(info)
+        return info
+
     def discover(self, entry_points=None) -> PluginRegistry:
         """Built-ins first, then every installed entry point in the Head Shop groups (or those given)."""
-        for group, value in BUILTIN.items():
-            self.load_entry_point(md.EntryPoint("builtin", value, group), distribution="headshop")
+        for group, register in BUILTIN.items():
+            self.add_builtin(group, register)
         if entry_points is None:
             entry_points = [ep for group in GROUPS for ep in md.entry_points(group=group)]
-        seen = set(BUILTIN.values())
+        seen = set()
         for ep in entry_points:
-            if ep.value in seen:
+            if ep.value in seen or ep.value.split(":")[0].split(".")[0] == OWN_PACKAGE:
                 continue
             seen.add(ep.value)
             self.load_entry_point(ep)

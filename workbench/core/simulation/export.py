@@ -35,7 +35,7 @@ def write_skin(head, animation: Animation, path, frame: int = -1) -> Path:
 
 def write_landmarks(head, animation: Animation, path, frame: int = -1) -> Path:
     """Skin and skull landmarks of one frame as CSV (name, layer, x, y, z in mm); mandible ones follow the jaw."""
-    from workbench.core.io.landmark_io import LandmarkFile, write_csv
+    from workbench.core.io.landmark_formats import LandmarkFile, write_csv
 
     path = Path(path)
     if path.suffix.lower() != ".csv":
