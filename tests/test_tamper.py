@@ -250,3 +250,38 @@ def test_signed_report_verifies_and_an_edited_pdf_does_not(aged_case, tmp_path, 
     report.write_bytes(bytes(data))
     result = verify_report(report, None)
     assert not result.ok and "made for different content" in result.summary()
+
+
+@pytest.fixture(scope="module")
+def fitted_case(tmp_path_factory):
+    """A synthetic face scan with the reference fitted to it (one refinement), saved with its scan beside it."""
+    from test_report import build_fitted_case
+
+    folder = tmp_path_factory.mktemp("fitted")
+    case = build_fitted_case(folder, iterations=1, samples=0)
+    return save_case(case, folder / "fitted.hcase")
+
+
+@pytest.mark.slow
+def test_edited_fit_p95_is_caught_by_replay(fitted_case, tmp_path, capsys):
+    """The issue's edit: the fit's scan → skin 95th percentile divided by ten (0.337 → 0.037 mm there)."""
+    def edit(m):
+        edit.old = m["case"]["fit_metrics"]["p95_mm"]
+        m["case"]["fit_metrics"]["p95_mm"] = round(edit.old / 10, 3)
+
+    bad = tamper(fitted_case, tmp_path / "p95.hcase", manifest=edit)
+    assert open_case(bad).fit_metrics["p95_mm"] == round(edit.old / 10, 3)      # what the report would print
+    assert main(["replay", str(bad), "--json", str(tmp_path / "r.json")]) == 3
+    out = capsys.readouterr().out
+    assert f"fit_metrics.p95_mm: stored {round(edit.old / 10, 3):.6g}, recomputed {edit.old:.6g}" in out
+    fit = json.loads((tmp_path / "r.json").read_text())["operations"][0]
+    assert fit["operation"] == "fit" and fit["status"] == "differs"
+
+
+@pytest.mark.slow
+def test_edited_fit_distance_map_is_caught_by_replay(fitted_case, tmp_path, capsys):
+    prefix = json.loads(zipfile.ZipFile(fitted_case).read("manifest.json"))["case"]["heads"]["fitted"]
+    bad = tamper(fitted_case, tmp_path / "map.hcase",
+                 arrays={f"{prefix}arrays/skin_field.scan_distance.npy": lambda d: d * 0.1})
+    assert main(["replay", str(bad)]) == 3
+    assert "skin field scan_distance of the stored fitted head differs" in capsys.readouterr().out
