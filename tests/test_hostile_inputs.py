@@ -340,3 +340,15 @@ def test_case_file_fields_are_checked_against_the_schema(tmp_path, monkeypatch):
     _refused_head(forged("heads.hcase", lambda c: c["heads"].update(current="../../etc/")),
                   "case.heads.current", opener=open_case)
     _refused_head(forged("age.hcase", lambda c: c.update(age=float("inf"))), "case.age", opener=open_case)
+
+
+def test_a_case_that_opening_would_refuse_is_not_saved(tmp_path, monkeypatch):
+    from workbench.core.reference.heads import load_reference
+    from workbench.document import Case, SetParameter, save_case
+
+    monkeypatch.setenv("HEADSHOP_CONFIG_DIR", str(tmp_path / "config"))
+    case = Case.from_head(load_reference("f"), "reference")
+    SetParameter("info.case_number", "X" * 20_000).do(case)
+    with pytest.raises(HeadFileError, match=r"cannot save .*long.hcase: case.info.case_number is 20000 characters"):
+        save_case(case, tmp_path / "long.hcase")
+    assert not (tmp_path / "long.hcase").exists()

@@ -25,10 +25,13 @@ SHA256 = re.compile(r"[0-9a-f]{64}")
 
 
 class _Checker:
-    def __init__(self, where: str):
-        self.where = where
+    def __init__(self, where: str, writing: bool = False):
+        self.where, self.writing = where, writing
 
     def fail(self, at: str, what: str):
+        if self.writing:
+            raise HeadFileError(f"cannot save {self.where}: case.{at} {what}; change it and save again (a file "
+                                "holding it would be refused on opening).")
         raise HeadFileError(f"{self.where}: case.{at} {what}; the file is damaged or was not written by Head Shop.")
 
     def kind(self, value, types, at: str, what: str):
@@ -67,9 +70,10 @@ def _tuple(types) -> tuple:
     return types if isinstance(types, tuple) else (types,)
 
 
-def check_case_state(state, where: str) -> None:
-    """Refuse a ``manifest["case"]`` whose fields have the wrong type, length or range."""
-    c = _Checker(where)
+def check_case_state(state, where: str, writing: bool = False) -> None:
+    """Refuse a ``manifest["case"]`` whose fields have the wrong type, length or range (``writing``: a case about
+    to be saved, so that no file is written that opening would refuse)."""
+    c = _Checker(where, writing)
     if not isinstance(state, dict):
         raise HeadFileError(f"{where}: manifest.json has no case state (case is {type(state).__name__}); the file "
                             "is damaged.")

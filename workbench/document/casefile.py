@@ -92,6 +92,7 @@ def write_case(case: Case, path, compresslevel: int = 6) -> Path:
     """Write the case to ``path`` atomically; the case itself (path, dirty flag) is not changed."""
     manifest, members = case_payload(case)
     manifest = with_integrity(jsonable(manifest), members)
+    check_case_state(manifest["case"], str(path), writing=True)
     signature = case.integrity.get("signature")
     if signature and case.integrity.get("digest") == manifest["integrity"]["digest"]:
         manifest["integrity"]["signature"] = signature        # same content: the examiner's signature still holds
