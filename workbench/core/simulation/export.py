@@ -1,14 +1,13 @@
 """Write simulated frames: the skin as a mesh (head vertex order kept), the landmarks as CSV, a GLB animation."""
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from workbench.core.errors import InputError
-from workbench.core.geometry.mesh import Mesh
 from workbench.core.io.atomic import atomic_path
+from workbench.core.io.meshio import write_mesh
 from workbench.core.simulation.gltf import write_glb
 from workbench.core.simulation.run import Animation
 
@@ -20,17 +19,7 @@ def write_skin(head, animation: Animation, path, frame: int = -1) -> Path:
     path = Path(path)
     if path.suffix.lower() not in MESH_SUFFIXES:
         raise InputError(f"cannot write the skin as {path.name}: use one of {', '.join(MESH_SUFFIXES)}.")
-    mesh = head.skin.with_vertices(animation.skin[frame])
-    writer: Callable[[Mesh, Path], Path] | None
-    try:
-        from workbench.core.io.meshio import write_mesh as writer
-    except ImportError:       # the mesh I/O module is optional here; trimesh writes the same formats
-        writer = None
-    if writer is not None:
-        return writer(mesh, path)
-    with atomic_path(path) as tmp:
-        mesh.to_trimesh().export(tmp, file_type=path.suffix.lower().lstrip("."))
-    return path
+    return write_mesh(head.skin.with_vertices(animation.skin[frame]), path)
 
 
 def write_landmarks(head, animation: Animation, path, frame: int = -1) -> Path:
