@@ -20,6 +20,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from workbench.core.model.parts import PARTS
 from workbench.document import operations
 from workbench.document.commands import SetParameter
 from workbench.document.events import Event
@@ -225,7 +226,7 @@ class AgingPanel(QWidget):
         spread = after.skin_fields.get("age_spread_mm")
         scalars = np.asarray(spread, float) if (self.uncertainty.isChecked() and spread is not None) else None
         shown = self.view.in_view_frame(after)
-        for part in ("skin", "skull", "mandible", "eyes", "upper_teeth", "lower_teeth", "tongue"):
+        for part in PARTS:
             v.scene.set_part_vertices(part, shown.part(part).vertices)
         if scalars is not None:
             v.scene.set_scalars(scalars, title="uncertainty (mm)", cmap="magma",
