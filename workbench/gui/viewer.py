@@ -323,6 +323,11 @@ class HeadViewer(QObject):
     def reset_bounds(self) -> None:
         self._bounds = None
 
+    def frame_points(self, points: np.ndarray) -> None:
+        """The standard views frame these (N, 3) points from now on (until ``reset_bounds``)."""
+        pts = np.asarray(points, dtype=float).reshape(-1, 3)
+        self._bounds = tuple(np.ravel(np.column_stack([pts.min(0), pts.max(0)])))
+
     # -- picking ----------------------------------------------------------------------------------
     def enable_picking(self) -> None:
         if self._pick_enabled:

@@ -241,8 +241,7 @@ class AgingPanel(QWidget):
             v.set_mesh("before", base.skin.with_vertices(base.skin.vertices + shift),
                        opacity=0.3 if mode == "overlay" else 1.0,
                        style={"color": "#b0c4de", "smooth_shading": True})
-            both = np.vstack([shown.skin.vertices, base.skin.vertices + shift])
-            v._bounds = tuple(np.ravel(np.column_stack([both.min(0), both.max(0)])))
+            v.frame_points(np.vstack([shown.skin.vertices, base.skin.vertices + shift]))
             v.view("front")
         else:
             v.remove("before")
