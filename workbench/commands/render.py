@@ -26,6 +26,10 @@ def register(sub) -> None:
     p.add_argument("--size", default="1024x1024", metavar="WxH", help="picture size in pixels (default 1024x1024)")
     p.add_argument("--plain", action="store_true", help="plain Phong shading instead of the skin shader")
     p.add_argument("--ortho", action="store_true", help="orthographic projection (for measuring in the picture)")
+    p.add_argument("--scale-bar", action="store_true", help="draw a scale bar in mm (implies --ortho)")
+    p.add_argument("--field-mm", type=float, metavar="MM", help="true scale: the picture's height shows MM mm "
+                   "around the head's standard origin (implies --ortho), so pictures made one by one compare "
+                   "by size; without it the head fills the picture")
     p.add_argument("--antialias", action="store_true", help="smooth edges by supersampling (about 4x slower)")
     p.add_argument("--opacity", type=float, default=None, help="skin opacity 0..1 (default 1, or 0.35 with "
                    "--skull/--muscles)")
@@ -42,11 +46,15 @@ def run(args) -> int:
         raise InputError(f"--opacity {args.opacity} is outside 0..1.")
     check_outputs([("-o", out, None)])   # folder exists and is writable
     size = parse_size(args.size)
+    from workbench.render.scale import field_points
+
+    frame = field_points(args.field_mm) if args.field_mm is not None else None
     head = load_head_or_reference(args.head)
     from workbench.render.pictures import render_head
 
     render_head(head, out, view=args.view, size=size, landmarks=args.landmarks, labels=args.labels,
                 skull=args.skull, muscles=args.muscles, shading="plain" if args.plain else "skin",
-                parallel=args.ortho, skin_opacity=args.opacity, antialias=args.antialias)
+                parallel=args.ortho or args.scale_bar or frame is not None, skin_opacity=args.opacity,
+                antialias=args.antialias, frame_points=frame, scale_bar=args.scale_bar)
     print(f"wrote {out} ({size[0]}x{size[1]}, view {args.view})")
     return 0

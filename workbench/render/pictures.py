@@ -11,6 +11,7 @@ import pyvista as pv
 
 from workbench.core.errors import InputError
 from workbench.core.io.atomic import atomic_path
+from workbench.render.scale import draw_scale_bar, pixels_per_mm
 from workbench.render.scene import DEFAULT_VISIBLE, HeadScene
 from workbench.render.views import azimuth_view, frame_camera
 
@@ -94,16 +95,22 @@ def _write_png(image: np.ndarray, path) -> Path:
 
 def render_head(head, path=None, view="front", size=(1024, 1024), landmarks=False, skull=False, muscles=False,
                 scalars=None, shading="skin", parallel=False, labels=False, background="white",
-                antialias: bool = False, **scene_options) -> np.ndarray:
-    """Render ``head`` offscreen; returns the RGB image (H, W, 3) and writes it as PNG to ``path`` if given."""
+                antialias: bool = False, frame_points: np.ndarray | None = None, scale_bar: bool = False,
+                **scene_options) -> np.ndarray:
+    """Render ``head`` offscreen; returns the RGB image (H, W, 3) and writes it as PNG to ``path`` if given.
+
+    ``frame_points`` (N, 3) mm: frame the camera on these instead of the head (one scale for a series);
+    ``scale_bar``: draw a bar in mm (orthographic pictures only)."""
     # VTK's SSAA breaks depth peeling (blocky holes in translucent skin): translucent pictures go without.
     antialias = antialias and skin_opacity_for(skull, muscles, scene_options.get("skin_opacity")) >= 1.0
     plotter = offscreen_plotter(size, background, antialias)
     try:
         scene = build_scene(plotter, head, landmarks=landmarks, labels=labels, skull=skull, muscles=muscles,
                             scalars=scalars, shading=shading, **scene_options)
-        scene.set_view(view, parallel=parallel)
+        scene.set_view(view, parallel=parallel, frame_points=frame_points)
         image = snapshot(plotter)
+        if scale_bar:
+            image = draw_scale_bar(image, pixels_per_mm(plotter))
     finally:
         plotter.close()
     if path is not None:
@@ -112,16 +119,19 @@ def render_head(head, path=None, view="front", size=(1024, 1024), landmarks=Fals
 
 
 def render_views(head, views=("front", "right", "three-quarter"), size=(640, 640), parallel=False,
-                 background="white", antialias: bool = False, **options) -> list:
-    """One image per view from a single scene (cheaper than one render_head each)."""
+                 background="white", antialias: bool = False, frame_points: np.ndarray | None = None,
+                 scale_bar: bool = False, **options) -> list:
+    """One image per view from a single scene (cheaper than one render_head each); ``frame_points`` and
+    ``scale_bar`` as in render_head."""
     opacity = skin_opacity_for(options.get("skull"), options.get("muscles"), options.get("skin_opacity"))
     plotter = offscreen_plotter(size, background, antialias and opacity >= 1.0)
     try:
         scene = build_scene(plotter, head, **options)
         images = []
         for view in views:
-            scene.set_view(view, parallel=parallel)
-            images.append(snapshot(plotter))
+            scene.set_view(view, parallel=parallel, frame_points=frame_points)
+            image = snapshot(plotter)
+            images.append(draw_scale_bar(image, pixels_per_mm(plotter)) if scale_bar else image)
     finally:
         plotter.close()
     return images

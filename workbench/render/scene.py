@@ -446,9 +446,11 @@ class HeadScene:
         pts = [p for p in pts if len(p)]
         return np.vstack(pts) if pts else self.head.skin.vertices
 
-    def set_view(self, view="front", parallel: bool = False, margin: float = 1.08) -> None:
+    def set_view(self, view="front", parallel: bool = False, margin: float = 1.08,
+                 frame_points: np.ndarray | None = None) -> None:
+        """Point the camera from ``view`` at the visible parts, or at ``frame_points`` (a series' common frame)."""
         reserve = 0.18 if self.is_visible("scalars") else 0.0           # room for the scalar bar on the right
-        frame_camera(self.plotter, self.visible_points(), view, parallel=parallel, margin=margin,
-                     reserve_right=reserve)
+        points = self.visible_points() if frame_points is None else frame_points
+        frame_camera(self.plotter, points, view, parallel=parallel, margin=margin, reserve_right=reserve)
         if self.is_visible("labels"):
             self.show_labels()

@@ -155,6 +155,13 @@ def _norm_tables_used(case: Case) -> dict[str, list]:
     for entry in case.audit.effective():
         if entry.operation == "age" and entry.parameters.get("table"):
             used.setdefault(str(entry.parameters["table"]), []).append(f"age #{entry.id}")
+    try:                                          # the tables this report's z-scores come from
+        from workbench.core.anthropometry import load_norms
+
+        for table in load_norms([case.norm_table] if case.norm_table else None).tables:
+            used.setdefault(table.name, []).append("this report's z-scores")
+    except (ImportError, HeadShopError):
+        pass
     return used
 
 

@@ -11,6 +11,7 @@ import numpy as np
 
 from workbench.core.errors import HeadShopError
 from workbench.document.case import Case
+from workbench.render.scale import series_points
 from workbench.report.content import UNCERTAINTY_FIELDS, fit_distances
 
 VIEW_NAMES = {"front": "frontal", "right": "right profile", "left": "left profile"}
@@ -40,11 +41,15 @@ def _renderer():
     return pictures
 
 
-def render_ages(head, folder: Path, stem: str, views, landmarks: bool, size) -> list[Path]:
-    """One PNG per view of ``head``, from one offscreen scene."""
+def render_ages(head, folder: Path, stem: str, views, landmarks: bool, size,
+                frame_points: np.ndarray | None = None) -> list[Path]:
+    """One PNG per view of ``head``, from one offscreen scene; with ``frame_points`` (every head of the series)
+    all at one orthographic scale with a scale bar, so growth shows as size."""
     from PIL import Image
 
-    images = _renderer().render_views(head, views=tuple(views), size=size, landmarks=landmarks)
+    images = _renderer().render_views(head, views=tuple(views), size=size, landmarks=landmarks,
+                                      parallel=frame_points is not None, frame_points=frame_points,
+                                      scale_bar=frame_points is not None)
     paths = []
     for view, image in zip(views, images):
         path = folder / f"{stem}-{view}.png"
@@ -84,13 +89,15 @@ def report_pictures(case: Case, folder: Path, landmarks: bool = True, views=("fr
     current_spread = uncertainty_field(case.head) if case.head is not None and not case.aged else None
     if current_spread is not None:                # a head file aged by `headshop age --samples` keeps its spread
         jobs.append((case.head, f"uncertainty at age {case.head.age:g} y", "uncertainty", current_spread))
+    series = [h for h, _, group, _ in jobs if group == "ages"]
+    frame = series_points(series) if series else None          # one camera and scale for every age
     pictures, problems = [], []
     for k, (head, label, group, scalars) in enumerate(jobs):
         if progress:
             progress(k / max(len(jobs), 1), f"rendering {label}")
         try:
             if scalars is None:
-                paths = render_ages(head, folder, f"{k:02d}-ages", views, landmarks, size)
+                paths = render_ages(head, folder, f"{k:02d}-ages", views, landmarks, size, frame_points=frame)
                 pictures += [Picture(p, f"{label}, {VIEW_NAMES.get(v, v)}", group) for p, v in zip(paths, views)]
             else:
                 path = folder / f"{k:02d}-{group}.png"
