@@ -211,3 +211,27 @@ def check_vtk_counts(path: Path, data: bytes) -> None:
         if n > limit or (3 * n if what == "POINTS" else size) > len(data):
             raise MeshReadError(f"{path} declares {what} {n}{f' {size}' if size != n else ''}, which a "
                                 f"{len(data)}-byte file cannot hold; the file is damaged or truncated.")
+
+
+def check_vtk_cells(path: Path, data) -> None:
+    """Every cell of what a VTK reader returned must name existing points. VTK's legacy reader reports damage inside
+    its sub-reader (an "Unrecognized keyword" its caller never sees) and returns cells with garbage point ids,
+    on which VTK's filters crash the process (SIGSEGV); checked here, before any filter runs."""
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+
+    n = data.GetNumberOfPoints()
+    if hasattr(data, "GetPolys"):
+        arrays = [data.GetVerts(), data.GetLines(), data.GetPolys(), data.GetStrips()]
+    elif hasattr(data, "GetCells") and data.GetCells() is not None:
+        arrays = [data.GetCells()]
+    else:
+        return
+    for cells in arrays:
+        if cells is None or cells.GetNumberOfCells() == 0:
+            continue
+        ids = vtk_to_numpy(cells.GetConnectivityArray())
+        offsets = vtk_to_numpy(cells.GetOffsetsArray())
+        if len(ids) and (ids.min() < 0 or ids.max() >= n) or len(offsets) and (
+                offsets[0] != 0 or offsets[-1] != len(ids) or (offsets[1:] < offsets[:-1]).any()):
+            raise MeshReadError(f"{path}: its cells refer to points that do not exist ({n} points); the file is "
+                                "damaged.")

@@ -18,7 +18,13 @@ import numpy as np
 from workbench.core.errors import MeshReadError
 from workbench.core.geometry.mesh import Mesh
 from workbench.core.io import gltf
-from workbench.core.io.mesh_checks import check_ascii_ply, check_binary_stl, check_off, check_vtk_counts
+from workbench.core.io.mesh_checks import (
+    check_ascii_ply,
+    check_binary_stl,
+    check_off,
+    check_vtk_cells,
+    check_vtk_counts,
+)
 from workbench.core.io.units import UNITS
 
 # ---------------------------------------------------------------- OBJ
@@ -189,6 +195,7 @@ def read_vtk(path) -> Mesh:
     data = reader.GetOutput()
     if errors or data is None:
         raise MeshReadError(f"VTK could not read {path}; the file is damaged or not VTK data.")
+    check_vtk_cells(path, data)
     surface = vtkGeometryFilter()
     surface.SetInputData(data)
     tri = vtkTriangleFilter()
