@@ -35,7 +35,8 @@ class RayScene:
                                          o3d.core.Tensor(np.asarray(mesh.faces).astype(np.uint32)))
 
     def _tensor(self, array: np.ndarray):
-        return self._o3d.core.Tensor(np.asarray(array).astype(np.float32))
+        # float32 as open3d needs; no copy when the caller's array already is (Surface.closest's queries)
+        return self._o3d.core.Tensor(np.ascontiguousarray(array, dtype=np.float32))
 
     def _rays(self, origins: np.ndarray, directions: np.ndarray):
         origins = np.asarray(origins).reshape(-1, 3)
