@@ -25,6 +25,7 @@ from workbench.core.io.headfile import (
     read_member,
     with_integrity,
 )
+from workbench.core.model.head import HeadModel
 from workbench.document.audit import AuditLog, head_sha256, jsonable
 from workbench.document.case import AgingSettings, Case, CaseInfo, PlacedLandmark, ScanInput, SimulationSettings
 from workbench.document.case_schema import check_case_state
@@ -183,7 +184,7 @@ def _case_from_head_file(head, path: Path) -> Case:
     return case
 
 
-def _load_head_at(manifest: dict, zf: zipfile.ZipFile, prefix: str, where: str):
+def _load_head_at(manifest: dict, zf: zipfile.ZipFile, prefix: str, where: str) -> HeadModel:
     if prefix == "":
         return head_from_payload(manifest, zf, where)
     sub = parse_manifest(read_member(zf, prefix + "manifest.json", where), where, prefix + "manifest.json")
@@ -193,9 +194,10 @@ def _load_head_at(manifest: dict, zf: zipfile.ZipFile, prefix: str, where: str):
 def _case_from_state(manifest: dict, zf: zipfile.ZipFile, path: Path) -> Case:
     st = manifest.get("case")
     check_case_state(st, str(path))
+    assert isinstance(st, dict), "check_case_state refuses anything else"
     case = Case()
-    loaded: dict[str, object] = {}
-    heads = {}
+    loaded: dict[str, HeadModel] = {}
+    heads: dict[str, HeadModel] = {}
     for role, prefix in st.get("heads", {}).items():
         if prefix not in loaded:
             loaded[prefix] = _load_head_at(manifest, zf, prefix, str(path))

@@ -57,7 +57,9 @@ def file_integrity(path) -> dict:
     """{digest, signature?} recorded in a case or head file (read from the manifest only, not checked)."""
     manifest, zf = _read_manifest(Path(path))
     zf.close()
-    block = manifest.get("integrity") if isinstance(manifest.get("integrity"), dict) else {}
+    block = manifest.get("integrity")
+    if not isinstance(block, dict):
+        block = {}
     out = {"digest": recorded_digest(manifest)} if recorded_digest(manifest) else {}
     if isinstance(block.get("signature"), dict):
         out["signature"] = block["signature"]

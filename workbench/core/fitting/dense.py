@@ -401,7 +401,7 @@ class DenseFit:
         bad = self.bad_faces(x, True)[0]
         if bad.any():
             seed = np.isin(np.arange(n), faces[bad].ravel())
-            hold = sum(_rings(faces, seed, r, n).astype(float) for r in (1, 2, 3)) / 3.0   # 1, 2/3, 1/3 by ring
+            hold = np.asarray(sum(_rings(faces, seed, r, n).astype(float) for r in (1, 2, 3))) / 3.0   # 1, 2/3, 1/3
             x = self.x0 + (1.0 - hold)[:, None] * (x - self.x0)
             off |= hold > 0
             if self.bad_faces(x, True)[0].any():

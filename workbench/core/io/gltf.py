@@ -295,7 +295,7 @@ class GlbBuilder:
         vertices_mm = np.asarray(vertices_mm, dtype=np.float64)
         unit = MM_PER_M if in_metres else 1.0
         v = (vertices_mm / unit).astype(np.float32)
-        prim = {"attributes": {"POSITION": self._accessor(v, "VEC3", ARRAY_BUFFER, True)},
+        prim: dict = {"attributes": {"POSITION": self._accessor(v, "VEC3", ARRAY_BUFFER, True)},
                 "indices": self._accessor(np.asarray(faces, dtype=np.uint32).reshape(-1), "SCALAR",
                                           ELEMENT_ARRAY_BUFFER, False), "mode": 4}
         if material is not None:

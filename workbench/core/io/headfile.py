@@ -17,6 +17,7 @@ import struct
 import zipfile
 import zlib
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -38,7 +39,9 @@ def _npy(arr: np.ndarray) -> bytes:
 def _ply(mesh: Mesh) -> bytes:
     import trimesh
 
-    return trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(file_type="ply")
+    data = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(file_type="ply")
+    assert isinstance(data, bytes), "trimesh writes binary PLY"   # its export() is typed for every format
+    return data
 
 
 def head_to_payload(head: HeadModel, extra: dict | None = None) -> tuple[dict, dict]:
@@ -132,7 +135,13 @@ def load_head(path) -> HeadModel:
     return head
 
 
-def head_from_payload(manifest: dict, zf: zipfile.ZipFile, where: str = "head file") -> HeadModel:
+class MemberReader(Protocol):
+    """What a head is read from: a zip, or a view of one under a folder (a case file's heads/<key>/)."""
+
+    def read(self, name: str) -> bytes: ...
+
+
+def head_from_payload(manifest: dict, zf: MemberReader, where: str = "head file") -> HeadModel:
     checks = manifest.get("sha256", {})
 
     def arr(key: str) -> np.ndarray:
@@ -289,7 +298,7 @@ def _check_directory(zf: zipfile.ZipFile, path: Path) -> None:
                             "possible zip bomb.")
 
 
-def read_member(zf, name: str, where: str) -> bytes:
+def read_member(zf: MemberReader, name: str, where: str) -> bytes:
     """One member's bytes; a missing or damaged member raises HeadFileError naming ``where`` and the member."""
     try:
         return zf.read(name)

@@ -76,7 +76,7 @@ def _leading_ints(body: bytes, offsets: np.ndarray) -> np.ndarray:
     return np.where(digits > 0, value, -1)
 
 
-def _check_counts(path: Path, what: str, body: bytes, counts: list, fixed: list, lists: list) -> None:
+def _check_counts(path: Path, what: list[str], body: bytes, counts: list, fixed: list, lists: list) -> None:
     """The lines after a PLY/OFF header against the counts it declares: for element i, ``counts[i]`` lines of
     ``fixed[i]`` tokens, or (``lists[i]``: the number of other tokens besides the list) a corner count n first and
     n corners after it. A cut file, a line cut short or a header declaring fewer faces than follow is refused."""
@@ -113,7 +113,10 @@ def check_ascii_ply(path: Path, data: bytes) -> None:
     header = data[:end].decode("ascii", errors="replace").splitlines()
     if not any(ln.split()[:2] == ["format", "ascii"] for ln in header if ln.strip()):
         return                                              # binary: trimesh checks the sizes it reads
-    names, counts, fixed, lists = [], [], [], []
+    names: list[str] = []
+    counts: list[int] = []
+    fixed: list[int] = []
+    lists: list[tuple[int, int] | None] = []
     for ln in header:
         parts = ln.split()
         if parts[:1] == ["element"] and len(parts) == 3:
