@@ -99,7 +99,8 @@ class MainWindow(QMainWindow):
         self.docks["landmarks"].raise_()
         self.docks["norms"].raise_()
 
-    def _action(self, menu, text, slot, shortcut=None, checkable=False, checked=False) -> QAction:
+    def _action(self, menu, text: str, slot, *, shortcut=None, checkable: bool = False,
+                checked: bool = False) -> QAction:
         act = QAction(text, self)
         if shortcut:
             act.setShortcut(QKeySequence(shortcut))
@@ -115,18 +116,18 @@ class MainWindow(QMainWindow):
     def _build_menus(self) -> None:
         bar = self.menuBar()
         file_menu = bar.addMenu("&File")
-        self._action(file_menu, "New case from scan…", self.files.new_case_dialog, QKeySequence.New)
-        self._action(file_menu, "Open…", self.files.open_dialog, QKeySequence.Open)
+        self._action(file_menu, "New case from scan…", self.files.new_case_dialog, shortcut=QKeySequence.New)
+        self._action(file_menu, "Open…", self.files.open_dialog, shortcut=QKeySequence.Open)
         recent_menu = file_menu.addMenu("Open recent")
         recent_menu.aboutToShow.connect(lambda: self.files.fill_recent(recent_menu))
         self._action(file_menu, "Open reference head",
                      lambda: self.files.confirm_discard() and self.files.open_reference())
         file_menu.addSeparator()
-        self._action(file_menu, "Save", self.files.save, QKeySequence.Save)
-        self._action(file_menu, "Save as…", self.files.save_as, QKeySequence.SaveAs)
+        self._action(file_menu, "Save", self.files.save, shortcut=QKeySequence.Save)
+        self._action(file_menu, "Save as…", self.files.save_as, shortcut=QKeySequence.SaveAs)
         file_menu.addSeparator()
         self._action(file_menu, "Save screenshot…", self._screenshot_dialog)
-        self._action(file_menu, "Quit", self.close, QKeySequence.Quit)
+        self._action(file_menu, "Quit", self.close, shortcut=QKeySequence.Quit)
         edit = bar.addMenu("&Edit")
         undo = self.undo_stack.createUndoAction(self, "Undo")
         undo.setShortcut(QKeySequence.Undo)
@@ -148,7 +149,7 @@ class MainWindow(QMainWindow):
                      checked=self.view.skin_shader)
         view.addSeparator()
         for key, label, sc in STANDARD_VIEWS:
-            self._action(view, label, lambda _=False, k=key: self.viewer.view(k), f"Ctrl+{sc}")
+            self._action(view, label, lambda _=False, k=key: self.viewer.view(k), shortcut=f"Ctrl+{sc}")
         panels = bar.addMenu("&Panels")
         for dock in self.docks.values():
             panels.addAction(dock.toggleViewAction())

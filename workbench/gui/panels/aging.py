@@ -37,7 +37,7 @@ class AgingPanel(QWidget):
     """Ages the open case's head in a job process, previews the result on the view, applies or exports it."""
 
     def __init__(self, session: Session, editor: CaseEditor, *, view: CaseView, messages: StatusMessages,
-                 parent=None):
+                 parent: QWidget | None = None):
         super().__init__(parent)
         self.session = session
         self.editor = editor

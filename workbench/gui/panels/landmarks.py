@@ -28,7 +28,7 @@ class LandmarkPanel(QWidget):
     """The landmarks of the open case and the landmarking actions; a click on the scan places the selected one.
     Holds no landmark data of its own."""
 
-    def __init__(self, session: Session, landmarking: Landmarking, view: CaseView, parent=None):
+    def __init__(self, session: Session, landmarking: Landmarking, view: CaseView, *, parent: QWidget | None = None):
         super().__init__(parent)
         self.session = session
         self.controller = landmarking

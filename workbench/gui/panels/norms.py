@@ -157,7 +157,7 @@ class NormsPanel(QWidget):
     """The norm table editor, its growth curves and the open case's measurements with z-scores."""
 
     def __init__(self, session: Session, editor: CaseEditor, *, messages: StatusMessages, turns: TurnQueue,
-                 parent=None):
+                 parent: QWidget | None = None):
         super().__init__(parent)
         self.session = session
         self.editor = editor

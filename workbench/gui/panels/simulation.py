@@ -98,7 +98,7 @@ class SimulationPanel(QWidget):
     """Animates the open case's head in real time: muscle and jaw sliders, expressions, keyframes."""
 
     def __init__(self, session: Session, view: CaseView, *, messages: StatusMessages, turns: TurnQueue,
-                 parent=None):
+                 parent: QWidget | None = None):
         super().__init__(parent)
         self.session = session
         self.view = view
