@@ -469,3 +469,28 @@ def test_headshop_gui_opens_a_head_file_or_the_reference_in_the_window(tmp_path,
                                                                                           image.width(), 3)
     middle = arr[:, arr.shape[1] // 3: 2 * arr.shape[1] // 3]
     assert _skin_pixels(middle) > 0.05, "the 3D view in the middle of the window shows no head"
+
+
+def test_the_turn_queue_runs_one_function_per_event_loop_turn_in_order(qtbot):
+    from workbench.gui.turns import TurnQueue
+
+    turns, ran = TurnQueue(), []
+    turns.later(lambda: ran.append(("first", list(ran))))
+    turns.later(lambda: ran.append(("second", list(ran))))
+    assert ran == []                                          # nothing runs in the caller's turn
+    qtbot.waitUntil(lambda: len(ran) == 2, timeout=2000)
+    assert ran == [("first", []), ("second", [("first", [])])]
+
+
+def test_an_automatic_initialisation_for_a_case_replaced_meanwhile_is_dropped(window, qtbot, synthetic_scan):
+    path, _truth = synthetic_scan
+    assert window.files.open(path)
+    old = window.case
+    proposed = {"prn": (old.scan_mesh.vertices[10], "predicted", 0.9),
+                "sn": (old.scan_mesh.vertices[20], "mid-air", 0.3)}
+    assert window.files.open(path) and window.case is not old
+    window.landmarking._auto_finished(old, proposed)           # the old case's job reports after the new case opened
+    assert len(window.case.landmarks) == 0 and len(old.landmarks) == 0
+    window.landmarking._auto_finished(window.case, proposed)
+    assert {n: lm.status for n, lm in window.case.landmarks.items()} == {"prn": "predicted", "sn": "mid-air"}
+    assert "least confident: sn (0.30), prn (0.90)" in window.messages.label.text()
