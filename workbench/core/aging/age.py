@@ -97,6 +97,35 @@ def check_age(age: float, norms: NormSet, sex: str, clamp: bool, what: str, warn
     return clamped
 
 
+def targets_from_rest(norms: NormSet, prep, rest: dict | None, sex: str, age_from: float,
+                      age_to: float) -> tuple[list, list, dict]:
+    """(targets, skipped, basis values): each measurement moved in its distribution from the head's state before its first
+    aging (its rest: values at the rest age), so 25 -> 5 -> 25 and 5 -> 20 -> 5 come back where they started
+    instead of compounding each step's small misses; measurements the tables lack at the rest age move from the
+    current head as before. A head never aged (or aged as the other sex) has no usable rest."""
+    targets, skipped = build_targets(norms, prep.values, sex, age_from, age_to)
+    if not rest or rest.get("sex", sex) != sex or "age" not in rest or not rest.get("values"):
+        return targets, skipped, prep.values
+    rest_values = {k: float(v) for k, v in rest["values"].items() if k in prep.values}
+    from_rest, _ = build_targets(norms, rest_values, sex, float(rest["age"]), age_to)
+    by_id = {t.id: t for t in from_rest if t.target is not None or t.kind == "arc"}
+    merged = []
+    for t in targets:
+        r = by_id.get(t.id)
+        if r is not None and r.kind == t.kind and r.kind != "arc":
+            merged.append(r)
+        else:
+            merged.append(t)
+    still_skipped = []
+    for t in skipped:                             # e.g. pu-pu (18-25 only) back at 25 from 5: known from the rest
+        r = by_id.get(t.id)
+        if r is not None and r.kind != "arc" and t.current is not None:
+            merged.append(r)
+        else:
+            still_skipped.append(t)
+    return merged, still_skipped, {**prep.values, **rest_values}
+
+
 def age_head(head, to_age: float, sex: str | None = None, from_age: float | None = None,
              norms: NormSet | None = None, puffiness: float = 0.05, samples: int = 0, seed: int = 0,
              clamp_age: bool = False, progress=None, cancel=None) -> AgingResult:
@@ -108,8 +137,8 @@ def age_head(head, to_age: float, sex: str | None = None, from_age: float | None
     warnings: list[str] = []
     age_from = check_age(head.age if from_age is None else from_age, norms, sex, clamp_age, "current age", warnings)
     age_to = check_age(to_age, norms, sex, clamp_age, "target age", warnings)
-    asked_from = head.age if from_age is None else from_age
-    if clamp_age and age_from == age_to and float(asked_from) != float(to_age):
+    asked_from = float(head.age if from_age is None else from_age)
+    if clamp_age and age_from == age_to and asked_from != age_from and float(to_age) != age_to:
         raise NormTableError(f"ages {float(asked_from):g} -> {float(to_age):g} both clamp to {age_to:g} years (the "
                              "end of the norm tables), so the head would not change; no table covers that change. "
                              "Choose ages inside the tables' range.")
@@ -117,8 +146,10 @@ def age_head(head, to_age: float, sex: str | None = None, from_age: float | None
     step(0.05, "measuring the head")
     prep = prepare(head, norms)
     t0 = time.perf_counter()
-    targets, skipped = build_targets(norms, prep.values, sex, age_from, age_to)
-    warnings += repair_triangles(targets, prep.values)
+    targets, skipped, basis = targets_from_rest(norms, prep, head.metadata.get(REST_KEY), sex, age_from, age_to)
+    warnings += repair_triangles(targets, basis)
+    for t in targets:                             # the change is reported from the head as it is now
+        t.current = prep.values.get(t.id, t.current)
     for t in skipped:
         t.skipped = prep.unmeasured.get(t.id, t.skipped)
     step(0.2, "solving for the new landmarks")
@@ -136,7 +167,8 @@ def age_head(head, to_age: float, sex: str | None = None, from_age: float | None
     aged.metadata = dict(aged.metadata)
     aged.metadata.update({"age": float(age_to), "sex": sex, "muscle_strength_scale": muscle_strength_scale(age_to)})
     aged.metadata[REST_KEY] = head.metadata.get(REST_KEY) or {
-        "age": age_from, "landmarks": {n: [float(x) for x in p] for n, p in zip(prep.names, prep.points)},
+        "age": age_from, "sex": sex,
+        "landmarks": {n: [float(x) for x in p] for n, p in zip(prep.names, prep.points)},
         "values": {k: float(v) for k, v in prep.values.items()}}
     aged.metadata.setdefault("history", [])
     aged.metadata["history"] = list(aged.metadata["history"]) + [
