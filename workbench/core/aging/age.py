@@ -99,8 +99,8 @@ def check_age(age: float, norms: NormSet, sex: str, clamp: bool, what: str, warn
 
 def targets_from_rest(norms: NormSet, prep, rest: dict | None, sex: str, age_from: float,
                       age_to: float) -> tuple[list, list, dict]:
-    """(targets, skipped, basis values): each measurement moved in its distribution from the head's state before its first
-    aging (its rest: values at the rest age), so 25 -> 5 -> 25 and 5 -> 20 -> 5 come back where they started
+    """(targets, skipped, basis values): each measurement moved in its distribution from the head's state before
+    its first aging (its rest: values at the rest age), so 25 -> 5 -> 25 and 5 -> 20 -> 5 come back where they started
     instead of compounding each step's small misses; measurements the tables lack at the rest age move from the
     current head as before. A head never aged (or aged as the other sex) has no usable rest."""
     targets, skipped = build_targets(norms, prep.values, sex, age_from, age_to)
