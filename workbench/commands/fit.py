@@ -26,6 +26,10 @@ def register(sub) -> None:
     p.add_argument("--metrics", metavar="OUT.json", help="scan-to-skin distances, pairs per iteration, timings")
     p.add_argument("--frame", choices=("scan", "standard"), default="scan",
                    help="frame of the exports: the scan's own frame and units (default) or the standard frame in mm")
+    p.add_argument("--accept-low-confidence", action="store_true",
+                   help="write the head even when the fit's self-check finds it doubtful (it is marked LOW "
+                        "CONFIDENCE in the head file, the metrics and the report); without it such a fit exits "
+                        "non-zero and writes nothing")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=run)
 
@@ -55,6 +59,8 @@ def _progress(quiet: bool):
 
 def run(args) -> int:
     from workbench.core.fitting import fit_head
+    from workbench.core.fitting.confidence import LowConfidenceFit
+    from workbench.core.fitting.fit import confidence_metadata
     from workbench.core.io.landmark_io import read_landmarks
     from workbench.core.io.meshio import read_mesh
     from workbench.core.reference.heads import load_head_or_reference
@@ -73,6 +79,16 @@ def run(args) -> int:
                       progress=_progress(args.quiet), scale_known=not report.arbitrary)
     for w in result.warnings:
         print(f"fit: WARNING: {w}", file=sys.stderr)
+    conf = result.confidence
+    if not conf.passed:
+        if not args.accept_low_confidence:
+            raise LowConfidenceFit(f"{conf.message()} Or, to keep this head anyway (marked LOW CONFIDENCE), give "
+                                   "--accept-low-confidence. Nothing was written.")
+        conf.accepted_low = True
+        result.head.metadata["fit"].update(confidence_metadata(conf))
+        print(f"fit: WARNING: LOW CONFIDENCE, kept because of --accept-low-confidence: {conf.message()}",
+              file=sys.stderr)
+    print(f"fit: {conf.summary()}", file=sys.stderr)
     _write_all(result, args, report)
     d = result.distances[-1]
     pairs = result.pairs_per_iteration[-1] if result.iterations else len(result.landmarks.names)
@@ -131,7 +147,8 @@ def _write_all(result, args, report) -> None:
 
 
 def metrics_dict(result, report, args) -> dict:
-    """JSON-able fit figures: distances per stage, pairs per iteration, timings, warnings."""
+    """JSON-able fit figures: distances per stage, pairs per iteration, timings, the self-check (confidence,
+    its checks, the face coverage and the mid-air face landmarks), warnings."""
     its = [{"iteration": r.iteration, "accepted_new": r.accepted_new, "rejected_scan": r.rejected_scan,
             "rejected_skin": r.rejected_skin, "pairs_total": r.pairs_total,
             "timings_s": {k: v for k, v in r.timings.items() if isinstance(v, float)}} for r in result.iterations]
@@ -144,4 +161,6 @@ def metrics_dict(result, report, args) -> dict:
                                            "the skin's open border), in mm of the fitted head"},
             "iterations": its, "convergence_mm": result.convergence, "timings_s": result.timings,
             "landmarks_initial": {n: s for n, s in zip(result.landmarks.names, result.landmarks.status)},
+            "landmarks_final": dict(result.head.landmark_status),
+            "confidence": result.confidence.as_dict() if result.confidence is not None else None,
             "warnings": result.warnings}

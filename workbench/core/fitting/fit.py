@@ -11,8 +11,16 @@ from workbench.core.errors import Cancelled, InputError, LandmarkError
 from workbench.core.fitting import dense as dense_stage
 from workbench.core.fitting import metrics
 from workbench.core.fitting.align import Alignment, align_scan
+from workbench.core.fitting.confidence import (
+    FACE_LANDMARKS,
+    FitAssessment,
+    FitConfidence,
+    face_mask,
+    has_eyes_and_nose,
+    head_sized_parts,
+)
 from workbench.core.fitting.predict import SNAP_MM, LandmarkPrediction, predict_landmarks, reference_landmarks, snap
-from workbench.core.fitting.refine import FeatureMeshes, IterationRecord, refine_once
+from workbench.core.fitting.refine import FeatureMeshes, refine_once
 from workbench.core.fitting.regions import propose_landmarks
 from workbench.core.fitting.surface import Surface
 from workbench.core.geometry import similarity as sim
@@ -26,7 +34,7 @@ CONTRADICT_MM = 30.0      # a placed landmark this far from where the others put
 SCALE_WARN = (0.6, 1.6)   # head size relative to the reference beyond which the stated unit is doubted
 # A scan is refused as "not a head" when the pose fit leaves this median distance (mm) or covers less face.
 NOT_HEAD_MEDIAN_MM, NOT_HEAD_EVIDENCE = 4.0, 0.6   # calibrated: heads 0.77-0.82, bare skull 0.45 (docs/fitting.md)
-FACE_LANDMARKS = {"ex", "en", "prn", "ch", "sn", "n", "g", "ls", "li", "sto", "al", "pg", "c'", "se", "sbal", "ac"}
+PARTIAL_EVIDENCE = 0.3    # below 0.6, a face is still fitted when its nose tip and one eye find the scan
 
 
 @dataclass
@@ -45,6 +53,7 @@ class FitResult:
     initial_skin: np.ndarray | None = None   # skin after the initial landmark warp (working frame)
     working_scan: Mesh | None = None     # the scan in the working frame (reference size)
     dense: object | None = None          # dense.DenseResult of the dense correspondence stage (None: skipped)
+    confidence: FitConfidence | None = None   # the self-check (confidence.py): score, checks, face coverage
 
     @property
     def pairs_per_iteration(self) -> list:
@@ -84,15 +93,6 @@ class ScaledWarp:
         return self.warp.transform(points) * self.scale
 
     __call__ = transform
-
-
-def face_mask(reference) -> np.ndarray:
-    """Skin faces of the face region: in front of the ears, above the chin (used to judge coverage)."""
-    pos = reference.skin_landmark_positions()
-    c = reference.skin.vertices[reference.skin.faces].mean(1)
-    z0 = np.mean([pos[n][2] for n in ("t_r", "t_l") if n in pos]) if "t_r" in pos else np.median(c[:, 2])
-    y0 = pos["gn"][1] if "gn" in pos else np.percentile(c[:, 1], 15)
-    return (c[:, 2] > z0) & (c[:, 1] > y0)
 
 
 def _check_scan(scan: Mesh) -> Mesh:
@@ -151,13 +151,30 @@ def _auto_pose(reference, scan: Surface, scale_known: bool) -> Alignment:
 
     a = align_scan(scan, ref, face_mask(reference), unit_mm=1.0 if scale_known else None, landmarks=evidence,
                    reference_landmarks=dict(zip(names, ref_pos)))
-    if a.face_evidence < NOT_HEAD_EVIDENCE or a.median_mm > NOT_HEAD_MEDIAN_MM:
-        raise NotAHead(f"this does not look like a head scan: the best alignment with the reference head "
-                       f"leaves a median distance of {a.median_mm:.1f} mm and only {a.face_evidence:.0%} of the "
-                       "face landmarks (eyes, nose, mouth) find a matching surface. Check that the file is a head "
-                       "or face surface (not a skull or an object), or place landmarks (--landmarks) to fit it "
-                       "anyway.")
+    inv = np.linalg.inv(a.affine if a.affine is not None else a.scan_to_std)
+    moved, moved_n = _through(inv, ref_pos[face], ref_n[face])
+    found = snap(moved, moved_n, scan, SNAP_MM * sim.scale_of(inv))[1]
+    on_scan = dict(zip([n for n, f in zip(names, face) if f], found))
+    # A partial face (cut under the nose, at the brows, one side) is fitted as long as its eyes and nose are there
+    partial = a.face_evidence >= PARTIAL_EVIDENCE and has_eyes_and_nose(on_scan)
+    if a.median_mm > NOT_HEAD_MEDIAN_MM or not (a.face_evidence >= NOT_HEAD_EVIDENCE or partial):
+        missing = [w for w, ok in (("the nose tip", on_scan.get("prn", False)),
+                                   ("an eye", any(on_scan.get(e, False) and on_scan.get(x, False)
+                                                  for e, x in (("en_r", "ex_r"), ("en_l", "ex_l"))))) if not ok]
+        raise NotAHead(f"this does not look like a head scan, no face found: the best alignment with the reference "
+                       f"head leaves a median distance of {a.median_mm:.1f} mm, only {a.face_evidence:.0%} of the "
+                       "face landmarks (eyes, nose, mouth) find a matching surface"
+                       + (f" and {' and '.join(missing)} find none" if missing else "")
+                       + ". A fit needs the eyes and the nose: check that the file is a face or head surface (not "
+                       "the back of a head, a bare skull or another object), or place landmarks (--landmarks) to "
+                       "fit it anyway." + _parts_note(scan.mesh))
     return a
+
+
+def _parts_note(mesh: Mesh) -> str:
+    n = head_sized_parts(mesh)
+    return (f" The file holds {n} separate surfaces of similar size (two faces or heads in one file?): crop it to "
+            "one head." if n > 1 else "")
 
 
 def _warp_without_flips(ref_skin: Mesh, src, dst, smoothing: float):
@@ -178,12 +195,6 @@ def _through(affine: np.ndarray, pts: np.ndarray, normals: np.ndarray):
     return sim.apply(affine, pts), n / np.linalg.norm(n, axis=1, keepdims=True)
 
 
-def _distances(scan_std: Surface, pts, normals, skin: Mesh, unit: float) -> tuple[dict, np.ndarray]:
-    d, ok = metrics.scan_to_skin(pts, normals, skin)
-    d = d * unit
-    return metrics.summary(d, ok), np.where(ok, d, np.nan)
-
-
 def _head_following(reference, skin_vertices: np.ndarray, unit: float):
     """The whole head carried by a TPS that follows the dense skin, then the skin set to it exactly.
 
@@ -201,6 +212,211 @@ def _head_following(reference, skin_vertices: np.ndarray, unit: float):
     return head
 
 
+class HeadFit:
+    """One fit of ``reference`` (a HeadModel) to ``scan``, stage by stage (see :func:`fit_head`).
+
+    ``run()`` calls the stages in order; each leaves its result in attributes for the next: ``prepare``
+    (checks), ``pose`` (placed or automatic; the working frame), ``initial_landmarks`` (L*), ``initial_warp``,
+    ``iterate`` (one feature-mesh refinement), ``dense_correspondence``, ``final_head`` (the whole head at the
+    scan's size), ``self_check`` (the confidence, confidence.py).
+    """
+
+    def __init__(self, scan: Mesh, reference, landmarks: dict | None = None, iterations: int = 3, progress=None,
+                 cancel=None, *, scale_known: bool = True, smoothing: float = SMOOTHING, sample_points: int = 20000,
+                 dense: bool = True):
+        if iterations < 0 or iterations > 6:
+            raise InputError(f"iterations must be between 0 and 6; got {iterations}.")
+        self.raw_scan, self.reference, self.placed = scan, reference, landmarks or None
+        self.iterations, self.smoothing, self.sample_points, self.dense = iterations, smoothing, sample_points, dense
+        self.scale_known = scale_known
+        self.steps = _Steps(progress, cancel, total=6 + iterations + int(dense))
+        self.warnings: list = []
+        self.names, self.ref_pos, self.ref_n = reference_landmarks(reference)
+        # set by the stages
+        self.scan: Mesh | None = None                 # the checked scan (degenerate triangles dropped)
+        self.surface_raw: Surface | None = None       # … as a Surface in its own frame, winding fixed
+        self.alignment: Alignment | None = None
+        self.unit_doubted = False                     # the stated unit gave no head; a free scale was used
+        self.to_std = np.eye(4)                       # scan → working frame (scale-free pose)
+        self.given: list = []                         # the placed landmark names, in reference order
+        self.rel_scale = 1.0                          # the scan's head size relative to the reference
+        self.to_final = np.eye(4)                     # scan → standard frame at the final size
+        self.unit = 1.0                               # working-frame mm → final mm
+        self.surface: Surface | None = None           # the scan in the working frame
+        self.scan_std: Mesh | None = None
+        self.pred: LandmarkPrediction | None = None
+        self.points = np.zeros((0, 3))                # scan samples for the distance figures (working frame)
+        self.point_normals = np.zeros((0, 3))
+        self.warp = None                              # the current TPS reference → working frame
+        self.skin: Mesh | None = None                 # the current skin (working frame)
+        self.initial_skin: np.ndarray | None = None
+        self.distances: list = []
+        self.previous = np.zeros(0)                   # per-sample distances of the last stage (NaN: no counterpart)
+        self.meshes: FeatureMeshes | None = None
+        self.records: list = []
+        self.convergence: list = []
+        self.dense_result = None
+        self.head = None
+        self.scan_final: Mesh | None = None
+        self.confidence: FitConfidence | None = None
+
+    def run(self) -> FitResult:
+        self.prepare()
+        self.pose()
+        self.initial_landmarks()
+        self.initial_warp()
+        for it in range(1, self.iterations + 1):
+            self.iterate(it)
+        if self.dense:
+            self.dense_correspondence()
+        self.final_head()
+        self.self_check()
+        return FitResult(self.head, self.pred, self.records, self.distances, self.steps.timings, self.to_final,
+                         self.alignment, self.convergence, self.warnings, self.scan_final, self.unit,
+                         self.initial_skin, self.scan_std, self.dense_result, self.confidence)
+
+    def prepare(self) -> None:
+        self.scan = _check_scan(self.raw_scan)
+        self.surface_raw = Surface(self.scan, orient=True)
+        self.steps("prepare", "scan checked")
+
+    def pose(self) -> None:
+        """The working frame: the scan in the reference's standard frame and size (landmarks transfer best
+        there); the head is brought to the scan's true size at the end when the unit is known."""
+        if self.placed:
+            self.to_std, self.given = _placed_pose(self.reference, self.placed, self.surface_raw)
+        else:
+            try:
+                self.alignment = _auto_pose(self.reference, self.surface_raw, self.scale_known)
+            except NotAHead:
+                if not self.scale_known:
+                    raise
+                self.alignment = _auto_pose(self.reference, self.surface_raw, False)   # the unit may be the mistake
+                self.scale_known, self.unit_doubted = False, True
+                self.warnings.append(f"at the stated unit no head fits; with a free scale it does, at "
+                                     f"{1 / self.alignment.scale:.3g}× the reference's size: the unit is probably "
+                                     "wrong (check --units). The head keeps the reference's size; exports still "
+                                     "overlay the scan.")
+            self.to_std = self.alignment.scan_to_std
+        self.rel_scale = 1.0 / sim.scale_of(self.to_std)
+        self.to_final = np.diag([self.rel_scale] * 3 + [1.0]) @ self.to_std if self.scale_known else self.to_std
+        self.unit = self.rel_scale if self.scale_known else 1.0
+        if self.scale_known and not (SCALE_WARN[0] <= self.rel_scale <= SCALE_WARN[1]):
+            self.warnings.append(f"the scan's head is {self.rel_scale:.2f}× the size of the reference head in the "
+                                 "stated units; the unit is probably wrong (a scan 10× off is in cm or m, not mm): "
+                                 "check --units.")
+        self.steps("pose", "pose found" + (" from landmarks" if self.placed else " automatically"))
+
+    def initial_landmarks(self) -> None:
+        """L*: the placed landmarks and the rest predicted (§6.1), or the automatic pose's proposals."""
+        self.scan_std = Mesh(sim.apply(self.to_std, self.scan.vertices), self.surface_raw.mesh.faces, self.scan.name)
+        self.surface = Surface(self.scan_std)
+        if self.placed:
+            placed = {n: sim.apply(self.to_std, np.asarray(self.placed[n], float)[None])[0] for n in self.given}
+            self.pred = predict_landmarks(self.reference, placed, self.surface)
+        else:  # reference landmarks through an affine refinement of the pose (a longer/wider face), then snapped
+            aff = self.alignment.affine @ np.linalg.inv(self.to_std)          # working frame → reference
+            pos, ok, dist, conf = propose_landmarks(self.alignment, aff, self.names, self.ref_pos, self.ref_n,
+                                                    self.surface)
+            self.pred = LandmarkPrediction(self.names, pos, ["predicted" if o else "mid-air" for o in ok], dist,
+                                           conf, None)
+        on = sum(s != "mid-air" for s in self.pred.status)
+        self.steps("landmarks", f"{on} of {len(self.names)} landmarks on the scan")
+
+    def initial_warp(self) -> None:
+        """TPS reference landmarks → L*, and the scan samples every later distance figure uses."""
+        n = min(self.sample_points, max(2000, len(self.scan.faces)))
+        self.points, faces = self.surface.sample(n, seed=1)
+        self.point_normals = self.surface.normals[faces]
+        self.warp = ThinPlateSpline(self.ref_pos, self.pred.positions, smoothing=self.smoothing, names=self.names)
+        self.skin = self.reference.skin.with_vertices(self.warp.transform(self.reference.skin.vertices))
+        self.initial_skin = self.skin.vertices.copy()
+        summary, self.previous = self._distances()
+        self.distances.append(summary)
+        self.meshes = FeatureMeshes(np.asarray(self.reference.feature_mesh, np.int64), self.pred.positions.copy(),
+                                    self.ref_pos.copy(), np.ones(len(self.names), bool),
+                                    np.zeros(len(self.names), int))
+        self.steps("initial_warp", f"initial warp: median {summary['median_mm']:.2f} mm")
+
+    def iterate(self, it: int) -> None:
+        """One feature-mesh refinement (refine.py), the TPS through all pairs, and the convergence figure."""
+        m = self.meshes
+        f_vertices = np.where(m.accepted[:, None], self.warp.transform(np.nan_to_num(m.source)), m.target)
+        self.meshes, rec = refine_once(m, f_vertices, self.surface, self.skin, self.reference.skin, it)
+        t0 = time.perf_counter()
+        src, dst = self.meshes.pairs()
+        self.warp, self.skin, lam = _warp_without_flips(self.reference.skin, src, dst, self.smoothing)
+        rec.timings["warp_s"] = time.perf_counter() - t0
+        rec.timings["smoothing"] = lam
+        summary, cur = self._distances()
+        rec.timings["distance"] = summary
+        self.distances.append(summary)
+        both = np.isfinite(cur) & np.isfinite(self.previous)
+        diff = np.abs(cur[both] - self.previous[both])
+        self.convergence.append(float(np.median(diff)) if both.any() else float("nan"))
+        self.previous = cur
+        self.records.append(rec)
+        self.steps(f"iteration_{it}", f"iteration {it}: {rec.accepted_new} new pairs, median "
+                   f"{summary['median_mm']:.2f} mm")
+
+    def dense_correspondence(self) -> None:
+        fixed = np.array([self.names.index(n) for n in self.given], int)   # placed landmarks stay where put
+        pins = (self.reference.skin_landmarks.points.subset(fixed), self.pred.positions[fixed])
+        self.dense_result = dense_stage.dense_fit(self.skin, self.surface, reference=self.reference.skin, pins=pins)
+        if self.dense_result.backed_off.all():
+            self.warnings.append("the dense correspondence stage could not avoid folding the skin and was dropped: "
+                                 "the fitted skin is the feature-mesh refinement's smooth warp (less close to the "
+                                 "scan).")
+        self.skin = self.reference.skin.with_vertices(self.dense_result.vertices)
+        summary, _ = self._distances()
+        self.distances.append(summary)
+        self.steps("dense", f"dense correspondence: median {summary['median_mm']:.2f} mm")
+
+    def final_head(self) -> None:
+        """The whole head at the scan's size, its frame, per-vertex scan distance and landmark status."""
+        if self.dense:
+            head = _head_following(self.reference, self.skin.vertices, self.unit)
+        else:
+            head = self.reference.warped(ScaledWarp(self.warp, self.unit))
+        head.standard_to_scan = np.linalg.inv(self.to_final)
+        self.scan_final = Mesh(sim.apply(self.to_final, self.scan.vertices), self.surface_raw.mesh.faces,
+                               self.scan.name)
+        surface = Surface(self.scan_final)
+        head.skin_fields["scan_distance"] = metrics.skin_scan_distance(head.skin, surface)
+        fitted = head.skin_landmark_positions()
+        on_scan = surface.closest(np.array([fitted[n] for n in self.names]))[2] <= 2.0
+        head.landmark_status = {n: "placed" if n in self.given else ("refined" if on_scan[k] else "mid-air")
+                                for k, n in enumerate(self.names)}
+        head.metadata = dict(head.metadata)
+        head.metadata["fit"] = {"iterations": self.iterations, "pairs": int(self.meshes.accepted.sum()),
+                                "median_mm": self.distances[-1]["median_mm"], "p95_mm": self.distances[-1]["p95_mm"],
+                                "initialisation": "landmarks" if self.placed else "automatic",
+                                "scale_known": bool(self.scale_known), "dense": bool(self.dense)}
+        self.head = head
+        self.steps("final_warp", "head rebuilt (skull, muscles)")
+
+    def self_check(self) -> None:
+        """The confidence from independent evidence (confidence.py), kept in the head's metadata."""
+        check = FitAssessment(self.head, self.reference, Surface(self.scan_final), alignment=self.alignment,
+                              placed=self.given, unit_doubted=self.unit_doubted, relative_scale=self.rel_scale)
+        self.confidence = check.run()
+        self.head.metadata["fit"].update(confidence_metadata(self.confidence))
+        self.steps("self_check", self.confidence.summary())
+
+    def _distances(self) -> tuple[dict, np.ndarray]:
+        d, ok = metrics.scan_to_skin(self.points, self.point_normals, self.skin)
+        d = d * self.unit
+        return metrics.summary(d, ok), np.where(ok, d, np.nan)
+
+
+def confidence_metadata(conf: FitConfidence) -> dict:
+    """The flat head-metadata fields of a confidence (the head file, the case and the report read them)."""
+    return {"confidence": conf.score, "confidence_threshold": conf.threshold,
+            "confidence_mark": conf.mark, "low_confidence_accepted": bool(conf.accepted_low),
+            "face_coverage": conf.coverage, "mid_air_landmarks": ", ".join(conf.mid_air),
+            "confidence_reasons": "; ".join(c.reason for c in conf.failing())}
+
+
 def fit_head(scan: Mesh, reference, landmarks: dict | None = None, iterations: int = 3, progress=None,
              cancel=None, *, scale_known: bool = True, smoothing: float = SMOOTHING,
              sample_points: int = 20000, dense: bool = True) -> FitResult:
@@ -208,110 +424,8 @@ def fit_head(scan: Mesh, reference, landmarks: dict | None = None, iterations: i
 
     ``scale_known=False`` when the scan's unit is unknown (the size is then estimated from the fit).
     ``dense=False`` skips the dense correspondence stage (the skin is then the refinement's TPS image).
-    Returns a FitResult whose head keeps the reference skin's topology and carries ``standard_to_scan``.
+    Returns a FitResult whose head keeps the reference skin's topology and carries ``standard_to_scan``;
+    ``result.confidence`` is the self-check (a low one is for the caller to refuse or mark).
     """
-    if iterations < 0 or iterations > 6:
-        raise InputError(f"iterations must be between 0 and 6; got {iterations}.")
-    steps = _Steps(progress, cancel, total=5 + iterations + int(dense))
-    warnings: list = []
-    scan = _check_scan(scan)
-    surface_raw = Surface(scan, orient=True)
-    steps("prepare", "scan checked")
-    # Work in the reference's size (scale-free pose: landmarks and the feature mesh then match best); the
-    # head is brought to the scan's true size at the end when the unit is known.
-    if landmarks:
-        to_std, given = _placed_pose(reference, landmarks, surface_raw)
-        alignment = None
-    else:
-        try:
-            alignment = _auto_pose(reference, surface_raw, scale_known)
-        except NotAHead:
-            if not scale_known:
-                raise
-            alignment = _auto_pose(reference, surface_raw, False)   # the stated unit may be the mistake
-            scale_known = False
-            warnings.append(f"at the stated unit no head fits; with a free scale it does, at "
-                            f"{1 / alignment.scale:.3g}× the reference's size: the unit is probably wrong "
-                            "(check --units). The head keeps the reference's size; exports still overlay the scan.")
-        to_std, given = alignment.scan_to_std, []
-    rel_scale = 1.0 / sim.scale_of(to_std)                # the scan's head size relative to the reference
-    to_final = np.diag([rel_scale] * 3 + [1.0]) @ to_std if scale_known else to_std
-    unit = rel_scale if scale_known else 1.0              # working-frame mm → final mm
-    if scale_known and not (SCALE_WARN[0] <= rel_scale <= SCALE_WARN[1]):
-        warnings.append(f"the scan's head is {rel_scale:.2f}× the size of the reference head in the stated units; "
-                        "the unit is probably wrong (a scan 10× off is in cm or m, not mm): check --units.")
-    steps("pose", "pose found" + (" from landmarks" if landmarks else " automatically"))
-    scan_std = Mesh(sim.apply(to_std, scan.vertices), surface_raw.mesh.faces, scan.name)
-    surface = Surface(scan_std)
-    names, ref_pos, ref_n = reference_landmarks(reference)
-    if landmarks:
-        placed = {n: sim.apply(to_std, np.asarray(landmarks[n], float)[None])[0] for n in given}
-        pred = predict_landmarks(reference, placed, surface)
-    else:  # reference landmarks through an affine refinement of the pose (a longer/wider face), then snapped
-        aff = alignment.affine @ np.linalg.inv(to_std)            # working frame → reference
-        pos, ok, dist, conf = propose_landmarks(alignment, aff, names, ref_pos, ref_n, surface)
-        pred = LandmarkPrediction(names, pos, ["predicted" if o else "mid-air" for o in ok], dist, conf, None)
-    steps("landmarks", f"{sum(s != 'mid-air' for s in pred.status)} of {len(names)} landmarks on the scan")
-    pts, pfaces = surface.sample(min(sample_points, max(2000, len(scan.faces))), seed=1)
-    pnorm = surface.normals[pfaces]
-    warp = ThinPlateSpline(ref_pos, pred.positions, smoothing=smoothing, names=names)
-    skin = reference.skin.with_vertices(warp.transform(reference.skin.vertices))
-    initial_skin = skin.vertices.copy()
-    dist_summary, prev = _distances(surface, pts, pnorm, skin, unit)
-    distances = [dist_summary]
-    steps("initial_warp", f"initial warp: median {dist_summary['median_mm']:.2f} mm")
-    meshes = FeatureMeshes(np.asarray(reference.feature_mesh, np.int64), pred.positions.copy(), ref_pos.copy(),
-                           np.ones(len(names), bool), np.zeros(len(names), int))
-    records: list[IterationRecord] = []
-    convergence = []
-    for it in range(1, iterations + 1):
-        f_vertices = np.where(meshes.accepted[:, None], warp.transform(np.nan_to_num(meshes.source)),
-                              meshes.target)
-        meshes, rec = refine_once(meshes, f_vertices, surface, skin, reference.skin, it)
-        t0 = time.perf_counter()
-        src, dst = meshes.pairs()
-        warp, skin, lam = _warp_without_flips(reference.skin, src, dst, smoothing)
-        rec.timings["warp_s"] = time.perf_counter() - t0
-        rec.timings["smoothing"] = lam
-        dist_summary, cur = _distances(surface, pts, pnorm, skin, unit)
-        rec.timings["distance"] = dist_summary
-        distances.append(dist_summary)
-        both = np.isfinite(cur) & np.isfinite(prev)
-        convergence.append(float(np.median(np.abs(cur[both] - prev[both]))) if both.any() else float("nan"))
-        prev = cur
-        records.append(rec)
-        steps(f"iteration_{it}", f"iteration {it}: {rec.accepted_new} new pairs, median "
-              f"{dist_summary['median_mm']:.2f} mm")
-    dense_result = None
-    if dense:
-        fixed = np.array([names.index(n) for n in given], int)   # placed landmarks stay where they were put
-        pins = (reference.skin_landmarks.points.subset(fixed), pred.positions[fixed])
-        dense_result = dense_stage.dense_fit(skin, surface, reference=reference.skin, pins=pins)
-        if dense_result.backed_off.all():
-            warnings.append("the dense correspondence stage could not avoid folding the skin and was dropped: the "
-                            "fitted skin is the feature-mesh refinement's smooth warp (less close to the scan).")
-        skin = reference.skin.with_vertices(dense_result.vertices)
-        dist_summary, _ = _distances(surface, pts, pnorm, skin, unit)
-        distances.append(dist_summary)
-        steps("dense", f"dense correspondence: median {dist_summary['median_mm']:.2f} mm")
-        head = _head_following(reference, skin.vertices, unit)
-    else:
-        head = reference.warped(ScaledWarp(warp, unit))
-    head.standard_to_scan = np.linalg.inv(to_final)
-    scan_final = Mesh(sim.apply(to_final, scan.vertices), surface_raw.mesh.faces, scan.name)
-    surface = Surface(scan_final)
-    head.skin_fields["scan_distance"] = metrics.skin_scan_distance(head.skin, surface)
-    status = {}
-    fitted = head.skin_landmark_positions()
-    on_scan = surface.closest(np.array([fitted[n] for n in names]))[2] <= 2.0
-    for k, n in enumerate(names):
-        status[n] = "placed" if n in given else ("refined" if on_scan[k] else "mid-air")
-    head.landmark_status = status
-    head.metadata = dict(head.metadata)
-    head.metadata["fit"] = {"iterations": iterations, "pairs": int(meshes.accepted.sum()),
-                            "median_mm": distances[-1]["median_mm"], "p95_mm": distances[-1]["p95_mm"],
-                            "initialisation": "landmarks" if landmarks else "automatic",
-                            "scale_known": bool(scale_known), "dense": bool(dense)}
-    steps("final_warp", "head rebuilt (skull, muscles)")
-    return FitResult(head, pred, records, distances, steps.timings, to_final, alignment, convergence, warnings,
-                     scan_final, unit, initial_skin, scan_std, dense_result)
+    return HeadFit(scan, reference, landmarks, iterations, progress, cancel, scale_known=scale_known,
+                   smoothing=smoothing, sample_points=sample_points, dense=dense).run()
