@@ -56,3 +56,30 @@ def random_pose(mesh: Mesh, seed: int = 0, scale: float = 1.0):
     m = np.eye(4)
     m[:3, :3], m[:3, 3] = scale * r, t
     return Mesh(mesh.vertices @ m[:3, :3].T + t, mesh.faces, mesh.name), m
+
+
+def crop(mesh: Mesh, keep) -> Mesh:
+    """The triangles whose centroid ``keep`` (a (F, 3) → bool function) accepts, unused vertices dropped."""
+    c = mesh.vertices[mesh.faces].mean(1)
+    faces = mesh.faces[keep(c)]
+    used, inverse = np.unique(faces, return_inverse=True)
+    return Mesh(mesh.vertices[used], inverse.reshape(-1, 3), f"{mesh.name} (cropped)")
+
+
+def face_crops(landmarks: dict, to_scan: np.ndarray = np.eye(4)) -> dict:
+    """Crops of a face in the standard frame (landmarks: name → (3,) standard mm; ``to_scan``: 4×4 standard →
+    the scan's frame): name → a ``keep`` function for :func:`crop` on the scan's own coordinates.
+
+    ``under_nose``: cut at the upper lip, 3 mm under subnasale (a head CT's field of view); ``brows``: the face
+    from the brows down (cut 12 mm above the eyes' corners); ``one_side``: the subject's left half and the nose."""
+    back = np.linalg.inv(to_scan)
+
+    def std(c):
+        return c @ back[:3, :3].T + back[:3, 3]
+
+    sn_y = landmarks["sn"][1]
+    brow = max(landmarks["ex_r"][1], landmarks["ex_l"][1], landmarks["en_r"][1], landmarks["en_l"][1]) + 12.0
+    mid = landmarks["prn"][0]
+    return {"under_nose": lambda c: std(c)[:, 1] > sn_y - 3.0,
+            "brows": lambda c: std(c)[:, 1] < brow,
+            "one_side": lambda c: std(c)[:, 0] > mid - 12.0}

@@ -35,7 +35,10 @@ def fit_metrics(result) -> dict:
     return {**{k: v for k, v in final.items() if isinstance(v, (int, float))},
             "iterations": len(result.iterations), "pairs_per_iteration": list(result.pairs_per_iteration),
             "convergence_mm": [float(c) for c in result.convergence], "warnings": list(result.warnings),
-            "seconds": float(sum(result.timings.values()))}
+            "seconds": float(sum(result.timings.values())),
+            **{k: v for k, v in result.head.metadata.get("fit", {}).items()           # the self-check's mark
+               if k.startswith("confidence") or k in ("face_coverage", "mid_air_landmarks",
+                                                      "low_confidence_accepted")}}
 
 
 def _execute_fit(head, p: dict, progress=None, cancel=None):
