@@ -36,6 +36,7 @@ _SCHEDULE = ((100, 10, 40, False), (400, 12, 8, False), (1500, 8, 4, True))
 # (a face mask fits the back of a head more closely than its own face: cost alone loses the right pose)
 _WIDE, _BY_RELIEF = 16, 4
 _CORRECTED = 2             # distinct rough poses and nose-tip poses each corrected by symmetry and profile
+_NOSE_REFINED = 6          # nose-tip starts refined by the exact ICP stage
 _FAR = 1e12
 FACE_FOCUS = True         # the affine refinement pairs only on the reference face region
 _FACE_MM = 4.0             # face coverage: reference face samples with scan data this close
@@ -303,15 +304,20 @@ class _HypothesisSearch:
         self.rough_poses += self.nose_poses()
 
     def nose_poses(self) -> list[Alignment]:
-        """The most evident poses from the scan's nose-tip candidates (hypotheses.nose_starts)."""
+        """Poses from the scan's nose-tip candidates (hypotheses.nose_starts): the most evident starts, refined
+        by the exact ICP stage (a half face's forward direction is off by tens of degrees), best first."""
         scale = self.unit_mm or float(np.median([a.scale for a in self.rough_poses]))
-        tip = self.reference_landmarks["prn"]
-        base = self.rough_poses[0]
-        out: list = []
-        for m in nose_starts(self.scan, scale, tip):
-            a = Alignment(m, base.median_mm, base.inlier_fraction, base.coverage, base.searched, trim=base.trim)
-            a.evidence = self.score(m)
-            out.append(a)
+        starts = nose_starts(self.scan, scale, self.reference_landmarks["prn"])
+        ev = np.array([self.score(m) for m in starts])
+        top: list = []
+        for k in np.argsort(-ev, kind="stable"):
+            if not any(_same_pose(starts[k], m, 12.0, 12.0) for m in top):
+                top.append(starts[k])
+            if len(top) == _NOSE_REFINED:
+                break
+        out = _exact_stage(self.scan, self.ref, self.face_mask, self.seed, top, np.full(len(top), _TRIM))
+        for a in out:
+            a.evidence = self.score(a.scan_to_std)
         out.sort(key=lambda a: -a.evidence)
         kept: list = []
         for a in out:
@@ -351,6 +357,8 @@ class _HypothesisSearch:
 
     def finish(self, best: Alignment) -> None:
         _score_at(self.scan, self.ref, self.face_mask, best, self.seed)
+        if not best.median_mm <= best.final_median_mm:     # a nose-tip pose (NaN), or the face moved it closer
+            best.median_mm = best.final_median_mm
         if self.landmarks is not None and self.sized:   # the not-a-head threshold: affine-refined evidence
             aff = affine_refine(self.scan, self.ref, best.scan_to_std,
                                 face_mask=self.face_mask if FACE_FOCUS else None)
@@ -438,6 +446,23 @@ def _coarse(scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: float |
         s, r, t, trim, med, inl, cov = s[best], r[best], t[best], trim[best], med[best], inl[best], cov[best]
     return [Alignment(sim.matrix(s[i], r[i], t[i]), float(med[i]), float(min(inl[i], 1.0)), float(cov[i]),
                       searched=searched, trim=float(trim[i])) for i in range(len(s))]
+
+
+def _exact_stage(scan: Surface, ref: Surface, face_mask: np.ndarray, seed: int, mats: list,
+                 trim: np.ndarray) -> list:
+    """The coarse search's exact last stage (_SCHEDULE[-1]) from the given poses (4×4 scan → standard)."""
+    if not mats:
+        return []
+    count, steps, _, _ = _SCHEDULE[-1]
+    q, qf = scan.sample(4000, seed)
+    p, pf = ref.sample(4000, seed + 1, mask=face_mask)
+    q, qn, p, pn = q[:count], scan.normals[qf[:count]], p[:count], ref.normals[pf[:count]]
+    s = np.array([sim.scale_of(m) for m in mats])
+    r = np.array([m[:3, :3] / sim.scale_of(m) for m in mats])
+    t = np.array([m[:3, 3] for m in mats])
+    s, r, t, trim, med, inl, cov = _icp(scan, ref, q, qn, p, pn, s, r, t, trim, steps, True)
+    return [Alignment(sim.matrix(s[i], r[i], t[i]), float(med[i]), float(min(inl[i], 1.0)), float(cov[i]),
+                      searched=len(mats), trim=float(trim[i])) for i in range(len(s))]
 
 
 def affine_refine(scan: Surface, ref: Surface, scan_to_std: np.ndarray, steps: int = 12, seed: int = 3,

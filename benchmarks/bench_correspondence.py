@@ -1,0 +1,275 @@
+"""Correspondence on faces nobody tuned for: MeshMonk's 30 simulated faces in random poses, automatic and with the
+five template landmarks, against ``meshmonk.pyramid_register`` from the same start; the rvcg human landmarks.
+
+    .venv/bin/python benchmarks/bench_correspondence.py [--faces 30] [--poses 5] [--peer /tmp/peers/bin/python]
+
+Truth: the reference fitted to MeshMonk's Template with its five landmarks (en r/l, prn, ch r/l; see the data's
+README); every face landmark of that fit lying on the template (status placed or refined) is carried to each
+SIMPOP face by its triangle and barycentric coordinates (the faces share the template's vertex numbering). Each
+face is turned by ``tests/fitting_synth.random_pose`` (seeds 0…poses-1: rotation, 200 mm shift) and fitted:
+
+- *automatic*: ``fit_head`` without landmarks, unit stated (mm);
+- *5 landmarks*: ``fit_head`` with the five template landmarks carried to the face;
+- *MeshMonk*: the reference skin moved by the similarity of those five landmarks (the same start as our landmark
+  pose), registered onto the face by ``meshmonk.pyramid_register`` with its defaults, in a separate venv
+  (``--peer``, e.g. ``python3 -m venv /tmp/peers && /tmp/peers/bin/pip install meshmonk==0.3.0 numpy``); skipped
+  with a message when that interpreter or the package is missing. Its landmarks: the reference's, by their
+  triangles and barycentric coordinates on the registered skin.
+
+Errors: distance (mm) of each truth landmark other than the five given ones from the fit's (mapped back by the
+inverse pose). A fit is *right* when their median is under 5 mm, *refused* when ``fit_head`` raises a project
+error or its self-check (``FitResult.confidence``) does not pass, else *wrong but accepted*. Wall seconds per fit.
+Finally the rvcg scans (their CSVs name the landmarks) fitted automatically, and a ~166k-triangle one-view scan
+(the synthetic face, subdivided) fitted automatically in a random pose, with its stage timings.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from fitting_synth import face_scan, random_pose, smooth_warp, truth_landmarks  # noqa: E402
+
+from workbench.core.errors import InputError  # noqa: E402
+from workbench.core.fitting import fit_head  # noqa: E402
+from workbench.core.fitting.surface import Surface  # noqa: E402
+from workbench.core.geometry import similarity as sim  # noqa: E402
+from workbench.core.geometry.mesh import Mesh, barycentric_of  # noqa: E402
+from workbench.core.geometry.warp import SimilarityWarp  # noqa: E402
+from workbench.core.io.meshio import read_mesh  # noqa: E402
+from workbench.core.reference.heads import load_reference  # noqa: E402
+
+SCANS = Path(__file__).resolve().parents[2] / "shared" / "data" / "scans"
+SIMPOP = SCANS / "meshmonk-simpop"
+FIVE = ["en_r", "en_l", "prn", "ch_r", "ch_l"]       # TemplateLandmarks.csv, in this order, no header
+EDGE_MM = 2.1                                        # the one-view scan's longest edge (mm): ~166k triangles
+RIGHT_MM = 5.0                                       # a fit whose median landmark error is below this is right
+
+PEER = r"""
+import sys, time, numpy as np, meshmonk
+jobs = np.load(sys.argv[1])
+out = {}
+for k in range(int(jobs["count"])):
+    fv, ff = jobs[f"fv{k}"].astype(np.float32), jobs["ff"].astype(np.int32)
+    tv, tf = jobs[f"tv{k}"].astype(np.float32), jobs[f"tf{k}"].astype(np.int32)
+    t = time.perf_counter()
+    res = meshmonk.pyramid_register(floating_features=meshmonk.features_from_vertices(fv, ff),
+                                    target_features=meshmonk.features_from_vertices(tv, tf),
+                                    floating_faces=ff, target_faces=tf,
+                                    floating_flags=np.ones(len(fv), np.float32),
+                                    target_flags=np.ones(len(tv), np.float32))
+    out[f"v{k}"] = np.asarray(res.aligned_features)[:, :3].astype(np.float64)
+    out[f"t{k}"] = np.array(time.perf_counter() - t)
+np.savez(sys.argv[2], **out)
+"""
+
+
+class Truth:
+    """Landmarks of the reference fitted to the template (five landmarks), as triangles + barycentric
+    coordinates of the template: the same anatomical points on every SIMPOP face."""
+
+    def __init__(self, reference, template: Mesh, five: np.ndarray):
+        fit = fit_head(template, reference, landmarks=dict(zip(FIVE, five)))
+        std = fit.head.skin_landmark_positions()
+        on = [n for n, s in fit.head.landmark_status.items() if s in ("placed", "refined")]
+        pts = sim.apply(fit.head.standard_to_scan, np.array([std[n] for n in on]))
+        _, face, _ = Surface(template).closest(pts)
+        self.names, self.faces = on, template.faces[face]
+        self.bary = barycentric_of(template.vertices[self.faces], pts)
+        self.held_out = np.array([n not in FIVE for n in on])
+        self.five_bary = barycentric_of(template.vertices[template.faces[Surface(template).closest(five)[1]]], five)
+        self.five_faces = template.faces[Surface(template).closest(five)[1]]
+
+    def on(self, face: Mesh) -> np.ndarray:
+        return (face.vertices[self.faces] * self.bary[:, :, None]).sum(1)
+
+    def five_on(self, face: Mesh) -> np.ndarray:
+        return (face.vertices[self.five_faces] * self.five_bary[:, :, None]).sum(1)
+
+
+def our_landmarks(result, names: list, back: np.ndarray) -> np.ndarray:
+    """The fitted head's landmarks ``names`` in the face's own frame (``back``: posed → face)."""
+    std = result.head.skin_landmark_positions()
+    return sim.apply(back @ result.head.standard_to_scan, np.array([std[n] for n in names]))
+
+
+def run_fit(posed: Mesh, reference, landmarks=None):
+    """(result or None, refusal message or '', wall s)."""
+    t = time.perf_counter()
+    try:
+        r = fit_head(posed, reference, landmarks=landmarks)
+    except InputError as e:
+        return None, str(e), time.perf_counter() - t
+    wall = time.perf_counter() - t
+    conf = getattr(r, "confidence", None)
+    if conf is not None and not conf.passed:
+        return None, conf.message(), wall
+    return r, "", wall
+
+
+class Tally:
+    """right / refused / wrong-but-accepted counts, held-out landmark errors of the right fits, wall times."""
+
+    def __init__(self, label: str):
+        self.label, self.right, self.refused, self.wrong = label, 0, 0, 0
+        self.errors: list = []
+        self.walls: list = []
+        self.messages: list = []
+
+    def add(self, err: np.ndarray | None, wall: float, message: str = "") -> str:
+        self.walls.append(wall)
+        if err is None:
+            self.refused += 1
+            self.messages.append(message)
+            return "refused"
+        if np.median(err) < RIGHT_MM:
+            self.right += 1
+            self.errors.append(err)
+            return "right"
+        self.wrong += 1
+        return f"WRONG (median {np.median(err):.0f} mm)"
+
+    def row(self) -> str:
+        e = np.concatenate(self.errors) if self.errors else np.array([np.nan])
+        w = np.array(self.walls) if self.walls else np.array([np.nan])
+        return (f"| {self.label} | {self.right} | {self.refused} | {self.wrong} | {np.median(e):.2f} | "
+                f"{np.percentile(e, 90):.2f} | {np.median(w):.2f} | {np.sum(w):.0f} |")
+
+
+def meshmonk_jobs(peer: str, jobs: list) -> list | None:
+    """Run pyramid_register for each (floating V, F, target V, F) in the peer's interpreter; None: no peer."""
+    if not peer or not Path(peer).exists():
+        print(f"MeshMonk skipped: no peer interpreter at {peer!r} (python3 -m venv /tmp/peers && "
+              "/tmp/peers/bin/pip install meshmonk==0.3.0 numpy)")
+        return None
+    with tempfile.TemporaryDirectory() as tmp:
+        script, inp, out = Path(tmp) / "peer.py", Path(tmp) / "in.npz", Path(tmp) / "out.npz"
+        script.write_text(PEER)
+        arrays = {"count": np.array(len(jobs)), "ff": jobs[0][1]}
+        for k, (fv, _, tv, tf) in enumerate(jobs):
+            arrays[f"fv{k}"], arrays[f"tv{k}"], arrays[f"tf{k}"] = fv, tv, tf
+        np.savez(inp, **arrays)
+        done = subprocess.run([peer, str(script), str(inp), str(out)], capture_output=True, text=True)
+        if done.returncode != 0:
+            print("MeshMonk skipped: the peer failed:", done.stderr.strip().splitlines()[-1:])
+            return None
+        res = np.load(out)
+        return [(res[f"v{k}"], float(res[f"t{k}"])) for k in range(len(jobs))]
+
+
+def simpop(reference, faces: int, poses: int, peer: str) -> None:
+    template, _ = read_mesh(SIMPOP / "Template.ply")
+    five = np.loadtxt(SIMPOP / "TemplateLandmarks.csv", delimiter=",")
+    t0 = time.perf_counter()
+    truth = Truth(reference, template, five)
+    print(f"truth: {len(truth.names)} landmarks of the template fit on its surface "
+          f"({truth.held_out.sum()} besides the five), {time.perf_counter() - t0:.1f} s")
+    auto, given = Tally("headshop, automatic"), Tally("headshop, 5 landmarks")
+    monk = Tally("MeshMonk, 5-landmark start")
+    ref_lm = reference.skin_landmarks
+    lm_names = list(ref_lm.names)
+    idx = [lm_names.index(n) for n in truth.names]
+    ref_five = ref_lm.points.positions(reference.skin)[[lm_names.index(n) for n in FIVE]]
+    jobs, job_truth = [], []
+    for i in range(1, faces + 1):
+        face, _ = read_mesh(SIMPOP / f"SIMPOP_{i:02d}.ply")
+        true = truth.on(face)[truth.held_out]
+        names = [n for n, h in zip(truth.names, truth.held_out) if h]
+        for seed in range(poses):
+            posed, m = random_pose(face, seed=seed)
+            back = np.linalg.inv(m)
+            r, msg, wall = run_fit(posed, reference)
+            err = None if r is None else np.linalg.norm(our_landmarks(r, names, back) - true, axis=1)
+            verdict_a = auto.add(err, wall, msg)
+            given_pts = sim.apply(m, truth.five_on(face))
+            r, msg, wall = run_fit(posed, reference, dict(zip(FIVE, given_pts)))
+            err = None if r is None else np.linalg.norm(our_landmarks(r, names, back) - true, axis=1)
+            verdict_g = given.add(err, wall, msg)
+            start = SimilarityWarp(ref_five, given_pts).transform(reference.skin.vertices)
+            jobs.append((start, reference.skin.faces, posed.vertices, posed.faces))
+            job_truth.append((back, true))
+            print(f"SIMPOP_{i:02d} pose {seed}: automatic {verdict_a}, 5 landmarks {verdict_g}", flush=True)
+    results = meshmonk_jobs(peer, jobs)
+    if results is not None:
+        for (v, wall), (back, true) in zip(results, job_truth):
+            pts = ref_lm.points.positions(reference.skin.with_vertices(v))[idx][truth.held_out]
+            monk.add(np.linalg.norm(sim.apply(back, pts) - true, axis=1), wall)
+    print(f"\nSIMPOP faces {faces} × poses {poses}; errors (mm) at the {truth.held_out.sum()} truth landmarks besides "
+          f"the five, over the right fits; right = median < {RIGHT_MM:.0f} mm")
+    print("| method | right | refused | wrong, accepted | median mm | p90 mm | wall s (median) | wall s (total) |")
+    print("|---|---|---|---|---|---|---|---|")
+    for t in (auto, given) + ((monk,) if results is not None else ()):
+        print(t.row())
+    for msg in sorted(set(auto.messages))[:5]:
+        print("refusal:", msg[:300])
+
+
+def rvcg(reference) -> None:
+    print("\nrvcg scans, automatic fit: distance (mm) of the fitted head's landmarks from the human-placed ones")
+    for stem in ("humface", "dummyhead"):
+        scan, _ = read_mesh(SCANS / "rvcg" / f"{stem}.obj")
+        rows = list(csv.DictReader(open(SCANS / "rvcg" / f"{stem}_landmarks.csv")))
+        true = {r["name"]: np.array([float(r[a]) for a in "xyz"]) for r in rows}
+        r, msg, wall = run_fit(scan, reference)
+        if r is None:
+            print(f"{stem}: refused ({msg[:200]}), {wall:.1f} s")
+            continue
+        got = our_landmarks(r, list(true), np.eye(4))
+        err = np.linalg.norm(got - np.array(list(true.values())), axis=1)
+        print(f"{stem}: " + ", ".join(f"{n} {e:.1f}" for n, e in zip(true, err))
+              + f"; median {np.median(err):.2f}, max {err.max():.2f} mm, {wall:.1f} s")
+
+
+def big_scan(reference) -> None:
+    """The synthetic face scan (front of the head, noise, holes) split to edges under EDGE_MM (~166k
+    triangles), in a random pose, fitted automatically."""
+    truth, skin = truth_landmarks(reference, smooth_warp(reference, seed=1))
+    import trimesh
+
+    cut = face_scan(skin, seed=1)
+    scan = Mesh(*trimesh.remesh.subdivide_to_size(cut.vertices, cut.faces, max_edge=EDGE_MM), "one-view scan")
+    posed, _ = random_pose(scan, seed=7)
+    Surface(Mesh(posed.vertices[:3], np.array([[0, 1, 2]])))     # open3d imported before the timing
+    t, c = time.perf_counter(), time.process_time()
+    r, msg, _ = run_fit(posed, reference)
+    wall, cpu = time.perf_counter() - t, time.process_time() - c
+    stages = {} if r is None else {k: round(v, 2) for k, v in r.timings.items()}
+    print(f"\none-view scan {len(scan.faces)} triangles, automatic, random pose: wall {wall:.2f} s, CPU {cpu:.2f} s"
+          + (f", refused: {msg[:200]}" if r is None else "") + f"; stages {json.dumps(stages)}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--faces", type=int, default=30)
+    ap.add_argument("--poses", type=int, default=5)
+    ap.add_argument("--peer", default="/tmp/peers/bin/python")
+    ap.add_argument("--skip", default="", help="comma list of parts to skip: simpop, rvcg, big")
+    args = ap.parse_args()
+    if not SIMPOP.exists():
+        print(f"no data at {SIMPOP}: nothing to measure")
+        return
+    print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the start, "
+          f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
+    reference = load_reference()
+    skip = set(args.skip.split(","))
+    if "simpop" not in skip:
+        simpop(reference, args.faces, args.poses, args.peer)
+    if "rvcg" not in skip:
+        rvcg(reference)
+    if "big" not in skip:
+        big_scan(reference)
+    print(f"load average at the end {os.getloadavg()[0]:.1f}")
+
+
+if __name__ == "__main__":
+    main()
