@@ -217,12 +217,12 @@ def _manifest_edit(data: bytes, rng) -> bytes:
         return _zip_bytes([("manifest.json", json.dumps(manifest))] + rest + [("manifest.json", b"{}")])
     if kind == 1:
         return _zip_bytes([("manifest.json", b'["headshop-head", 1]')] + rest)
-    node, key = manifest, None
-    for _ in range(int(rng.integers(1, 6))):
+    node, parent, key = manifest, None, None
+    for _ in range(int(rng.integers(1, 6))):             # down a random path, to a random depth
         keys = list(node) if isinstance(node, dict) else list(range(len(node))) if isinstance(node, list) else []
         if not keys:
             break
-        key = keys[int(rng.integers(0, len(keys)))]
+        parent, key = node, keys[int(rng.integers(0, len(keys)))]
         if not isinstance(node[key], (dict, list)) or not node[key]:
             break
         node = node[key]
@@ -230,8 +230,8 @@ def _manifest_edit(data: bytes, rng) -> bytes:
     if isinstance(value, str) and value.startswith("[["):
         text = json.dumps(manifest).replace('"version": 1', '"version": 1, "x": ' + value, 1)
         return _zip_bytes([("manifest.json", text)] + rest)
-    if key is not None:
-        node[key] = value
+    if parent is not None:
+        parent[key] = value
     try:
         manifest = with_integrity(manifest, dict(rest))
         text = json.dumps(manifest, allow_nan=True)
@@ -257,7 +257,7 @@ def variants(fmt: str, data: bytes, rng, n: int):
         fn = BYTE_MUTATIONS.get(name) or ZIP_MUTATIONS[name]
         try:
             yield name, fn(data, rng)
-        except (zipfile.BadZipFile, KeyError, ValueError):
+        except (zipfile.BadZipFile, KeyError, ValueError, TypeError):
             yield "flip", _flip(data, rng)
 
 

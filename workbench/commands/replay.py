@@ -20,10 +20,13 @@ def run(args) -> int:
     from workbench.document.casefile import load_case
     from workbench.document.replay import replay
 
-    case = load_case(args.case)
+    case = load_case(args.case)               # a file edited after it was written is refused here (its digest)
     report = replay(case)
+    digest = case.integrity.get("digest")
+    if digest:
+        print(f"case digest {digest} (matches the file's content)")
     print(report.summary())
     if args.json:
         with atomic_open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(report.to_json(), fh, indent=1)
+            json.dump({**report.to_json(), "case_digest": digest or ""}, fh, indent=1)
     return 0 if report.all_reproduced or not report.operations else 3
