@@ -258,3 +258,16 @@ def test_accept_low_confidence_writes_the_head_marked(tmp_path, capsys, syntheti
     section = fit_section(load_case(str(out)))
     text = json.dumps([section.rows, section.note])
     assert "LOW CONFIDENCE" in text and "face coverage" in text
+
+
+def test_the_refinement_panel_line_shows_score_coverage_and_mark():
+    pytest.importorskip("PySide6")
+    from workbench.gui.panels.refinement import confidence_text
+
+    good = FitConfidence(0.9, [Check("residual", 0.1, "mm", 0.9, "close")], 0.62, ["sto", "pg"])
+    text = confidence_text(good)
+    assert "0.90" in text and "62%" in text and "sto, pg" in text and "LOW CONFIDENCE" not in text
+    bad = FitConfidence(0.1, [Check("relief", 4.0, "mm", 0.1, "the nose is not a nose", "place landmarks")], 0.5)
+    text = confidence_text(bad)
+    assert "LOW CONFIDENCE" in text and "the nose is not a nose" in text and "place landmarks" in text
+    assert confidence_text(None) == ""

@@ -63,6 +63,9 @@ class RefinementPanel(QWidget):
         self.message = QLabel("Place landmarks (or run automatic initialisation), then fit.")
         self.message.setWordWrap(True)
         layout.addWidget(self.message)
+        self.confidence = QLabel("")       # the fit's self-check (core/fitting/confidence.py), after every fit
+        self.confidence.setWordWrap(True)
+        layout.addWidget(self.confidence)
         layout.addWidget(QLabel("Iteration shown:"))
         self.step = QSlider(Qt.Horizontal)
         self.step.setRange(0, 0)
@@ -163,6 +166,7 @@ class RefinementPanel(QWidget):
         med, p95 = m.get("distance_median_mm"), m.get("distance_p95_mm")
         stats = f"scan-to-skin median {med:.2f} mm, 95th percentile {p95:.2f} mm" if med is not None else ""
         self.message.setText(f"Fit finished in {n} iterations. {stats} Accept to use it, or revert.")
+        self.confidence.setText(confidence_text(fit.confidence))
         self.show_iteration(self.step.value())
 
     # -- stepping through iterations ---------------------------------------------------------------
@@ -254,6 +258,7 @@ class RefinementPanel(QWidget):
 
     def case_changed(self) -> None:
         self.result = None
+        self.confidence.setText("")
         self.accept_button.setEnabled(False)
         self.revert_button.setEnabled(False)
         self.progress.setValue(0)
@@ -261,6 +266,16 @@ class RefinementPanel(QWidget):
         self.run_button.setEnabled(has_scan)
         self.message.setText("Place landmarks (or run automatic initialisation), then fit." if has_scan
                              else "Open a scan (File ▸ New case from scan) to fit the reference head to it.")
+
+
+def confidence_text(conf) -> str:
+    """The self-check line under the fit's message: the score, the mark, the coverage and what looks wrong."""
+    if conf is None:
+        return ""
+    if conf.passed:
+        return f"Self-check: {conf.summary()}."
+    return (f"Self-check: {conf.summary()}. {conf.message()} Accepting keeps this head marked "
+            f"{conf.mark}.")
 
 
 def fit_iteration_view(fit, k: int, scan_frame: bool) -> dict:
