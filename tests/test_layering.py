@@ -23,6 +23,7 @@ LAYERS = {
     "workbench.core.fitting": 5,
     "workbench.core.simulation": 5,
     "workbench.core.aging": 6,
+    "workbench.core.surgery": 6,
     "workbench.document": 7,
     "workbench.render": 7,
     "workbench.report": 8,

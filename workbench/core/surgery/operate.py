@@ -1,0 +1,180 @@
+"""Operate on a head: move the bone segments of a plan, let the soft tissue follow, give back a full head.
+
+``operate(head, SurgicalPlan(mandible_advance=6))`` returns a ``SurgeryResult`` whose ``head`` has the moved
+skull, mandible and teeth, the settled skin, its landmarks (surface points ride their meshes), muscles rebuilt
+from the new skin and bones, the move in ``metadata["history"]`` and the skin's change in
+``skin_fields["surgery_change_mm"]``; every other command takes it (measure, age, simulate, report).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from workbench.core.errors import Cancelled
+from workbench.core.geometry.mesh import closest_points
+from workbench.core.model.muscles import rebuild_muscles
+from workbench.core.surgery.moves import SurgicalPlan
+from workbench.core.surgery.segments import BoneSegments
+from workbench.core.surgery.soft_tissue import SoftTissueSolve
+
+OUTSIDE_MM = 0.5       # a bone or tooth vertex this far outside the skin counts as through it
+CHANGE_FIELD = "surgery_change_mm"
+# Soft-to-hard horizontal (z) movement ratios the literature reports: move -> (skin, bone, published range,
+# source). The bone point's move is its segment's (the segments are rigid, so ANS moves as subspinale does).
+RATIOS = {
+    "mandible_advance": [
+        ("pg", "pogonion", (0.9, 1.0), "Naoumova et al. 2008 (Eur J Orthod 30:359); Veltkamp et al. 2002 "
+                                       "(Am J Orthod Dentofacial Orthop 122:627)"),
+        ("sl", "supramentale", (0.9, 1.1), "mentolabial fold about 1.0: Naoumova 2008; Veltkamp 2002")],
+    "maxilla_advance": [
+        ("sn", "subspinale", (0.6, 0.9), "subnasale to ANS, bimaxillary review part III (2016)"),
+        ("ls", "upper_incisor", (0.6, 1.0), "upper lip to upper incisor, bimaxillary review part III (2016)")],
+    "genioplasty_advance": [
+        ("pg", "pogonion", (0.8, 1.05), "isolated genioplasty, 2 years: soft 6.72 / hard 6.39 mm "
+                                        "(Am J Orthod Dentofacial Orthop 2022, 'Assessment of soft-tissue vs "
+                                        "hard-tissue changes after isolated functional genioplasty')")],
+}
+RATIOS["mandible_setback"] = RATIOS["mandible_advance"]
+
+
+@dataclass
+class SurgeryResult:
+    """The operated ``head``, the ``plan``, the soft tissue's solve and the checks and changes (``metrics()``)."""
+
+    head: object
+    before: object
+    plan: SurgicalPlan
+    autorotation_deg: float
+    steps: int
+    seconds: dict
+    folds: int
+    bone_through_skin: int
+    on_clearance: int
+    skin_change: np.ndarray            # (V,) mm
+    notes: list = field(default_factory=list)
+
+    def landmark_changes(self) -> dict:
+        """name -> {layer, dx, dy, dz, mm}: every skin and skull landmark's move (mm, standard frame)."""
+        out = {}
+        for layer, old, new in (("skin", self.before.skin_landmark_positions(), self.head.skin_landmark_positions()),
+                                ("skull", self.before.skull_landmark_positions(),
+                                 self.head.skull_landmark_positions())):
+            for name, p in old.items():
+                d = new[name] - p
+                out[name] = {"layer": layer, "dx": float(d[0]), "dy": float(d[1]), "dz": float(d[2]),
+                             "mm": float(np.linalg.norm(d))}
+        return out
+
+    def ratios(self) -> list[dict]:
+        """The soft-to-hard ratios of the moves in the plan that the literature reports, beside its range."""
+        return soft_to_hard_ratios(self.before, self.head, self.plan)
+
+    def metrics(self) -> dict:
+        change = self.skin_change
+        return {"plan": self.plan.as_dict(), "autorotation_deg": self.autorotation_deg,
+                "steps": self.steps, "seconds": self.seconds, "skin_folds": self.folds,
+                "bone_through_skin": self.bone_through_skin, "skin_on_clearance": self.on_clearance,
+                "skin_change_mm": {"max": float(change.max()), "p95": float(np.percentile(change, 95)),
+                                   "median": float(np.median(change))},
+                "ratios": self.ratios(), "landmarks": self.landmark_changes(), "notes": list(self.notes)}
+
+
+def upper_incisor_tip(head) -> np.ndarray:
+    """(3,) mm: the most anterior point of the upper teeth (the incisal edge of the central incisors)."""
+    teeth = head.upper_teeth.vertices
+    return teeth[np.argmax(teeth[:, 2])]
+
+
+def soft_to_hard_ratios(before, after, plan: SurgicalPlan) -> list[dict]:
+    """Rows {move, soft, hard, soft_mm, hard_mm, ratio, published, inside, source} for the plan's moves."""
+    skin0, skin1 = before.skin_landmark_positions(), after.skin_landmark_positions()
+    bone0, bone1 = before.skull_landmark_positions(), after.skull_landmark_positions()
+    bone0["upper_incisor"], bone1["upper_incisor"] = upper_incisor_tip(before), upper_incisor_tip(after)
+    rows = []
+    moves = {"mandible_advance" if plan.mandible_advance >= 0 else "mandible_setback": plan.mandible_advance,
+             "maxilla_advance": plan.maxilla_advance, "genioplasty_advance": plan.genioplasty_advance}
+    for move, amount in moves.items():
+        if not amount:
+            continue
+        for soft, hard, (lo, hi), source in RATIOS[move]:
+            s = float(skin1[soft][2] - skin0[soft][2])
+            h = float(bone1[hard][2] - bone0[hard][2])
+            ratio = s / h if abs(h) > 1e-9 else float("nan")
+            rows.append({"move": move, "soft": soft, "hard": hard, "soft_mm": s, "hard_mm": h, "ratio": ratio,
+                         "published": [lo, hi], "inside": bool(lo <= ratio <= hi), "source": source})
+    return rows
+
+
+def flipped_triangles(faces: np.ndarray, rest: np.ndarray, moved: np.ndarray) -> int:
+    """How many triangles turned over (normal against its rest normal): skin folds."""
+    def normals(v):
+        return np.cross(v[faces[:, 1]] - v[faces[:, 0]], v[faces[:, 2]] - v[faces[:, 0]])
+    return int((np.einsum("ij,ij->i", normals(rest), normals(moved)) <= 0).sum())
+
+
+def outside_skin(head, points: np.ndarray) -> np.ndarray:
+    """(n,) bool: points more than OUTSIDE_MM outside the skin (along the skin normal at their closest point)."""
+    tri, bary, pos = closest_points(head.skin, points)
+    normal = np.einsum("nk,nkd->nd", bary, head.skin.vertex_normals()[head.skin.faces[tri]])
+    return np.einsum("ij,ij->i", points - pos, normal) > OUTSIDE_MM
+
+
+def _hard_points(head) -> np.ndarray:
+    return np.concatenate([head.part(p).vertices for p in ("skull", "mandible", "upper_teeth", "lower_teeth")])
+
+
+def operate(head, plan: SurgicalPlan, solver: SoftTissueSolve | None = None, *, progress=None,
+            cancel=None) -> SurgeryResult:
+    """The head after ``plan``: bones and teeth moved, the soft tissue settled on them, muscles rebuilt.
+
+    ``solver``: a ``SoftTissueSolve`` of this head to reuse (its set-up is most of the time).
+    """
+    def step(fraction: float, message: str) -> None:
+        if progress is not None:
+            progress(fraction, message)
+        if cancel is not None and cancel():
+            raise Cancelled("surgery cancelled; no output was written.")
+
+    t0 = time.perf_counter()
+    step(0.0, "cutting the bone segments")
+    segments = BoneSegments(head)
+    pieces = segments.plan_pieces(plan)
+    step(0.1, "setting up the tissue springs")
+    if solver is None:
+        solver = SoftTissueSolve(head)
+    t1 = time.perf_counter()
+    step(0.5, "letting the soft tissue follow")
+    eq = solver.solve(pieces, cancel=cancel)
+    t2 = time.perf_counter()
+    step(0.8, "rebuilding the head")
+    out = head.copy()
+    for bone in ("skull", "mandible"):
+        out_mesh = head.part(bone)
+        setattr(out, bone, out_mesh.with_vertices(pieces[bone].moved_vertices(out_mesh.vertices)))
+    for part, vertices in segments.moved_parts(plan).items():
+        setattr(out, part, head.part(part).with_vertices(vertices))
+    out.skin = head.skin.with_vertices(eq.skin)
+    ramus = segments.mandible_transforms(plan)["ramus"]
+    out.jaw_hinge = np.asarray(head.jaw_hinge, float) @ ramus[:3, :3].T + ramus[:3, 3]
+    out.muscles = rebuild_muscles(out)
+    change = np.linalg.norm(eq.skin - head.skin.vertices, axis=1)
+    out.skin_fields = dict(out.skin_fields)
+    out.skin_fields[CHANGE_FIELD] = change
+    auto = segments.autorotation(plan)
+    out.metadata = dict(out.metadata)
+    out.metadata["history"] = list(out.metadata.get("history", [])) + [
+        {"operation": "surgery", **plan.as_dict(), "autorotation_deg": auto}]
+    step(0.9, "checking the skin")
+    folds = flipped_triangles(head.skin.faces, head.skin.vertices, eq.skin)
+    through = int((outside_skin(out, _hard_points(out)) & ~outside_skin(head, _hard_points(head))).sum())
+    notes = []
+    if auto:
+        notes.append(f"the mandible turned {auto:.2f}° closed about the condyles with the maxillary impaction "
+                     "(autorotation), so the lower teeth stay in occlusion")
+    step(1.0, "done")
+    t3 = time.perf_counter()
+    return SurgeryResult(out, head, plan, auto, eq.steps,
+                         {"setup_s": t1 - t0, "solve_s": t2 - t1, "rebuild_s": t3 - t2, "total_s": t3 - t0},
+                         folds, through, eq.on_clearance, change, notes)

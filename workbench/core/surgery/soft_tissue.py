@@ -1,0 +1,224 @@
+"""The soft tissue following the moved bone: a quasi-static solve of the mass-spring tissue (paper §4.2).
+
+The springs are those of ``core/simulation/tissue.build_system`` (skin edges and the springs through the lips,
+bending, skull tethers, volume springs, the relaxed muscle layer with its attachments and axis springs). The
+kinematic points ride the bone they belong to: each skin vertex's bone anchor and its tethered rest place move
+rigidly with the segment under the anchor (the periosteum and the deep fascia go with their bone), muscle
+origins with their bone, and the relaxed muscles' rest shapes with the bone under them. The skin then settles
+where the spring forces balance (no inertia: the change is slow), with the skull non-penetration constraint.
+
+Equilibrium is found by a chord (fixed-Hessian Newton) iteration: the stiffness matrix at rest (each length
+spring k d̂d̂ᵀ, the linear springs exactly) is factorised once per head (sparse LU), then each step is one
+gradient evaluation and one back-substitution. The moves are a few mm on a head of 200, so the springs turn
+little and the iteration converges linearly in a few tens of steps.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+import scipy.sparse as sp
+
+from workbench.core.errors import Cancelled, InputError
+from workbench.core.geometry.mesh import Mesh
+from workbench.core.geometry.raycast import RayScene
+from workbench.core.simulation import build_system, kernels, parameters_for_head
+from workbench.core.simulation.muscle_layer import TONE
+from workbench.core.surgery.segments import BonePoints, Pieces
+
+TOLERANCE = 1e-3          # mm: settled when no skin vertex moves more than this over one chunk of steps
+CHUNK = 25                # relaxation steps between checks
+MAX_STEPS = 6000          # the moves offered settle in a few hundred
+DAMPING = 40.0            # 1/s on the skin: about critical for the slowest skin modes (tried 20-80: same end)
+HEALED_TETHER = 10.0      # × the animation's skull tethers: the healed tissue re-attached to its bone (below)
+REACH_POWER = 2.0         # tissue-frame blend over the bone pieces ∝ (nearest distance / distance)^power (below)
+
+
+@dataclass
+class Kinematics:
+    """The kinematic points for one plan: ``points`` (K, 3) mm in ``SpringSystem.kin_rest`` order, the skin's
+    tissue frame (``normals`` (V, 3) unit, turned with its bone), the zero-length springs' ``offsets`` (E2, 3)
+    and ``skin_rigid`` (V, 3), each skin vertex moved with its tissue frame (the solve's start)."""
+
+    points: np.ndarray
+    normals: np.ndarray
+    offsets: np.ndarray
+    skin_rigid: np.ndarray
+
+
+@dataclass
+class Equilibrium:
+    """The settled tissue: ``skin`` (V, 3) mm, the muscle nodes (M, 3), relaxation steps, the last chunk's
+    largest skin move (mm), the seconds taken and the skin vertices held on their clearance over the bone."""
+
+    skin: np.ndarray
+    nodes: np.ndarray
+    steps: int
+    last_move_mm: float
+    seconds: float
+    on_clearance: int
+
+
+class SoftTissueSolve:
+    """The tissue of one head, set up once (springs with healed tethers, bone ties, stable step), solved per plan.
+
+    ``solve(pieces)`` takes {"skull": Pieces, "mandible": Pieces} from ``BoneSegments.plan_pieces``.
+    """
+
+    def __init__(self, head, system=None):
+        self.head = head
+        system = system if system is not None else build_system(head, parameters_for_head(head))
+        if system.n_skin != head.skin.n_vertices:
+            raise InputError(f"the tissue system has {system.n_skin} skin vertices but the head "
+                             f"{head.skin.n_vertices}; build it from this head.")
+        self.system = self._healed(system)
+        s = self.system
+        self.faces = {"skull": head.skull.faces, "mandible": head.mandible.faces}
+        self.kv = np.ascontiguousarray(s.params.stiffness("volume_stiffness") * s.volume_on, dtype=float)
+        self.kd = s.params.stiffness("muscle_drive_stiffness") * TONE     # relaxed muscles
+        self.origin_ties = self._tie_origins()
+        self.dt = 0.9 * s.largest_stable_dt()
+        self.keep, self.gain = self._damping()
+
+    # -- set-up ----------------------------------------------------------------------------------
+    @staticmethod
+    def _healed(system):
+        """The system with its skull tethers (the first V zero-length springs) stiffened by HEALED_TETHER."""
+        k2 = system.k2.copy()
+        k2[: system.n_skin] *= HEALED_TETHER
+        a2 = (system.dx2.T @ sp.diags(k2) @ system.dx2).tocsr()
+        return replace(system, k2=k2, a2=a2, _dt_limit=None)
+
+    def _tie_origins(self) -> dict:
+        """bone -> (kinematic ids, BonePoints): the linear muscles' origins on their own bone."""
+        s = self.system
+        V = s.n_skin
+        origins = np.arange(2 * V, s.drive_slice.start)
+        ties = {}
+        for bone, on in (("skull", ~s.kin_mandible[origins]), ("mandible", s.kin_mandible[origins])):
+            ids = origins[on]
+            ties[bone] = (ids, BonePoints.near(self.head.part(bone), bone, s.kin_rest[ids]))
+        return ties
+
+    def _damping(self) -> tuple[np.ndarray, np.ndarray]:
+        """(keep, gain) (N,) of the damped leapfrog: skin at DAMPING, muscle nodes at 0.7 of critical."""
+        s = self.system
+        V = s.n_skin
+        c = np.full(s.n_dyn, DAMPING)
+        c[V:] = s.params.muscle_damping_ratio * 2.0 * np.sqrt((s.node_stiffness + self.kd) / s.mass[V:])
+        c *= self.dt / 2
+        return (1 - c) / (1 + c), (self.dt / (1 + c)) / s.mass
+
+    # -- one plan --------------------------------------------------------------------------------
+    def tissue_blend(self, pieces: dict, points: np.ndarray) -> np.ndarray:
+        """(n, 3, 4): the motion of soft tissue at ``points`` (n, 3): a blend of every bone piece's transform,
+        weighted (nearest distance / distance)^REACH_POWER, so tissue between two segments follows both and
+        tissue over one segment that one."""
+        distance, transforms = [], []
+        for bone in ("skull", "mandible"):
+            mesh, bp = self.head.part(bone), pieces[bone]
+            for k in range(len(bp.names)):
+                faces = mesh.faces[(bp.weights[mesh.faces, k] >= 0.5).all(axis=1)]
+                if len(faces) == 0:
+                    continue
+                distance.append(RayScene(Mesh(mesh.vertices, faces)).distance(points))
+                transforms.append(bp.transforms[k, :3, :])
+        d = np.maximum(np.stack(distance, axis=1), 1e-6)
+        w = (d.min(axis=1, keepdims=True) / d) ** REACH_POWER
+        w /= w.sum(axis=1, keepdims=True)
+        return np.einsum("ns,sij->nij", w, np.stack(transforms))
+
+    def kinematics(self, pieces: dict) -> Kinematics:
+        """Every kinematic point moved: the skin's anchors and tethered rest places with the skin vertex's tissue
+        blend, the relaxed muscles' rest shapes with their own, the origins with the bone they sit on."""
+        s = self.system
+        V = s.n_skin
+        blend = np.zeros((len(s.kin_rest), 3, 4))
+        skin = self.tissue_blend(pieces, s.kin_rest[s.home_slice])
+        blend[:V] = skin
+        blend[s.home_slice] = skin
+        blend[s.drive_slice] = self.tissue_blend(pieces, s.kin_rest[s.drive_slice])
+        for bone, (ids, tie) in self.origin_ties.items():
+            bone_pieces: Pieces = pieces[bone]
+            blend[ids] = bone_pieces.blended(tie.weights(self.faces[bone], bone_pieces))
+        points = np.einsum("nij,nj->ni", blend[:, :, :3], s.kin_rest) + blend[:, :, 3]
+        turn = skin[:, :, :3]                                          # (V, 3, 3): each skin vertex's turn
+        normals = np.einsum("nij,nj->ni", turn, s.normal)
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        rows = np.concatenate([np.arange(V), s.layer.att_skin])          # the skin vertex of each offset row
+        offsets = np.einsum("nij,nj->ni", turn[rows], s.off2)
+        return Kinematics(points, normals, offsets, points[s.home_slice])
+
+    def forces(self, x: np.ndarray, kin: Kinematics) -> np.ndarray:
+        """(N, 3) g·mm/s²: the tissue's spring forces at positions ``x`` (N, 3) mm (the relaxation without numba,
+        and the residual check)."""
+        s = self.system
+        V = s.n_skin
+        d = s.dx1 @ x + s.dk1 @ kin.points
+        length = np.linalg.norm(d, axis=1)
+        f = -(s.dx1_t @ (d * (s.k1 * (1.0 - s.len1 / np.maximum(length, 1e-12)))[:, None]))
+        f -= s.dx2.T @ (s.k2[:, None] * (s.dx2 @ x + s.dk2 @ kin.points - kin.offsets))
+        f[:V] -= s.bend_k * (s.lap_t @ (s.lap @ x[:V] - s.bend_delta))
+        height = np.einsum("ij,ij->i", x[:V] - kin.points[:V], kin.normals) - s.depth
+        f[:V] -= (self.kv * height)[:, None] * kin.normals
+        f[V:] -= self.kd * (x[V:] - kin.points[s.drive_slice])
+        return f
+
+    def _clearance_depth(self, x: np.ndarray, kin: Kinematics) -> np.ndarray:
+        """(V,) mm: height of each skin vertex over its clearance above the bone (negative: below it)."""
+        s = self.system
+        return np.einsum("ij,ij->i", x[: s.n_skin] - kin.points[: s.n_skin], kin.normals) - s.clearance
+
+    def _steps(self, n: int, x: np.ndarray, v: np.ndarray, kin: Kinematics, terms: tuple) -> None:
+        """``n`` damped leapfrog steps with the skull constraint: the simulator's compiled kernel when numba is
+        installed, the same arithmetic in numpy otherwise."""
+        s = self.system
+        V = s.n_skin
+        c1, r2, clearance, kd, target, anchor, normal = terms
+        if kernels.leapfrog_steps is not None:
+            kernels.leapfrog_steps(
+                n, x, v, self.keep, self.gain, self.dt, s.edge_a, s.edge_b, s.dx1.indptr, s.dx1.indices,
+                s.dx1.data, c1, s.k1, s.k1 * s.len1, s.a2.indptr, s.a2.indices, s.a2.data, r2, s.lap.indptr,
+                s.lap.indices, s.lap.data, s.bend_k, s.bend_delta, anchor, normal, self.kv, s.depth, clearance,
+                kd, target, V)
+            return
+        for _ in range(n):
+            v *= self.keep[:, None]
+            v += self.gain[:, None] * self.forces(x, kin)
+            x += self.dt * v
+            below = np.flatnonzero(self._clearance_depth(x, kin) < 0)
+            depth = self._clearance_depth(x, kin)[below]
+            x[below] -= depth[:, None] * kin.normals[below]
+            vn = np.einsum("ij,ij->i", v[below], kin.normals[below])
+            v[below] -= np.minimum(vn, 0.0)[:, None] * kin.normals[below]
+
+    def solve(self, pieces: dict, *, cancel=None, tolerance: float = TOLERANCE) -> Equilibrium:
+        """The tissue at equilibrium over the moved bone, by dynamic relaxation from the rigidly moved tissue."""
+        start = time.perf_counter()
+        s = self.system
+        V = s.n_skin
+        kin = self.kinematics(pieces)
+        x = np.concatenate([kin.skin_rigid, kin.points[s.drive_slice]])
+        v = np.zeros_like(x)
+        terms = (s.dk1 @ kin.points, s.dx2.T @ (s.k2[:, None] * (s.dk2 @ kin.points - kin.offsets)),
+                 np.where(np.isfinite(s.clearance), s.clearance, -1e30), np.full(s.n_dyn - V, self.kd),
+                 np.ascontiguousarray(kin.points[s.drive_slice]), np.ascontiguousarray(kin.points[:V]),
+                 np.ascontiguousarray(kin.normals))
+        done, moved = 0, np.inf
+        while done < MAX_STEPS:
+            before = x[:V].copy()
+            self._steps(CHUNK, x, v, kin, terms)
+            done += CHUNK
+            moved = float(np.sqrt(((x[:V] - before) ** 2).sum(axis=1)).max())
+            if not np.isfinite(moved):
+                raise InputError("the soft-tissue solve diverged (NaN positions); plan a smaller move.")
+            if moved < tolerance:
+                break
+            if cancel is not None and cancel():
+                raise Cancelled("surgery cancelled; no output was written.")
+        else:
+            raise InputError(f"the soft-tissue solve did not settle in {MAX_STEPS} steps (the skin still moved "
+                             f"{moved:.3g} mm in the last {CHUNK}); plan a smaller move.")
+        held = int((self._clearance_depth(x, kin) < 1e-6).sum())
+        return Equilibrium(x[:V].copy(), x[V:].copy(), done, moved, time.perf_counter() - start, held)
