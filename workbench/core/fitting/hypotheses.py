@@ -27,7 +27,8 @@ ONE_SIDED = 0.35          # a neighbourhood whose mean lies this far sideways (�
 _SAMPLES = 3000
 _COS_NORMAL = 0.5         # paired samples face the same way (within 60°)
 DISTINCT_DEG, DISTINCT_MM = 12.0, 12.0   # hypotheses closer than this are the same pose
-NOSE_MM = 25.0            # relief radius at which the nose tip is the most prominent point of a face (mm)
+NOSE_MM = 35.0            # relief radius at which the nose tip is the most prominent point of a head (mm; at 25
+#                           the ears win on a whole head)
 FORWARD_MM = 45.0         # the face's forward direction: the mean normal this far around the nose tip (mm)
 _TIPS, _TURNS = 3, 12     # nose-tip candidates (most prominent first) × turns about the forward direction
 
