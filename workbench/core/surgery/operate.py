@@ -50,7 +50,8 @@ class SurgeryResult:
     steps: int
     seconds: dict
     folds: int
-    bone_through_skin: int
+    bone_through_skin: int             # bone or tooth vertices newly outside the outer skin
+    bone_into_lining: int              # ... pressing through the mouth's lining (the inner lips, the vestibule)
     on_clearance: int
     skin_change: np.ndarray            # (V,) mm
     notes: list = field(default_factory=list)
@@ -75,7 +76,8 @@ class SurgeryResult:
         change = self.skin_change
         return {"plan": self.plan.as_dict(), "autorotation_deg": self.autorotation_deg,
                 "steps": self.steps, "seconds": self.seconds, "skin_folds": self.folds,
-                "bone_through_skin": self.bone_through_skin, "skin_on_clearance": self.on_clearance,
+                "bone_through_skin": self.bone_through_skin, "bone_into_mouth_lining": self.bone_into_lining,
+                "skin_on_clearance": self.on_clearance,
                 "skin_change_mm": {"max": float(change.max()), "p95": float(np.percentile(change, 95)),
                                    "median": float(np.median(change))},
                 "ratios": self.ratios(), "landmarks": self.landmark_changes(), "notes": list(self.notes)}
@@ -114,11 +116,14 @@ def flipped_triangles(faces: np.ndarray, rest: np.ndarray, moved: np.ndarray) ->
     return int((np.einsum("ij,ij->i", normals(rest), normals(moved)) <= 0).sum())
 
 
-def outside_skin(head, points: np.ndarray) -> np.ndarray:
-    """(n,) bool: points more than OUTSIDE_MM outside the skin (along the skin normal at their closest point)."""
+def outside_skin(head, points: np.ndarray, lining: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(n,) bool twice: points more than OUTSIDE_MM outside the skin (along the skin normal at their closest
+    point), and whether that closest point is on the mouth's or eyes' lining (``lining`` (V,) bool: skin with no
+    bone behind it), where the skin mesh stands for mucosa."""
     tri, bary, pos = closest_points(head.skin, points)
-    normal = np.einsum("nk,nkd->nd", bary, head.skin.vertex_normals()[head.skin.faces[tri]])
-    return np.einsum("ij,ij->i", points - pos, normal) > OUTSIDE_MM
+    corners = head.skin.faces[tri]
+    normal = np.einsum("nk,nkd->nd", bary, head.skin.vertex_normals()[corners])
+    return np.einsum("ij,ij->i", points - pos, normal) > OUTSIDE_MM, lining[corners].all(axis=1)
 
 
 def _hard_points(head) -> np.ndarray:
@@ -168,7 +173,11 @@ def operate(head, plan: SurgicalPlan, solver: SoftTissueSolve | None = None, *, 
         {"operation": "surgery", **plan.as_dict(), "autorotation_deg": auto}]
     step(0.9, "checking the skin")
     folds = flipped_triangles(head.skin.faces, head.skin.vertices, eq.skin)
-    through = int((outside_skin(out, _hard_points(out)) & ~outside_skin(head, _hard_points(head))).sum())
+    lining = ~solver.system.volume_on
+    was, _ = outside_skin(head, _hard_points(head), lining)
+    now, in_mouth = outside_skin(out, _hard_points(out), lining)
+    through = int((now & ~was & ~in_mouth).sum())
+    into_lining = int((now & ~was & in_mouth).sum())
     notes = []
     if auto:
         notes.append(f"the mandible turned {auto:.2f}° closed about the condyles with the maxillary impaction "
@@ -177,4 +186,4 @@ def operate(head, plan: SurgicalPlan, solver: SoftTissueSolve | None = None, *, 
     t3 = time.perf_counter()
     return SurgeryResult(out, head, plan, auto, eq.steps,
                          {"setup_s": t1 - t0, "solve_s": t2 - t1, "rebuild_s": t3 - t2, "total_s": t3 - t0},
-                         folds, through, eq.on_clearance, change, notes)
+                         folds, through, into_lining, eq.on_clearance, change, notes)

@@ -1,0 +1,144 @@
+"""The surgery preview (issue 18): bone segments cut from the skull landmarks and moved by the plan, the soft tissue
+following, a full head back; refusals of moves past the anatomy and of cuts that miss the bone."""
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from workbench.cli import main
+from workbench.core.errors import InputError
+from workbench.core.io.headfile import load_head
+from workbench.core.reference.heads import load_reference
+from workbench.core.surgery import BoneSegments, CutPlane, FreeSegment, SoftTissueSolve, SurgicalPlan, operate
+
+
+@pytest.fixture(scope="module")
+def head():
+    return load_reference("f")
+
+
+@pytest.fixture(scope="module")
+def solver(head):
+    return SoftTissueSolve(head)
+
+
+def _moved(before, after, name):
+    return after.landmark_positions()[name] - before.landmark_positions()[name]
+
+
+def test_an_empty_plan_leaves_the_head_where_it_was(head, solver):
+    result = operate(head, SurgicalPlan(), solver)
+    assert result.skin_change.max() < 1e-3
+    assert np.abs(result.head.skull.vertices - head.skull.vertices).max() == 0
+    assert result.folds == 0
+
+
+def test_mandibular_advance_moves_the_body_and_the_chin_follows(head, solver):
+    result = operate(head, SurgicalPlan(mandible_advance=6), solver)
+    out = result.head
+    assert np.allclose(_moved(head, out, "pogonion"), [0, 0, 6], atol=1e-9)
+    assert np.allclose(_moved(head, out, "supramentale"), [0, 0, 6], atol=1e-9)
+    assert np.allclose(out.jaw_hinge, head.jaw_hinge)                       # the condyles stay seated
+    assert np.allclose(out.lower_teeth.vertices - head.lower_teeth.vertices, [0, 0, 6])
+    assert np.array_equal(out.upper_teeth.vertices, head.upper_teeth.vertices)
+    assert np.array_equal(out.skull.vertices, head.skull.vertices)
+    pg = _moved(head, out, "pg")[2] / 6.0
+    sl = _moved(head, out, "sl")[2] / 6.0
+    assert 0.85 < pg <= 1.05 and 0.9 < sl <= 1.1
+    assert abs(_moved(head, out, "n")).max() < 0.05 and abs(_moved(head, out, "g")).max() < 0.05
+    assert result.folds == 0
+    assert result.head.metadata["history"][-1]["operation"] == "surgery"
+    assert result.head.metadata["history"][-1]["mandible_advance"] == 6.0
+    assert np.allclose(out.skin_fields["surgery_change_mm"], result.skin_change)
+
+
+def test_setback_is_the_mirror_of_advance(head, solver):
+    result = operate(head, SurgicalPlan(mandible_advance=-6), solver)
+    assert np.allclose(_moved(head, result.head, "pogonion"), [0, 0, -6], atol=1e-9)
+    assert _moved(head, result.head, "pg")[2] < -5.0
+
+
+def test_le_fort_advance_and_impaction_carry_the_upper_teeth_and_the_mandible_autorotates(head, solver):
+    result = operate(head, SurgicalPlan(maxilla_advance=5, maxilla_impaction=3), solver)
+    out = result.head
+    assert np.allclose(_moved(head, out, "subspinale"), [0, 3, 5], atol=1e-9)
+    assert np.allclose(_moved(head, out, "prosthion"), [0, 3, 5], atol=1e-9)
+    assert np.allclose(out.upper_teeth.vertices - head.upper_teeth.vertices, [0, 3, 5])
+    assert np.allclose(_moved(head, out, "nasion"), 0) and np.allclose(_moved(head, out, "orbitale_r"), 0)
+    assert result.autorotation_deg > 1.0
+    lower_tip = np.argmax(head.lower_teeth.vertices[:, 2])
+    rise = out.lower_teeth.vertices[lower_tip, 1] - head.lower_teeth.vertices[lower_tip, 1]
+    assert rise == pytest.approx(3.0, abs=0.3)                              # the teeth stay in occlusion
+    sn = _moved(head, out, "sn")[2] / 5.0
+    assert 0.5 < sn < 1.0
+    assert result.folds == 0
+
+
+def test_genioplasty_moves_only_the_chin_below_the_roots(head, solver):
+    result = operate(head, SurgicalPlan(genioplasty_advance=4, genioplasty_lengthen=2), solver)
+    out = result.head
+    assert np.allclose(_moved(head, out, "menton"), [0, -2, 4], atol=1e-9)
+    assert np.allclose(_moved(head, out, "pogonion"), [0, -2, 4], atol=1e-9)
+    assert np.allclose(_moved(head, out, "supramentale"), 0, atol=1e-3)     # above the cut
+    assert np.array_equal(out.lower_teeth.vertices, head.lower_teeth.vertices)
+    assert 2.0 < _moved(head, out, "pg")[2] < 4.2
+
+
+def test_the_cuts_work_on_the_male_reference_too():
+    seg = BoneSegments(load_reference("m"))
+    assert seg.lefort_mask().sum() > 100 and seg.chin_mask().sum() > 50
+    assert (seg.split_weight > 0.99).sum() > 200
+
+
+@pytest.mark.parametrize("move", ["mandible_advance", "maxilla_advance", "maxilla_impaction", "genioplasty_advance",
+                                  "genioplasty_lengthen", "mandible_rotate"])
+def test_moves_past_the_anatomy_are_refused(move):
+    with pytest.raises(InputError, match="past the anatomy's limits"):
+        SurgicalPlan(**{move: 40.0})
+
+
+def test_a_cut_plane_that_misses_the_bone_is_refused(head):
+    plane = CutPlane((0.0, -300.0, 0.0), (0.0, -1.0, 0.0))            # 300 mm below the head
+    plan = SurgicalPlan(free_segments=(FreeSegment("mandible", plane, (0.0, 0.0, 3.0)),))
+    with pytest.raises(InputError, match="misses the mandible"):
+        BoneSegments(head).plan_pieces(plan)
+    with pytest.raises(InputError):
+        FreeSegment("mandible", plane, (0.0, 0.0, 40.0))
+
+
+def test_a_free_segment_moves_the_bone_on_its_side_of_the_plane(head, solver):
+    plane = CutPlane((0.0, -70.0, 0.0), (0.0, -1.0, 0.0))
+    plan = SurgicalPlan(free_segments=(FreeSegment("mandible", plane, (0.0, 0.0, 3.0)),))
+    out = operate(head, plan, solver).head
+    assert np.allclose(_moved(head, out, "menton"), [0, 0, 3], atol=1e-9)
+    assert np.allclose(_moved(head, out, "supramentale"), 0, atol=1e-3)
+
+
+def test_headshop_surgery_writes_the_head_and_exports(tmp_path, capsys):
+    out, skin, lms, metrics = (tmp_path / n for n in ("op.head", "op.ply", "op.csv", "op.json"))
+    assert main(["surgery", "reference", "--mandible-advance", "6", "--genioplasty-advance", "3", "-o", str(out),
+                 "--export-skin", str(skin), "--export-landmarks", str(lms), "--metrics", str(metrics)]) == 0
+    head = load_head(out)
+    assert head.metadata["history"][-1]["genioplasty_advance"] == 3.0
+    assert len(head.muscles) == 24
+    rows = list(csv.reader(lms.open()))
+    assert rows[0] == ["name", "layer", "x", "y", "z"]
+    assert {r[1] for r in rows[1:]} == {"skin", "skull"} and len(rows) == 1 + 60 + 22
+    data = json.loads(metrics.read_text())
+    assert data["skin_folds"] == 0 and data["landmarks"]["pogonion"]["dz"] == pytest.approx(9.0)
+    assert skin.stat().st_size > 0
+    assert main(["measure", str(out)]) == 0
+
+
+def test_headshop_surgery_refuses_bad_input_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "op.head"
+    assert main(["surgery", "reference", "--mandible-advance", "40", "-o", str(out)]) == 1
+    assert "past the anatomy's limits" in capsys.readouterr().err
+    assert main(["surgery", "reference", "-o", str(out)]) == 1
+    assert main(["surgery", "reference", "--cut", "mandible:0,-300,0:0,-1,0", "--cut-move", "0,0,3",
+                 "-o", str(out)]) == 1
+    assert "misses the mandible" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
