@@ -1,7 +1,8 @@
 """Correspondence on faces nobody tuned for: MeshMonk's 30 simulated faces in random poses, automatic and with the
 five template landmarks, against ``meshmonk.pyramid_register`` from the same start; the rvcg human landmarks.
 
-    .venv/bin/python benchmarks/bench_correspondence.py [--faces 30] [--poses 5] [--peer /tmp/peers/bin/python]
+    .venv/bin/python benchmarks/bench_correspondence.py [--faces 30] [--poses 5] [--landmark-poses 5]
+        [--peer /tmp/peers/bin/python] [--skip simpop,rvcg,big]
 
 Truth: the reference fitted to MeshMonk's Template with its five landmarks (en r/l, prn, ch r/l; see the data's
 README); every face landmark of that fit lying on the template (status placed or refined) is carried to each
@@ -62,14 +63,14 @@ out = {}
 for k in range(int(jobs["count"])):
     fv, ff = jobs[f"fv{k}"].astype(np.float32), jobs["ff"].astype(np.int32)
     tv, tf = jobs[f"tv{k}"].astype(np.float32), jobs[f"tf{k}"].astype(np.int32)
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     res = meshmonk.pyramid_register(floating_features=meshmonk.features_from_vertices(fv, ff),
                                     target_features=meshmonk.features_from_vertices(tv, tf),
                                     floating_faces=ff, target_faces=tf,
                                     floating_flags=np.ones(len(fv), np.float32),
                                     target_flags=np.ones(len(tv), np.float32))
     out[f"v{k}"] = np.asarray(res.aligned_features)[:, :3].astype(np.float64)
-    out[f"t{k}"] = np.array(time.perf_counter() - t)
+    out[f"t{k}"] = np.array([time.perf_counter() - t, time.process_time() - c])
 np.savez(sys.argv[2], **out)
 """
 
@@ -104,33 +105,39 @@ def our_landmarks(result, names: list, back: np.ndarray) -> np.ndarray:
 
 
 def run_fit(posed: Mesh, reference, landmarks=None):
-    """(result or None, refusal message or '', wall s)."""
-    t = time.perf_counter()
+    """(result or None, refusal message or '', wall s, CPU s, refused by the self-check); a fit the self-check
+    refuses keeps its result (to say whether it was right)."""
+    t, c = time.perf_counter(), time.process_time()
     try:
         r = fit_head(posed, reference, landmarks=landmarks)
     except InputError as e:
-        return None, str(e), time.perf_counter() - t
-    wall = time.perf_counter() - t
+        return None, str(e), time.perf_counter() - t, time.process_time() - c, False
+    wall, cpu = time.perf_counter() - t, time.process_time() - c
     conf = getattr(r, "confidence", None)
     if conf is not None and not conf.passed:
-        return None, conf.message(), wall
-    return r, "", wall
+        return r, conf.message(), wall, cpu, True
+    return r, "", wall, cpu, False
 
 
 class Tally:
     """right / refused / wrong-but-accepted counts, held-out landmark errors of the right fits, wall times."""
 
     def __init__(self, label: str):
-        self.label, self.right, self.refused, self.wrong = label, 0, 0, 0
+        self.label, self.right, self.refused, self.wrong, self.refused_right = label, 0, 0, 0, 0
         self.errors: list = []
         self.walls: list = []
+        self.cpus: list = []
         self.messages: list = []
 
-    def add(self, err: np.ndarray | None, wall: float, message: str = "") -> str:
+    def add(self, err: np.ndarray | None, wall: float, cpu: float, message: str = "") -> str:
         self.walls.append(wall)
-        if err is None:
+        self.cpus.append(cpu)
+        if message:
             self.refused += 1
             self.messages.append(message)
+            if err is not None and np.median(err) < RIGHT_MM:
+                self.refused_right += 1
+                return "refused (was right)"
             return "refused"
         if np.median(err) < RIGHT_MM:
             self.right += 1
@@ -142,8 +149,10 @@ class Tally:
     def row(self) -> str:
         e = np.concatenate(self.errors) if self.errors else np.array([np.nan])
         w = np.array(self.walls) if self.walls else np.array([np.nan])
-        return (f"| {self.label} | {self.right} | {self.refused} | {self.wrong} | {np.median(e):.2f} | "
-                f"{np.percentile(e, 90):.2f} | {np.median(w):.2f} | {np.sum(w):.0f} |")
+        c = np.array(self.cpus) if self.cpus else np.array([np.nan])
+        return (f"| {self.label} | {self.right} | {self.refused} ({self.refused_right} of them right) | "
+                f"{self.wrong} | {np.median(e):.2f} | {np.percentile(e, 90):.2f} | {np.median(w):.2f} | "
+                f"{np.median(c):.2f} |")
 
 
 def meshmonk_jobs(peer: str, jobs: list) -> list | None:
@@ -164,10 +173,10 @@ def meshmonk_jobs(peer: str, jobs: list) -> list | None:
             print("MeshMonk skipped: the peer failed:", done.stderr.strip().splitlines()[-1:])
             return None
         res = np.load(out)
-        return [(res[f"v{k}"], float(res[f"t{k}"])) for k in range(len(jobs))]
+        return [(res[f"v{k}"], *res[f"t{k}"]) for k in range(len(jobs))]
 
 
-def simpop(reference, faces: int, poses: int, peer: str) -> None:
+def simpop(reference, faces: int, poses: int, peer: str, landmark_poses: int) -> None:
     template, _ = read_mesh(SIMPOP / "Template.ply")
     five = np.loadtxt(SIMPOP / "TemplateLandmarks.csv", delimiter=",")
     t0 = time.perf_counter()
@@ -180,38 +189,47 @@ def simpop(reference, faces: int, poses: int, peer: str) -> None:
     lm_names = list(ref_lm.names)
     idx = [lm_names.index(n) for n in truth.names]
     ref_five = ref_lm.points.positions(reference.skin)[[lm_names.index(n) for n in FIVE]]
-    jobs, job_truth = [], []
+    have_peer = True
     for i in range(1, faces + 1):
         face, _ = read_mesh(SIMPOP / f"SIMPOP_{i:02d}.ply")
         true = truth.on(face)[truth.held_out]
         names = [n for n, h in zip(truth.names, truth.held_out) if h]
+        jobs, backs = [], []
         for seed in range(poses):
             posed, m = random_pose(face, seed=seed)
             back = np.linalg.inv(m)
-            r, msg, wall = run_fit(posed, reference)
-            err = None if r is None else np.linalg.norm(our_landmarks(r, names, back) - true, axis=1)
-            verdict_a = auto.add(err, wall, msg)
+            verdicts = []
             given_pts = sim.apply(m, truth.five_on(face))
-            r, msg, wall = run_fit(posed, reference, dict(zip(FIVE, given_pts)))
-            err = None if r is None else np.linalg.norm(our_landmarks(r, names, back) - true, axis=1)
-            verdict_g = given.add(err, wall, msg)
-            start = SimilarityWarp(ref_five, given_pts).transform(reference.skin.vertices)
-            jobs.append((start, reference.skin.faces, posed.vertices, posed.faces))
-            job_truth.append((back, true))
-            print(f"SIMPOP_{i:02d} pose {seed}: automatic {verdict_a}, 5 landmarks {verdict_g}", flush=True)
-    results = meshmonk_jobs(peer, jobs)
-    if results is not None:
-        for (v, wall), (back, true) in zip(results, job_truth):
+            runs = ((auto, None), (given, dict(zip(FIVE, given_pts))))[:1 if seed >= landmark_poses else 2]
+            for tally, lms in runs:
+                r, msg, wall, cpu, _ = run_fit(posed, reference, lms)
+                err = None if r is None else np.linalg.norm(our_landmarks(r, names, back) - true, axis=1)
+                verdicts.append(tally.add(err, wall, cpu, msg))
+            if seed < landmark_poses:
+                start = SimilarityWarp(ref_five, given_pts).transform(reference.skin.vertices)
+                jobs.append((start, reference.skin.faces, posed.vertices, posed.faces))
+                backs.append(back)
+            print(f"SIMPOP_{i:02d} pose {seed}: automatic {verdicts[0]}"
+                  + (f", 5 landmarks {verdicts[1]}" if len(verdicts) > 1 else ""), flush=True)
+        results = meshmonk_jobs(peer, jobs) if have_peer and jobs else None
+        have_peer = have_peer and (results is not None or not jobs)
+        for (v, wall, cpu), back in zip(results or [], backs):
             pts = ref_lm.points.positions(reference.skin.with_vertices(v))[idx][truth.held_out]
-            monk.add(np.linalg.norm(sim.apply(back, pts) - true, axis=1), wall)
-    print(f"\nSIMPOP faces {faces} × poses {poses}; errors (mm) at the {truth.held_out.sum()} truth landmarks besides "
-          f"the five, over the right fits; right = median < {RIGHT_MM:.0f} mm")
-    print("| method | right | refused | wrong, accepted | median mm | p90 mm | wall s (median) | wall s (total) |")
+            monk.add(np.linalg.norm(sim.apply(back, pts) - true, axis=1), wall, cpu)
+        table(f"after {i} of {faces} faces × {poses} poses", truth, (auto, given) + ((monk,) if have_peer else ()))
+
+
+def table(title: str, truth, tallies) -> None:
+    print(f"\nSIMPOP, {title} ({time.strftime('%H:%M UTC', time.gmtime())}, load {os.getloadavg()[0]:.1f}); "
+          f"errors (mm) at the {truth.held_out.sum()} truth landmarks besides the five, over the right fits; right "
+          f"= median < {RIGHT_MM:.0f} mm")
+    print("| method | right | refused | wrong, accepted | median mm | p90 mm | wall s (median) | CPU s (median) |")
     print("|---|---|---|---|---|---|---|---|")
-    for t in (auto, given) + ((monk,) if results is not None else ()):
+    for t in tallies:
         print(t.row())
-    for msg in sorted(set(auto.messages))[:5]:
-        print("refusal:", msg[:300])
+    for msg in sorted(set(tallies[0].messages))[:3]:
+        print("automatic refusal:", msg[:300])
+    print(flush=True)
 
 
 def rvcg(reference) -> None:
@@ -220,14 +238,15 @@ def rvcg(reference) -> None:
         scan, _ = read_mesh(SCANS / "rvcg" / f"{stem}.obj")
         rows = list(csv.DictReader(open(SCANS / "rvcg" / f"{stem}_landmarks.csv")))
         true = {r["name"]: np.array([float(r[a]) for a in "xyz"]) for r in rows}
-        r, msg, wall = run_fit(scan, reference)
+        r, msg, wall, cpu, _ = run_fit(scan, reference)
         if r is None:
             print(f"{stem}: refused ({msg[:200]}), {wall:.1f} s")
             continue
         got = our_landmarks(r, list(true), np.eye(4))
         err = np.linalg.norm(got - np.array(list(true.values())), axis=1)
         print(f"{stem}: " + ", ".join(f"{n} {e:.1f}" for n, e in zip(true, err))
-              + f"; median {np.median(err):.2f}, max {err.max():.2f} mm, {wall:.1f} s")
+              + f"; median {np.median(err):.2f}, max {err.max():.2f} mm, {wall:.1f} s wall, {cpu:.1f} s CPU"
+              + (f" (self-check refused: {msg[:150]})" if msg else ""))
 
 
 def big_scan(reference) -> None:
@@ -240,9 +259,7 @@ def big_scan(reference) -> None:
     scan = Mesh(*trimesh.remesh.subdivide_to_size(cut.vertices, cut.faces, max_edge=EDGE_MM), "one-view scan")
     posed, _ = random_pose(scan, seed=7)
     Surface(Mesh(posed.vertices[:3], np.array([[0, 1, 2]])))     # open3d imported before the timing
-    t, c = time.perf_counter(), time.process_time()
-    r, msg, _ = run_fit(posed, reference)
-    wall, cpu = time.perf_counter() - t, time.process_time() - c
+    r, msg, wall, cpu, _ = run_fit(posed, reference)
     stages = {} if r is None else {k: round(v, 2) for k, v in r.timings.items()}
     print(f"\none-view scan {len(scan.faces)} triangles, automatic, random pose: wall {wall:.2f} s, CPU {cpu:.2f} s"
           + (f", refused: {msg[:200]}" if r is None else "") + f"; stages {json.dumps(stages)}")
@@ -253,6 +270,9 @@ def main() -> None:
     ap.add_argument("--faces", type=int, default=30)
     ap.add_argument("--poses", type=int, default=5)
     ap.add_argument("--peer", default="/tmp/peers/bin/python")
+    ap.add_argument("--landmark-poses", type=int, default=99,
+                    help="run the five-landmark fit and MeshMonk on the first N poses of each face only (both start "
+                         "from the landmarks' similarity, so the pose changes little for them)")
     ap.add_argument("--skip", default="", help="comma list of parts to skip: simpop, rvcg, big")
     args = ap.parse_args()
     if not SIMPOP.exists():
@@ -262,12 +282,12 @@ def main() -> None:
           f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
     reference = load_reference()
     skip = set(args.skip.split(","))
-    if "simpop" not in skip:
-        simpop(reference, args.faces, args.poses, args.peer)
     if "rvcg" not in skip:
         rvcg(reference)
     if "big" not in skip:
         big_scan(reference)
+    if "simpop" not in skip:
+        simpop(reference, args.faces, args.poses, args.peer, min(args.landmark_poses, args.poses))
     print(f"load average at the end {os.getloadavg()[0]:.1f}")
 
 
