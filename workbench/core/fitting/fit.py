@@ -26,6 +26,7 @@ from workbench.core.fitting.surface import Surface
 from workbench.core.geometry import similarity as sim
 from workbench.core.geometry.mesh import Mesh
 from workbench.core.geometry.warp import SimilarityWarp, ThinPlateSpline
+from workbench.core.model.head import HeadModel
 
 # TPS smoothing λ (mm): a little relaxation so one slightly wrong pair cannot pull a spike into the skin.
 SMOOTHING = 0.5
@@ -247,7 +248,7 @@ class HeadFit:
         self.pred: LandmarkPrediction | None = None
         self.points = np.zeros((0, 3))                # scan samples for the distance figures (working frame)
         self.point_normals = np.zeros((0, 3))
-        self.warp = None                              # the current TPS reference → working frame
+        self.warp: ThinPlateSpline | None = None      # the current TPS reference → working frame
         self.skin: Mesh | None = None                 # the current skin (working frame)
         self.initial_skin: np.ndarray | None = None
         self.distances: list = []
@@ -255,8 +256,8 @@ class HeadFit:
         self.meshes: FeatureMeshes | None = None
         self.records: list = []
         self.convergence: list = []
-        self.dense_result = None
-        self.head = None
+        self.dense_result: dense_stage.DenseResult | None = None
+        self.head: HeadModel | None = None
         self.scan_final: Mesh | None = None
         self.confidence: FitConfidence | None = None
 
@@ -271,6 +272,7 @@ class HeadFit:
             self.dense_correspondence()
         self.final_head()
         self.self_check()
+        assert self.pred is not None, "initial_landmarks() sets it"
         return FitResult(self.head, self.pred, self.records, self.distances, self.steps.timings, self.to_final,
                          self.alignment, self.convergence, self.warnings, self.scan_final, self.unit,
                          self.initial_skin, self.scan_std, self.dense_result, self.confidence)
@@ -283,6 +285,7 @@ class HeadFit:
     def pose(self) -> None:
         """The working frame: the scan in the reference's standard frame and size (landmarks transfer best
         there); the head is brought to the scan's true size at the end when the unit is known."""
+        assert self.surface_raw is not None, "prepare() first"   # run() calls the stages in order
         if self.placed:
             self.to_std, self.given = _placed_pose(self.reference, self.placed, self.surface_raw)
         else:
@@ -309,12 +312,14 @@ class HeadFit:
 
     def initial_landmarks(self) -> None:
         """L*: the placed landmarks and the rest predicted (§6.1), or the automatic pose's proposals."""
+        assert self.scan is not None and self.surface_raw is not None, "prepare() first"
         self.scan_std = Mesh(sim.apply(self.to_std, self.scan.vertices), self.surface_raw.mesh.faces, self.scan.name)
         self.surface = Surface(self.scan_std)
         if self.placed:
             placed = {n: sim.apply(self.to_std, np.asarray(self.placed[n], float)[None])[0] for n in self.given}
             self.pred = predict_landmarks(self.reference, placed, self.surface)
         else:  # reference landmarks through an affine refinement of the pose (a longer/wider face), then snapped
+            assert self.alignment is not None and self.alignment.affine is not None, "pose() sets it"
             aff = self.alignment.affine @ np.linalg.inv(self.to_std)          # working frame → reference
             pos, ok, dist, conf = propose_landmarks(self.alignment, aff, self.names, self.ref_pos, self.ref_n,
                                                     self.surface)
@@ -325,6 +330,7 @@ class HeadFit:
 
     def initial_warp(self) -> None:
         """TPS reference landmarks → L*, and the scan samples every later distance figure uses."""
+        assert self.scan is not None and self.surface is not None and self.pred is not None, "initial_landmarks()"
         n = min(self.sample_points, max(2000, len(self.scan.faces)))
         self.points, faces = self.surface.sample(n, seed=1)
         self.point_normals = self.surface.normals[faces]
@@ -340,6 +346,8 @@ class HeadFit:
 
     def iterate(self, it: int) -> None:
         """One feature-mesh refinement (refine.py), the TPS through all pairs, and the convergence figure."""
+        assert self.meshes is not None and self.warp is not None, "initial_warp() first"
+        assert self.surface is not None and self.skin is not None, "initial_warp() first"
         m = self.meshes
         f_vertices = np.where(m.accepted[:, None], self.warp.transform(np.nan_to_num(m.source)), m.target)
         self.meshes, rec = refine_once(m, f_vertices, self.surface, self.skin, self.reference.skin, it)
@@ -360,6 +368,7 @@ class HeadFit:
                    f"{summary['median_mm']:.2f} mm")
 
     def dense_correspondence(self) -> None:
+        assert self.pred is not None and self.skin is not None and self.surface is not None, "initial_warp() first"
         fixed = np.array([self.names.index(n) for n in self.given], int)   # placed landmarks stay where put
         pins = (self.reference.skin_landmarks.points.subset(fixed), self.pred.positions[fixed])
         self.dense_result = dense_stage.dense_fit(self.skin, self.surface, reference=self.reference.skin, pins=pins)
@@ -374,6 +383,8 @@ class HeadFit:
 
     def final_head(self) -> None:
         """The whole head at the scan's size, its frame, per-vertex scan distance and landmark status."""
+        assert self.scan is not None and self.surface_raw is not None, "prepare() first"
+        assert self.skin is not None and self.meshes is not None, "initial_warp() first"
         if self.dense:
             head = _head_following(self.reference, self.skin.vertices, self.unit)
         else:
@@ -397,6 +408,7 @@ class HeadFit:
 
     def self_check(self) -> None:
         """The confidence from independent evidence (confidence.py), kept in the head's metadata."""
+        assert self.head is not None and self.scan_final is not None, "final_head() first"
         check = FitAssessment(self.head, self.reference, Surface(self.scan_final), alignment=self.alignment,
                               placed=self.given, unit_doubted=self.unit_doubted, relative_scale=self.rel_scale)
         self.confidence = check.run()
@@ -404,6 +416,7 @@ class HeadFit:
         self.steps("self_check", self.confidence.summary())
 
     def _distances(self) -> tuple[dict, np.ndarray]:
+        assert self.skin is not None, "initial_warp() sets it"
         d, ok = metrics.scan_to_skin(self.points, self.point_normals, self.skin)
         d = d * self.unit
         return metrics.summary(d, ok), np.where(ok, d, np.nan)

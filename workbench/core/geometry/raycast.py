@@ -31,12 +31,15 @@ class RayScene:
         self.scene = o3d.t.geometry.RaycastingScene()
         for mesh in meshes:
             if len(mesh.faces):
-                self.scene.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices).astype(np.float32)),
-                                         o3d.core.Tensor(np.asarray(mesh.faces).astype(np.uint32)))
+                # open3d's stubs require dtype and device; both default at runtime (as _tensor below)
+                vertices = o3d.core.Tensor(np.asarray(mesh.vertices).astype(np.float32))  # type: ignore[call-overload]
+                faces = o3d.core.Tensor(np.asarray(mesh.faces).astype(np.uint32))  # type: ignore[call-overload]
+                self.scene.add_triangles(vertices, faces)
 
     def _tensor(self, array: np.ndarray):
-        # float32 as open3d needs; no copy when the caller's array already is (Surface.closest's queries)
-        return self._o3d.core.Tensor(np.ascontiguousarray(array, dtype=np.float32))
+        # float32 as open3d needs; no copy when the caller's array already is (Surface.closest's queries).
+        # The ignore: open3d's stubs require dtype and device, which default at runtime.
+        return self._o3d.core.Tensor(np.ascontiguousarray(array, dtype=np.float32))  # type: ignore[call-overload]
 
     def _rays(self, origins: np.ndarray, directions: np.ndarray):
         origins = np.asarray(origins).reshape(-1, 3)
