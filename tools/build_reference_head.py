@@ -14,12 +14,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-
-TOOLS = Path(__file__).resolve().parent
-ROOT = TOOLS.parent
-sys.path[:0] = [str(TOOLS), str(ROOT)]
-
-from reference_calibrate import (  # noqa: E402
+from reference_calibrate import (
     AGE,
     ROUNDS,
     calibration_warp,
@@ -29,8 +24,8 @@ from reference_calibrate import (  # noqa: E402
     warp_makehuman,
     z_scores,
 )
-from reference_fit import crown_masks, fit_bones, remove_bone_teeth, thickness_targets  # noqa: E402
-from reference_skin import (  # noqa: E402
+from reference_fit import crown_masks, fit_bones, remove_bone_teeth, thickness_targets
+from reference_skin import (
     NECK_BELOW_GN,
     apply_frame,
     head_skin,
@@ -39,7 +34,7 @@ from reference_skin import (  # noqa: E402
     region_masks,
     rotation_x,
 )
-from reference_sources import (  # noqa: E402
+from reference_sources import (
     ANNY,
     JAW_STL,
     M_TO_MM,
@@ -52,13 +47,16 @@ from reference_sources import (  # noqa: E402
     read_stl,
 )
 
-from workbench.core.geometry.mesh import Mesh, SurfacePoints  # noqa: E402
-from workbench.core.geometry.warp import SimilarityWarp  # noqa: E402
-from workbench.core.io.headfile import save_head  # noqa: E402
-from workbench.core.model.head import HeadModel, LandmarkSet  # noqa: E402
-from workbench.core.reference.feature_mesh_rules import feature_triangulation  # noqa: E402
-from workbench.core.reference.landmark_rules import SKIN_NAMES, place_skin_landmarks  # noqa: E402
-from workbench.core.reference.skull_rules import SKULL_NAMES, mesh_of, place_skull_landmarks  # noqa: E402
+from workbench.core.geometry.mesh import Mesh, SurfacePoints
+from workbench.core.geometry.warp import SimilarityWarp
+from workbench.core.io.headfile import save_head
+from workbench.core.model.head import HeadModel, LandmarkSet
+from workbench.core.reference.feature_mesh_rules import feature_triangulation
+from workbench.core.reference.landmark_rules import SKIN_NAMES, place_skin_landmarks
+from workbench.core.reference.skull_rules import SKULL_NAMES, mesh_of, place_skull_landmarks
+
+TOOLS = Path(__file__).resolve().parent   # the sibling modules above import from here (sys.path[0])
+ROOT = TOOLS.parent
 
 BUILD_VERSION = "1.1"
 PAIRS = {"vertex": "v", "glabella": "g", "nasion": "n", "subspinale": "sn", "prosthion": "ls",
