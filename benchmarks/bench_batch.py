@@ -17,13 +17,12 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))   # the synthetic-scan helpers
+from workbench.commands.batch import collect_items, run_batch, run_item
+from workbench.core.io.meshio import write_mesh
+from workbench.core.reference.heads import load_reference
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))   # tests/fitting_synth.py
 from fitting_synth import face_scan, smooth_warp, truth_landmarks  # noqa: E402
-
-from workbench.commands.batch import collect_items, run_batch, run_item  # noqa: E402
-from workbench.core.io.meshio import write_mesh  # noqa: E402
-from workbench.core.reference.heads import load_reference  # noqa: E402
 
 
 def make_scans(folder: Path, n: int) -> None:

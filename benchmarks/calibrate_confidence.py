@@ -20,17 +20,16 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from workbench.core.errors import InputError
+from workbench.core.fitting import fit_head
+from workbench.core.fitting.confidence import is_face_landmark
+from workbench.core.fitting.surface import Surface
+from workbench.core.geometry.mesh import Mesh
+from workbench.core.io.meshio import read_mesh
+from workbench.core.reference.heads import load_reference
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))   # tests/fitting_synth.py
 from fitting_synth import crop, face_crops, face_scan, random_pose, smooth_warp, truth_landmarks  # noqa: E402
-
-from workbench.core.errors import InputError  # noqa: E402
-from workbench.core.fitting import fit_head  # noqa: E402
-from workbench.core.fitting.confidence import is_face_landmark  # noqa: E402
-from workbench.core.fitting.surface import Surface  # noqa: E402
-from workbench.core.geometry.mesh import Mesh  # noqa: E402
-from workbench.core.io.meshio import read_mesh  # noqa: E402
-from workbench.core.reference.heads import load_reference  # noqa: E402
 
 SCANS = Path(__file__).resolve().parents[2] / "shared" / "data" / "scans"
 SIMPOP = SCANS / "meshmonk-simpop"

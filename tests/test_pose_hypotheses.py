@@ -5,24 +5,19 @@ Synthetic scans come from the reference head (truth known); the SIMPOP faces (Me
 used when ../shared is present, their truth being the five template landmarks carried by vertex numbering."""
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+from fitting_synth import face_scan, random_pose, smooth_warp, truth_landmarks
 from scipy.spatial.transform import Rotation
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fitting_synth import face_scan, random_pose, smooth_warp, truth_landmarks  # noqa: E402
-
-from workbench.core.fitting import fit as fitmod  # noqa: E402
-from workbench.core.fitting import hypotheses as hyp  # noqa: E402
-from workbench.core.fitting.align import align_scan  # noqa: E402
-from workbench.core.fitting.predict import SNAP_MM, reference_landmarks, snap  # noqa: E402
-from workbench.core.fitting.regions import propose_landmarks  # noqa: E402
-from workbench.core.fitting.surface import Surface  # noqa: E402
-from workbench.core.geometry import similarity as sim  # noqa: E402
-from workbench.core.geometry.mesh import Mesh, barycentric_of  # noqa: E402
+from workbench.core.fitting import fit as fitmod
+from workbench.core.fitting import hypotheses as hyp
+from workbench.core.fitting.align import align_scan
+from workbench.core.fitting.predict import SNAP_MM, reference_landmarks, snap
+from workbench.core.fitting.regions import propose_landmarks
+from workbench.core.fitting.surface import Surface
+from workbench.core.geometry import similarity as sim
+from workbench.core.geometry.mesh import Mesh, barycentric_of
 
 FIVE = ["en_r", "en_l", "prn", "ch_r", "ch_l"]
 
