@@ -2,19 +2,15 @@
 from __future__ import annotations
 
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from fitting_synth import GIVEN, crop, face_crops, face_scan, random_pose, smooth_warp, truth_landmarks
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fitting_synth import GIVEN, crop, face_crops, face_scan, random_pose, smooth_warp, truth_landmarks  # noqa: E402
-
-from workbench.core.errors import InputError  # noqa: E402
-from workbench.core.fitting import fit as fitmod  # noqa: E402
-from workbench.core.fitting import fit_head  # noqa: E402
-from workbench.core.fitting.confidence import (  # noqa: E402
+from workbench.core.errors import InputError
+from workbench.core.fitting import fit as fitmod
+from workbench.core.fitting import fit_head
+from workbench.core.fitting.confidence import (
     THRESHOLD,
     Check,
     FitConfidence,
@@ -22,8 +18,8 @@ from workbench.core.fitting.confidence import (  # noqa: E402
     head_sized_parts,
     ramp,
 )
-from workbench.core.geometry.mesh import Mesh  # noqa: E402
-from workbench.core.reference.heads import load_reference  # noqa: E402
+from workbench.core.geometry.mesh import Mesh
+from workbench.core.reference.heads import load_reference
 
 EYES_NOSE = ("ex_r", "ex_l", "en_r", "en_l", "prn")
 CHECKS = {"residual", "explained", "landmark_coverage", "mirror", "asymmetry", "proportions", "wild_measurements",
