@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import struct
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +40,16 @@ def read_gltf(path) -> Mesh:
         raise MeshReadError(f"{path} contains no mesh primitives.")
     name = doc["meshes"][0].get("name", "") if doc.get("meshes") else ""
     return Mesh(np.vstack(parts_v), np.vstack(parts_f), name or path.stem)
+
+
+def read_gltf_arrays(path) -> tuple[dict, Callable[[int], np.ndarray]]:
+    """(the glTF document (JSON as dicts), ``accessor(index)`` -> (count, width) array) of a .glb or .gltf file:
+    everything :class:`GlbBuilder` writes (morph targets, animation keys) read back, checked as ``read_gltf``
+    checks it."""
+    path = Path(path)
+    doc, binary = _gltf_document(path)
+    buffers = [_gltf_buffer(path, doc, i, b, binary) for i, b in enumerate(doc.get("buffers", []))]
+    return doc, lambda index: _accessor(doc, buffers, index, path)
 
 
 def _gltf_document(path: Path):

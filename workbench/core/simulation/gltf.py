@@ -2,13 +2,10 @@
 animation whose weights switch the targets on in turn (built by core/io/gltf.GlbBuilder, the one GLB writer)."""
 from __future__ import annotations
 
-import json
-import struct
-
 import numpy as np
 
 from workbench.core.errors import InputError
-from workbench.core.io.gltf import FLOAT, GlbBuilder
+from workbench.core.io.gltf import GlbBuilder, read_gltf_arrays
 
 MAX_TARGETS = 240          # more frames are subsampled evenly (viewers slow down with many targets)
 
@@ -35,23 +32,15 @@ def write_glb(path, faces: np.ndarray, frames: np.ndarray, times: np.ndarray, na
 
 
 def read_glb(path) -> dict:
-    """Read back what ``write_glb`` wrote: base (V,3), faces (F,3), targets (T,V,3), times (T+1,), weights."""
-    raw = open(path, "rb").read()
-    magic, version, total = struct.unpack_from("<4sII", raw, 0)
-    if magic != b"glTF" or version != 2 or total != len(raw):
-        raise InputError(f"{path} is not a glTF 2.0 binary (GLB) file.")
-    jlen, = struct.unpack_from("<I", raw, 12)
-    doc = json.loads(raw[20:20 + jlen])
-    blen, = struct.unpack_from("<I", raw, 20 + jlen)
-    binary = raw[28 + jlen:28 + jlen + blen]
+    """Read back what ``write_glb`` wrote: base (V,3), faces (F,3), targets (T,V,3), times (T+1,), weights
+    (T+1, T), and the glTF document (through core/io/gltf, the one glTF reader)."""
+    doc, accessor = read_gltf_arrays(path)
+    if "animations" not in doc or not doc.get("meshes"):
+        raise InputError(f"{path} is not an animation written by Head Shop (no mesh or no animation).")
 
     def get(i):
-        acc = doc["accessors"][i]
-        view = doc["bufferViews"][acc["bufferView"]]
-        dtype = np.float32 if acc["componentType"] == FLOAT else np.uint32
-        width = {"SCALAR": 1, "VEC3": 3}[acc["type"]]
-        arr = np.frombuffer(binary, dtype, acc["count"] * width, view["byteOffset"])
-        return arr.reshape(-1, 3) if width == 3 else arr
+        arr = accessor(i)
+        return arr.reshape(-1) if arr.shape[1] == 1 else arr
 
     prim = doc["meshes"][0]["primitives"][0]
     sampler = doc["animations"][0]["samplers"][0]
