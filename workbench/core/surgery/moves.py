@@ -111,7 +111,7 @@ class SurgicalPlan:
 
     def as_dict(self) -> dict:
         """The plan as JSON values (for the head's history and the metrics)."""
-        out = {name: float(getattr(self, name)) for name in LIMITS}
+        out: dict = {name: float(getattr(self, name)) for name in LIMITS}
         out["autorotation"] = bool(self.autorotation)
         out["free_segments"] = [asdict(s) for s in self.free_segments]
         return out

@@ -14,6 +14,7 @@ import numpy as np
 
 from workbench.core.errors import Cancelled
 from workbench.core.geometry.mesh import closest_points
+from workbench.core.model.head import HeadModel
 from workbench.core.model.muscles import rebuild_muscles
 from workbench.core.surgery.moves import SurgicalPlan
 from workbench.core.surgery.segments import BoneSegments
@@ -43,8 +44,8 @@ RATIOS["mandible_setback"] = RATIOS["mandible_advance"]
 class SurgeryResult:
     """The operated ``head``, the ``plan``, the soft tissue's solve and the checks and changes (``metrics()``)."""
 
-    head: object
-    before: object
+    head: HeadModel
+    before: HeadModel
     plan: SurgicalPlan
     autorotation_deg: float
     steps: int
