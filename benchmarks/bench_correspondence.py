@@ -145,6 +145,20 @@ class Tally:
         self.wrong += 1
         return f"WRONG (median {np.median(err):.0f} mm)"
 
+    def state(self) -> dict:
+        return {"label": self.label, "right": self.right, "refused": self.refused, "wrong": self.wrong,
+                "refused_right": self.refused_right, "errors": [e.tolist() for e in self.errors],
+                "walls": self.walls, "cpus": self.cpus, "messages": self.messages}
+
+    def merge(self, state: dict) -> None:
+        """Add the counts and records of another run (``state()`` saved as JSON)."""
+        for k in ("right", "refused", "wrong", "refused_right"):
+            setattr(self, k, getattr(self, k) + state[k])
+        self.errors += [np.array(e) for e in state["errors"]]
+        self.walls += state["walls"]
+        self.cpus += state["cpus"]
+        self.messages += state["messages"]
+
     def row(self) -> str:
         e = np.concatenate(self.errors) if self.errors else np.array([np.nan])
         w = np.array(self.walls) if self.walls else np.array([np.nan])
@@ -175,7 +189,7 @@ def meshmonk_jobs(peer: str, jobs: list) -> list | None:
         return [(res[f"v{k}"], *res[f"t{k}"]) for k in range(len(jobs))]
 
 
-def simpop(reference, faces: int, poses: int, peer: str, landmark_poses: int) -> None:
+def simpop(reference, faces: range, poses: int, peer: str, landmark_poses: int, save: str = "") -> None:
     template, _ = read_mesh(SIMPOP / "Template.ply")
     five = np.loadtxt(SIMPOP / "TemplateLandmarks.csv", delimiter=",")
     t0 = time.perf_counter()
@@ -189,7 +203,7 @@ def simpop(reference, faces: int, poses: int, peer: str, landmark_poses: int) ->
     idx = [lm_names.index(n) for n in truth.names]
     ref_five = ref_lm.points.positions(reference.skin)[[lm_names.index(n) for n in FIVE]]
     have_peer = True
-    for i in range(1, faces + 1):
+    for i in faces:
         face, _ = read_mesh(SIMPOP / f"SIMPOP_{i:02d}.ply")
         true = truth.on(face)[truth.held_out]
         names = [n for n, h in zip(truth.names, truth.held_out) if h]
@@ -215,12 +229,18 @@ def simpop(reference, faces: int, poses: int, peer: str, landmark_poses: int) ->
         for (v, wall, cpu), back in zip(results or [], backs):
             pts = ref_lm.points.positions(reference.skin.with_vertices(v))[idx][truth.held_out]
             monk.add(np.linalg.norm(sim.apply(back, pts) - true, axis=1), wall, cpu)
-        table(f"after {i} of {faces} faces × {poses} poses", truth, (auto, given) + ((monk,) if have_peer else ()))
+        tallies = (auto, given) + ((monk,) if have_peer else ())
+        table(f"faces {faces.start}-{i} of {faces.start}-{faces.stop - 1} × {poses} poses", truth.held_out.sum(),
+              tallies)
+        if save:
+            Path(save).write_text(json.dumps({"faces": [faces.start, i], "poses": poses,
+                                              "held_out": int(truth.held_out.sum()),
+                                              "tallies": [t.state() for t in tallies]}))
 
 
-def table(title: str, truth, tallies) -> None:
+def table(title: str, held_out: int, tallies) -> None:
     print(f"\nSIMPOP, {title} ({time.strftime('%H:%M UTC', time.gmtime())}, load {os.getloadavg()[0]:.1f}); "
-          f"errors (mm) at the {truth.held_out.sum()} truth landmarks besides the five, over the right fits; right "
+          f"errors (mm) at the {held_out} truth landmarks besides the five, over the right fits; right "
           f"= median < {RIGHT_MM:.0f} mm")
     print("| method | right | refused | wrong, accepted | median mm | p90 mm | wall s (median) | CPU s (median) |")
     print("|---|---|---|---|---|---|---|---|")
@@ -229,6 +249,17 @@ def table(title: str, truth, tallies) -> None:
     for msg in sorted(set(tallies[0].messages))[:3]:
         print("automatic refusal:", msg[:300])
     print(flush=True)
+
+
+def merge(paths: list) -> None:
+    """One table from the JSON records of several runs (e.g. faces 1-15 and 16-30 in two processes)."""
+    runs = [json.loads(Path(p).read_text()) for p in paths]
+    tallies: dict = {}
+    for run in runs:
+        for st in run["tallies"]:
+            tallies.setdefault(st["label"], Tally(st["label"])).merge(st)
+    spans = ", ".join(f"{r['faces'][0]}-{r['faces'][1]}" for r in runs)
+    table(f"faces {spans} × {runs[0]['poses']} poses (merged)", runs[0]["held_out"], list(tallies.values()))
 
 
 def rvcg(reference) -> None:
@@ -266,7 +297,10 @@ def big_scan(reference) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--faces", type=int, default=30)
+    ap.add_argument("--faces", type=int, default=30, help="the last face (SIMPOP_01 … SIMPOP_30)")
+    ap.add_argument("--first", type=int, default=1, help="the first face (to split a run over processes)")
+    ap.add_argument("--save", default="", help="write the SIMPOP records to this JSON file after every face")
+    ap.add_argument("--merge", nargs="+", default=[], help="print one table from saved JSON files and stop")
     ap.add_argument("--poses", type=int, default=5)
     ap.add_argument("--peer", default="/tmp/peers/bin/python")
     ap.add_argument("--landmark-poses", type=int, default=99,
@@ -274,6 +308,9 @@ def main() -> None:
                          "from the landmarks' similarity, so the pose changes little for them)")
     ap.add_argument("--skip", default="", help="comma list of parts to skip: simpop, rvcg, big")
     args = ap.parse_args()
+    if args.merge:
+        merge(args.merge)
+        return
     if not SIMPOP.exists():
         print(f"no data at {SIMPOP}: nothing to measure")
         return
@@ -286,7 +323,8 @@ def main() -> None:
     if "big" not in skip:
         big_scan(reference)
     if "simpop" not in skip:
-        simpop(reference, args.faces, args.poses, args.peer, min(args.landmark_poses, args.poses))
+        simpop(reference, range(args.first, args.faces + 1), args.poses, args.peer,
+               min(args.landmark_poses, args.poses), args.save)
     print(f"load average at the end {os.getloadavg()[0]:.1f}")
 
 
