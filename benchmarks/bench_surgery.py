@@ -3,8 +3,8 @@
 For each single move the table gives the soft landmark's move over its bone's move along the move's axis (z for
 advances, y for vertical moves), the published range where the literature gives one, the ratio of the solve's
 rigid start (every skin vertex moved with its tissue frame: the baseline the springs improve on), the solve's
-time and steps (set-up apart), folded skin triangles, bone or tooth vertices through the outer skin and those
-pressing through the mouth's lining (the inner lips and vestibule, where the skin mesh stands for mucosa).
+time and steps (set-up apart), folded skin triangles and bone vertices through the skin (alveolar bone within
+6 mm of the teeth apart: it borders the mouth, whose gums the mesh does not model).
 
     python benchmarks/bench_surgery.py [--sex f m]
 """
@@ -31,7 +31,9 @@ MOVES = [
      [("sn", "subspinale", None), ("ls", "upper_incisor", None)]),
     ("genioplasty advance 5", SurgicalPlan(genioplasty_advance=5), Z, [r[:3] for r in RATIOS["genioplasty_advance"]]),
     ("genioplasty lengthen 4", SurgicalPlan(genioplasty_lengthen=4), Y, [("gn", "menton", None)]),
-    ("mandible rotate 4°", SurgicalPlan(mandible_rotate=4), Z, [("pg", "pogonion", None)]),
+    ("mandible rotate -3°", SurgicalPlan(mandible_rotate=-3), Z, [("pg", "pogonion", None)]),
+    ("bimax: Le Fort 4 + BSSO 6", SurgicalPlan(maxilla_advance=4, mandible_advance=6), Z,
+     [("sn", "subspinale", None), ("pg", "pogonion", None)]),
 ]
 
 
@@ -48,8 +50,7 @@ def main() -> int:
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}, numpy {np.__version__}")
     print(f"{'head':4s} {'move':24s} {'soft/hard':>20s} {'soft mm':>8s} {'hard mm':>8s} {'ratio':>6s} "
-          f"{'published':>10s} {'in':>3s} {'rigid':>6s} {'solve s':>8s} {'steps':>6s} {'folds':>5s} {'through':>7s} "
-          f"{'lining':>6s}")
+          f"{'published':>10s} {'in':>3s} {'rigid':>6s} {'solve s':>8s} {'steps':>6s} {'folds':>5s} {'through':>7s}")
     inside = total = 0
     for sex in args.sex:
         head = load_reference(sex)
@@ -77,7 +78,7 @@ def main() -> int:
                     pub, flag = "—", ""
                 print(f"{sex:4s} {label:24s} {soft + '/' + hard:>20s} {s:8.2f} {h:8.2f} {ratio:6.2f} {pub:>10s} "
                       f"{flag:>3s} {r0:6.2f} {result.seconds['solve_s']:8.2f} {result.steps:6d} {result.folds:5d} "
-                      f"{result.bone_through_skin:7d} {result.bone_into_lining:6d}")
+                      f"{result.bone_through_skin:7d}")
     print(f"ratios inside the published range: {inside} of {total}")
     return 0
 

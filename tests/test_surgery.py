@@ -100,6 +100,12 @@ def test_moves_past_the_anatomy_are_refused(move):
         SurgicalPlan(**{move: 40.0})
 
 
+def test_a_closing_rotation_that_drives_the_teeth_together_is_refused(head, solver):
+    with pytest.raises(InputError, match="up into the upper teeth"):
+        operate(head, SurgicalPlan(mandible_rotate=5), solver)
+    operate(head, SurgicalPlan(mandible_rotate=5, maxilla_impaction=5, autorotation=False), solver)   # room made
+
+
 def test_a_cut_plane_that_misses_the_bone_is_refused(head):
     plane = CutPlane((0.0, -300.0, 0.0), (0.0, -1.0, 0.0))            # 300 mm below the head
     plan = SurgicalPlan(free_segments=(FreeSegment("mandible", plane, (0.0, 0.0, 3.0)),))
@@ -129,6 +135,10 @@ def test_headshop_surgery_writes_the_head_and_exports(tmp_path, capsys):
     assert {r[1] for r in rows[1:]} == {"skin", "skull"} and len(rows) == 1 + 60 + 22
     data = json.loads(metrics.read_text())
     assert data["skin_folds"] == 0 and data["landmarks"]["pogonion"]["dz"] == pytest.approx(9.0)
+    assert data["bone_through_skin"] == 0
+    change = {m["id"]: m for m in data["measurements"]}
+    assert change["t-gn-t"]["change"] > 3.0                             # the arc round the chin grows with it;
+    assert abs(change["en-en"]["change"]) < 0.05                         # the eyes do not move
     assert skin.stat().st_size > 0
     assert main(["measure", str(out)]) == 0
 

@@ -35,8 +35,11 @@ def register(sub) -> None:
     p.add_argument("--export-skin", metavar="S.ply", help="also write the operated skin (.ply/.obj/.stl/.off)")
     p.add_argument("--export-landmarks", metavar="L.csv",
                    help="also write the landmarks, skin and skull: name,layer,x,y,z (mm, standard frame)")
-    p.add_argument("--metrics", metavar="M.json", help="write the plan, checks, soft-to-hard ratios and the "
-                   "landmark changes as JSON")
+    p.add_argument("--metrics", metavar="M.json", help="write the plan, checks, soft-to-hard ratios, the "
+                   "landmark and measurement changes as JSON")
+    p.add_argument("--picture", metavar="P.png", help="before and after in right profile at one scale (orthographic) "
+                   "and the skin's change in mm as a colour map")
+    p.add_argument("--view", default="right", help="the picture's view (default right profile; three-quarter, ...)")
     p.set_defaults(func=run)
 
 
@@ -91,6 +94,57 @@ def write_landmarks_csv(head, path) -> None:
                 writer.writerow([name, layer] + [f"{c:.4f}" for c in p])
 
 
+def write_picture(result, path, view: str = "right"):
+    """Before, after (one scale: the camera framed on both skins, orthographic) and the change map, side by side."""
+    import numpy as np
+    from PIL import Image
+
+    from workbench.core.io.atomic import atomic_path
+    from workbench.render.pictures import caption_row, render_head
+
+    frame = np.vstack([result.before.skin.vertices, result.head.skin.vertices])
+    common = {"view": view, "size": (640, 640), "parallel": True, "frame_points": frame}
+    images = [render_head(result.before, **common), render_head(result.head, **common),
+              render_head(result.head, scalars=result.skin_change, scalar_title="skin change (mm)", **common)]
+    images.append(profile_overlay(result.before, result.head, images[0].shape[:2]))
+    sheet = caption_row(images, ["before", "after: " + ", ".join(result.plan.moved_parts()),
+                                 f"skin change, up to {result.skin_change.max():.1f} mm",
+                                 "midline profiles: before grey, after red"])
+    with atomic_path(path) as tmp:
+        Image.fromarray(sheet).save(tmp, format="PNG")
+    return path
+
+
+def midline_profile(head, step: float = 0.5):
+    """(n, 2) (z, y) mm: the face's outline on the midline, seen from the front (rays along -z at x = 0)."""
+    from workbench.core.reference.surface_probe import Probe, front_profile
+
+    lo, hi = head.skin.vertices[:, 1].min(), head.skin.vertices[:, 1].max()
+    return front_profile(Probe(head.skin), lo, hi, step=step)[:, [2, 1]]
+
+
+def profile_overlay(before, after, shape):
+    """(H, W, 3) uint8: the midline profiles before (grey) and after (red), one scale, the face to the right."""
+    import numpy as np
+    from PIL import Image, ImageDraw
+
+    a, b = midline_profile(before), midline_profile(after)
+    both = np.vstack([a, b])
+    lo, hi = both.min(axis=0), both.max(axis=0)
+    height, width = shape
+    scale = 0.9 * min(width / (hi[0] - lo[0]), height / (hi[1] - lo[1]))
+    image = Image.new("RGB", (width, height), "white")
+    draw = ImageDraw.Draw(image)
+    for line, colour in ((a, (150, 150, 150)), (b, (200, 30, 30))):
+        px = (line[:, 0] - lo[0]) * scale + 0.05 * width
+        py = height - ((line[:, 1] - lo[1]) * scale + 0.05 * height)
+        draw.line(list(zip(px.tolist(), py.tolist())), fill=colour, width=2)
+    bar = 10.0 * scale                                             # a 10 mm scale bar
+    draw.line([(0.05 * width, 0.95 * height), (0.05 * width + bar, 0.95 * height)], fill=(0, 0, 0), width=3)
+    draw.text((0.05 * width, 0.95 * height - 16), "10 mm", fill=(0, 0, 0))
+    return np.asarray(image)
+
+
 def run(args) -> int:
     from workbench.core.io.atomic import atomic_open, check_outputs
     from workbench.core.io.headfile import save_head
@@ -99,7 +153,8 @@ def run(args) -> int:
     from workbench.core.surgery import operate
 
     check_outputs([("-o", args.output, (".head",)), ("--export-skin", args.export_skin, MESH_SUFFIXES),
-                   ("--export-landmarks", args.export_landmarks, (".csv",)), ("--metrics", args.metrics, (".json",))])
+                   ("--export-landmarks", args.export_landmarks, (".csv",)), ("--metrics", args.metrics, (".json",)),
+                   ("--picture", args.picture, (".png",))])
     plan = plan_from_args(args)
     head = load_head_or_reference(args.head)
     result = operate(head, plan)
@@ -113,6 +168,8 @@ def run(args) -> int:
         with atomic_open(args.metrics, "w", encoding="utf-8") as fh:
             json.dump(result.metrics(), fh, indent=1)
         written.append(args.metrics)
+    if args.picture:
+        written.append(str(write_picture(result, args.picture, view=args.view)))
     s = result.seconds
     print(f"operated: {', '.join(f'{m}' for m in plan.moved_parts())}; soft tissue settled in {result.steps} steps, "
           f"{s['solve_s']:.2f} s (set-up {s['setup_s']:.2f} s); skin moved up to {result.skin_change.max():.2f} mm; "

@@ -11,7 +11,10 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
+from workbench.core.anthropometry.measure import measure_head
+from workbench.core.anthropometry.norms import load_norms
 from workbench.core.errors import Cancelled
 from workbench.core.geometry.mesh import closest_points
 from workbench.core.model.head import HeadModel
@@ -20,7 +23,8 @@ from workbench.core.surgery.moves import SurgicalPlan
 from workbench.core.surgery.segments import BoneSegments
 from workbench.core.surgery.soft_tissue import SoftTissueSolve
 
-OUTSIDE_MM = 0.5       # a bone or tooth vertex this far outside the skin counts as through it
+OUTSIDE_MM = 0.5       # a bone vertex this far outside the skin counts as through it
+GUM_MM = 6.0           # alveolar bone this near the teeth borders the mouth (no gums on the mesh)
 CHANGE_FIELD = "surgery_change_mm"
 # Soft-to-hard horizontal (z) movement ratios the literature reports: move -> (skin, bone, published range,
 # source). The bone point's move is its segment's (the segments are rigid, so ANS moves as subspinale does).
@@ -51,8 +55,7 @@ class SurgeryResult:
     steps: int
     seconds: dict
     folds: int
-    bone_through_skin: int             # bone or tooth vertices newly outside the outer skin
-    bone_into_lining: int              # ... pressing through the mouth's lining (the inner lips, the vestibule)
+    bone_through_skin: int             # bone vertices newly outside the skin (gums apart)
     on_clearance: int
     skin_change: np.ndarray            # (V,) mm
     notes: list = field(default_factory=list)
@@ -69,6 +72,19 @@ class SurgeryResult:
                              "mm": float(np.linalg.norm(d))}
         return out
 
+    def measurement_changes(self, norms=None) -> list[dict]:
+        """Every tabulated measurement (bundled norm tables, or ``norms``) before and after, with its z-scores."""
+        norms = norms if norms is not None else load_norms()
+        before = {v.id: v for v in measure_head(self.before, norms)}
+        rows = []
+        for v in measure_head(self.head, norms):
+            b = before.get(v.id)
+            if v.value is None or b is None or b.value is None:
+                continue
+            rows.append({"id": v.id, "kind": v.kind, "before": b.value, "after": v.value,
+                         "change": v.value - b.value, "z_before": b.z, "z_after": v.z})
+        return rows
+
     def ratios(self) -> list[dict]:
         """The soft-to-hard ratios of the moves in the plan that the literature reports, beside its range."""
         return soft_to_hard_ratios(self.before, self.head, self.plan)
@@ -77,11 +93,11 @@ class SurgeryResult:
         change = self.skin_change
         return {"plan": self.plan.as_dict(), "autorotation_deg": self.autorotation_deg,
                 "steps": self.steps, "seconds": self.seconds, "skin_folds": self.folds,
-                "bone_through_skin": self.bone_through_skin, "bone_into_mouth_lining": self.bone_into_lining,
-                "skin_on_clearance": self.on_clearance,
+                "bone_through_skin": self.bone_through_skin, "skin_on_clearance": self.on_clearance,
                 "skin_change_mm": {"max": float(change.max()), "p95": float(np.percentile(change, 95)),
                                    "median": float(np.median(change))},
-                "ratios": self.ratios(), "landmarks": self.landmark_changes(), "notes": list(self.notes)}
+                "ratios": self.ratios(), "landmarks": self.landmark_changes(),
+                "measurements": self.measurement_changes(), "notes": list(self.notes)}
 
 
 def upper_incisor_tip(head) -> np.ndarray:
@@ -117,18 +133,24 @@ def flipped_triangles(faces: np.ndarray, rest: np.ndarray, moved: np.ndarray) ->
     return int((np.einsum("ij,ij->i", normals(rest), normals(moved)) <= 0).sum())
 
 
-def outside_skin(head, points: np.ndarray, lining: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(n,) bool twice: points more than OUTSIDE_MM outside the skin (along the skin normal at their closest
-    point), and whether that closest point is on the mouth's or eyes' lining (``lining`` (V,) bool: skin with no
-    bone behind it), where the skin mesh stands for mucosa."""
+def outside_skin(head, points: np.ndarray) -> np.ndarray:
+    """(n,) bool: points more than OUTSIDE_MM outside the skin (along the skin normal at their closest point)."""
     tri, bary, pos = closest_points(head.skin, points)
-    corners = head.skin.faces[tri]
-    normal = np.einsum("nk,nkd->nd", bary, head.skin.vertex_normals()[corners])
-    return np.einsum("ij,ij->i", points - pos, normal) > OUTSIDE_MM, lining[corners].all(axis=1)
+    normal = np.einsum("nk,nkd->nd", bary, head.skin.vertex_normals()[head.skin.faces[tri]])
+    return np.einsum("ij,ij->i", points - pos, normal) > OUTSIDE_MM
 
 
-def _hard_points(head) -> np.ndarray:
-    return np.concatenate([head.part(p).vertices for p in ("skull", "mandible", "upper_teeth", "lower_teeth")])
+def _bone(head) -> np.ndarray:
+    return np.concatenate([head.skull.vertices, head.mandible.vertices])
+
+
+def bone_through_skin(before, after) -> int:
+    """Bone vertices outside the operated skin that were inside before. Alveolar bone within GUM_MM of the teeth
+    is not counted: it borders the mouth, whose gums the mesh does not model (as in the reference head's own
+    test)."""
+    teeth = np.vstack([before.upper_teeth.vertices, before.lower_teeth.vertices])
+    gum = cKDTree(teeth).query(_bone(before))[0] < GUM_MM if len(teeth) else np.zeros(len(_bone(before)), bool)
+    return int((outside_skin(after, _bone(after)) & ~outside_skin(before, _bone(before)) & ~gum).sum())
 
 
 def operate(head, plan: SurgicalPlan, solver: SoftTissueSolve | None = None, *, progress=None,
@@ -146,6 +168,7 @@ def operate(head, plan: SurgicalPlan, solver: SoftTissueSolve | None = None, *, 
     t0 = time.perf_counter()
     step(0.0, "cutting the bone segments")
     segments = BoneSegments(head)
+    segments.check_occlusion(plan)
     pieces = segments.plan_pieces(plan)
     step(0.1, "setting up the tissue springs")
     if solver is None:
@@ -174,11 +197,7 @@ def operate(head, plan: SurgicalPlan, solver: SoftTissueSolve | None = None, *, 
         {"operation": "surgery", **plan.as_dict(), "autorotation_deg": auto}]
     step(0.9, "checking the skin")
     folds = flipped_triangles(head.skin.faces, head.skin.vertices, eq.skin)
-    lining = ~solver.system.volume_on
-    was, _ = outside_skin(head, _hard_points(head), lining)
-    now, in_mouth = outside_skin(out, _hard_points(out), lining)
-    through = int((now & ~was & ~in_mouth).sum())
-    into_lining = int((now & ~was & in_mouth).sum())
+    through = bone_through_skin(head, out)
     notes = []
     if auto:
         notes.append(f"the mandible turned {auto:.2f}° closed about the condyles with the maxillary impaction "
@@ -187,4 +206,4 @@ def operate(head, plan: SurgicalPlan, solver: SoftTissueSolve | None = None, *, 
     t3 = time.perf_counter()
     return SurgeryResult(out, head, plan, auto, eq.steps,
                          {"setup_s": t1 - t0, "solve_s": t2 - t1, "rebuild_s": t3 - t2, "total_s": t3 - t0},
-                         folds, through, into_lining, eq.on_clearance, change, notes)
+                         folds, through, eq.on_clearance, change, notes)

@@ -35,6 +35,7 @@ SPLIT_TOP = 8.0               # mm above prosthion's height: the ramus above fad
 CHIN_FRONT = 0.35             # of supramentale → menton (height): the genioplasty cut at the midline
 CHIN_BACK = 0.5               # of menton → gonions' midpoint: where the cut leaves the lower border
 ROOT_CLEARANCE = 2.0          # mm: the least distance of a cut from the teeth it must not cross
+OCCLUSION_SLACK = 1.0         # mm the lower incisors may rise past the upper teeth (the overbite's play)
 MIN_SEGMENT_VERTICES = 20     # a cut that takes fewer bone vertices than this misses the bone
 REQUIRED = ("nasion", "subspinale", "prosthion", "zygion_r", "zygion_l", "supramentale", "pogonion", "menton",
             "gonion_r", "gonion_l")
@@ -221,6 +222,19 @@ class BoneSegments:
         weights[inside, -1] = 1.0
         return Pieces(pieces.names + [f"free_{k}"], weights,
                       np.concatenate([pieces.transforms, (move @ pieces.transforms[own])[None]]))
+
+    def check_occlusion(self, plan: SurgicalPlan) -> None:
+        """Refuse a plan that drives the lower incisors up into the upper teeth (a closing rotation beyond the
+        maxilla's impaction): the teeth cannot pass through each other."""
+        lower, upper = self.head.lower_teeth.vertices, self.head.upper_teeth.vertices
+        if not len(lower) or not len(upper):
+            return
+        tip = lower[np.argmax(lower[:, 2])]
+        rise = apply_one(self.mandible_transforms(plan)["body"], tip)[1] - tip[1] - plan.maxilla_impaction
+        if rise > OCCLUSION_SLACK:
+            raise InputError(f"the plan drives the lower incisors {rise:.1f} mm up into the upper teeth; a closing "
+                             "--mandible-rotate needs the maxilla impacted as far (--maxilla-impaction), or plan "
+                             "a smaller rotation.")
 
     def moved_parts(self, plan: SurgicalPlan) -> dict:
         """part -> moved vertices (n, 3) mm: upper teeth ride the Le Fort segment, lower teeth and tongue the

@@ -1,16 +1,20 @@
 """The soft tissue following the moved bone: a quasi-static solve of the mass-spring tissue (paper §4.2).
 
 The springs are those of ``core/simulation/tissue.build_system`` (skin edges and the springs through the lips,
-bending, skull tethers, volume springs, the relaxed muscle layer with its attachments and axis springs). The
-kinematic points ride the bone they belong to: each skin vertex's bone anchor and its tethered rest place move
-rigidly with the segment under the anchor (the periosteum and the deep fascia go with their bone), muscle
-origins with their bone, and the relaxed muscles' rest shapes with the bone under them. The skin then settles
-where the spring forces balance (no inertia: the change is slow), with the skull non-penetration constraint.
+bending, skull tethers, volume springs, the relaxed muscle layer with its attachments and axis springs), with
+the skull tethers stiffened (``HEALED_TETHER``): a preview shows the healed face, where the tissue has
+re-attached to its bone, not the face sliding over it in an expression.
 
-Equilibrium is found by a chord (fixed-Hessian Newton) iteration: the stiffness matrix at rest (each length
-spring k d̂d̂ᵀ, the linear springs exactly) is factorised once per head (sparse LU), then each step is one
-gradient evaluation and one back-substitution. The moves are a few mm on a head of 200, so the springs turn
-little and the iteration converges linearly in a few tens of steps.
+The kinematic points ride the bone. The mass-spring skin is a surface with no tissue volume between it and the
+bone, so each skin vertex's tissue frame (its bone anchor, tethered rest place and normal) moves with a blend of
+the bone pieces' rigid motions, weighted by nearness: (nearest distance / distance)² for every piece at most
+``REACH_GAP`` mm further than the nearest one (tapering to zero there). Skin over the middle of a segment
+follows it; skin near a cut or between two jaws (the lips, the mentolabial fold) follows a blend. Muscle origins
+move with the bone they sit on, the relaxed muscles' rest shapes with the same blend as the skin.
+
+Equilibrium is found by dynamic relaxation: damped leapfrog steps (the simulator's compiled kernel when numba is
+installed, the same arithmetic in numpy otherwise) with the skull non-penetration constraint, from the rigidly
+moved tissue, until no skin vertex moves more than ``TOLERANCE`` over ``CHUNK`` steps.
 """
 from __future__ import annotations
 
@@ -23,6 +27,7 @@ import scipy.sparse as sp
 from workbench.core.errors import Cancelled, InputError
 from workbench.core.geometry.mesh import Mesh
 from workbench.core.geometry.raycast import RayScene
+from workbench.core.model.muscles import head_scale
 from workbench.core.simulation import build_system, kernels, parameters_for_head
 from workbench.core.simulation.muscle_layer import TONE
 from workbench.core.surgery.segments import BonePoints, Pieces
@@ -32,6 +37,7 @@ CHUNK = 25                # relaxation steps between checks
 MAX_STEPS = 6000          # the moves offered settle in a few hundred
 DAMPING = 40.0            # 1/s on the skin: about critical for the slowest skin modes (tried 20-80: same end)
 HEALED_TETHER = 10.0      # × the animation's skull tethers: the healed tissue re-attached to its bone (below)
+REACH_GAP = 15.0          # mm (× head size): a piece this much further than the nearest one has no share
 REACH_POWER = 2.0         # tissue-frame blend over the bone pieces ∝ (nearest distance / distance)^power (below)
 
 
@@ -78,6 +84,7 @@ class SoftTissueSolve:
         self.kv = np.ascontiguousarray(s.params.stiffness("volume_stiffness") * s.volume_on, dtype=float)
         self.kd = s.params.stiffness("muscle_drive_stiffness") * TONE     # relaxed muscles
         self.origin_ties = self._tie_origins()
+        self.scale = head_scale(head)
         self.dt = 0.9 * s.largest_stable_dt()
         self.keep, self.gain = self._damping()
 
@@ -125,7 +132,9 @@ class SoftTissueSolve:
                 distance.append(RayScene(Mesh(mesh.vertices, faces)).distance(points))
                 transforms.append(bp.transforms[k, :3, :])
         d = np.maximum(np.stack(distance, axis=1), 1e-6)
-        w = (d.min(axis=1, keepdims=True) / d) ** REACH_POWER
+        nearest = d.min(axis=1, keepdims=True)
+        gap = np.clip(1.0 - (d - nearest) / (REACH_GAP * self.scale), 0.0, 1.0)
+        w = (nearest / d) ** REACH_POWER * gap ** 2
         w /= w.sum(axis=1, keepdims=True)
         return np.einsum("ns,sij->nij", w, np.stack(transforms))
 
