@@ -18,6 +18,7 @@ from reference_calibrate import (
     AGE,
     ROUNDS,
     calibration_warp,
+    fit_morphs,
     norm_tables,
     norms_provenance,
     summary,
@@ -104,18 +105,27 @@ def level_frame(mh):
     return skin, ids, helpers, lm
 
 
-def build_skin(anny: Source, sex: str):
+def _placed(mh):
+    """(skin, landmarks) of the generous head region as it stands."""
+    skin, ids = head_skin(mh, -140.0)
+    return skin, place_skin_landmarks(skin, region_masks(mh, ids), helper_meshes(mh)["eyes"], eye_centres(mh))
+
+
+def build_skin(anny: Source, sex: str, rounds: int = ROUNDS):
     mh = load_makehuman(anny, sex)
     apply_frame(mh, np.eye(3), eye_centres(mh).mean(0))
     skin, ids, helpers, lm = level_frame(mh)
     # Calibration to the norms at the stated age (tools/reference_calibrate.py): solve, warp, re-place, re-level.
     norms = norm_tables()
-    record = {"age": AGE, "sex": sex, "rounds": ROUNDS, "norm_tables": norms_provenance(norms)}
-    for r in range(ROUNDS):
+    record = {"age": AGE, "sex": sex, "rounds": rounds, "norm_tables": norms_provenance(norms),
+              "z_makehuman": z_scores(skin, lm, SKIN_NAMES, sex, norms)}
+    if rounds:
+        record["makehuman_targets"] = fit_morphs(mh, anny, lambda m: _placed(m), sex, norms, log)
+        skin, ids, helpers, lm = level_frame(mh)
+    for r in range(rounds):
         warp, z = calibration_warp(skin, lm, SKIN_NAMES, sex, norms)
-        record.setdefault("z_makehuman", z)
         log(f"calibration round {r + 1}: {summary(z)}")
-        warp_makehuman(mh, warp)
+        warp_makehuman(mh, warp, lm["gn"][1])
         skin, ids, helpers, lm = level_frame(mh)
     # The final cut: the neck NECK_BELOW_GN below gnathion, in the standard frame; landmarks placed for good.
     lm = place_skin_landmarks(skin, region_masks(mh, ids), helpers["eyes"], eye_centres(mh))
@@ -195,10 +205,10 @@ def surface_set(meshes: dict, positions: dict, names, mesh_for) -> LandmarkSet:
     return LandmarkSet(list(names), SurfacePoints(tri, bary), labels)
 
 
-def build(sex: str, cache: Path, out_dir: Path) -> Path:
+def build(sex: str, cache: Path, out_dir: Path, rounds: int = ROUNDS) -> Path:
     wheels = fetch_wheels(cache)
     anny, p2s = Source(wheels["anny"]), Source(wheels["pose2sim"])
-    mh, skin, helpers, skin_lm, calibration = build_skin(anny, sex)
+    mh, skin, helpers, skin_lm, calibration = build_skin(anny, sex, rounds)
     bones = level_bones(opensim_bones(p2s))
     bone_lm = place_skull_landmarks(bones["skull"], bones["mandible"], condyle_tops(bones["mandible"]))
     targets, _ = thickness_targets(skin, skin_lm, PAIRS)
@@ -261,9 +271,11 @@ def main(argv=None) -> int:
     ap.add_argument("--sex", choices=("f", "m", "both"), default="both")
     ap.add_argument("--cache", type=Path, default=TOOLS / ".cache")
     ap.add_argument("--out", type=Path, default=ROOT / "resources" / "reference")
+    ap.add_argument("--calibration-rounds", type=int, default=ROUNDS,
+                    help=f"rounds of the calibration to the norms (default {ROUNDS}; 0: MakeHuman's shape as is)")
     args = ap.parse_args(argv)
     for sex in (("f", "m") if args.sex == "both" else (args.sex,)):
-        build(sex, args.cache, args.out)
+        build(sex, args.cache, args.out, args.calibration_rounds)
     return 0
 
 

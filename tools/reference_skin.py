@@ -1,7 +1,7 @@
 """The reference skin, eyes, teeth and tongue from the MakeHuman hm08 base mesh, in the standard frame."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from reference_sources import (
@@ -47,6 +47,7 @@ class MakeHumanHead:
     lips: np.ndarray              # (V,) 0..1: MPFB's lips texture mask (the red lips) at each vertex
     faceunits: dict               # ARKit-style expression name -> (V, 3) offsets, mm (faceunits01, CC0)
     jaw_weight: np.ndarray        # (V,) skinning weight of the default rig's jaw bone
+    frame: np.ndarray = field(default_factory=lambda: np.eye(3))   # rotation from MakeHuman's axes to these
 
 
 def sex_targets(sex: str) -> list[str]:
@@ -215,5 +216,6 @@ def region_masks(mh: MakeHumanHead, skin_ids: np.ndarray) -> dict:
 def apply_frame(mh: MakeHumanHead, rotation: np.ndarray, origin: np.ndarray) -> None:
     """Move every base vertex (and target offsets) into the frame p' = R (p − origin)."""
     mh.vertices = (mh.vertices - origin) @ rotation.T
+    mh.frame = rotation @ mh.frame
     mh.mouth_width = mh.mouth_width @ rotation.T
     mh.faceunits = {k: d @ rotation.T for k, d in mh.faceunits.items()}

@@ -20,6 +20,8 @@ SKIN_NAMES = MIDLINE + tuple(f"{c}_{s}" for c in BILATERAL for s in ("r", "l"))
 
 # Documented judgement where the surface alone does not fix a point (see docs/reference-head.md).
 CHIN_DEPTH = 40.0           # mm behind labiale inferius still counted as chin (not throat) for gnathion
+BROW_ABOVE_PRN = (25.0, 70.0)   # mm above the nose tip where the brow's most anterior point is sought (for se)
+SE_BELOW_BROW = 3.0         # mm: sellion lies at least this far below that point
 NASION_FRACTION = 0.35      # n lies this far from se towards g along the profile height (n over the suture)
 ORBITALE_BELOW_PI = 9.0     # mm: the infraorbital rim lies about 9 mm below the lower lid margin
 MF_X_FRACTION = 0.55        # mf lies at 55 % of en's distance from the midline (mf-mf ≈ 0.55 en-en)
@@ -58,7 +60,11 @@ def midline_landmarks(probe: Probe, skin: Mesh, mouth_y: float, lips: np.ndarray
     y, z = prof[:, 1], prof[:, 2]
     i_prn = int(np.argmax(np.where(y < out["v"][1] - 80, z, -np.inf)))   # nose tip: most anterior below the brow
     out["prn"] = prof[i_prn]
-    above = np.flatnonzero((y > y[i_prn]) & (y < y[i_prn] + 50))
+    # se: the deepest profile point between the nose tip and the brow (its most anterior point BROW_ABOVE_PRN
+    # above the tip), at least SE_BELOW_BROW under the brow, so a nearly straight (Greek) profile keeps se, n and
+    # g apart.
+    brow0 = np.flatnonzero((y > y[i_prn] + BROW_ABOVE_PRN[0]) & (y < y[i_prn] + BROW_ABOVE_PRN[1]))
+    above = np.flatnonzero((y > y[i_prn]) & (y < y[brow0[np.argmax(z[brow0])]] - SE_BELOW_BROW))
     i_se = above[np.argmin(z[above])]
     out["se"] = prof[i_se]
     brow = np.flatnonzero((y > y[i_se]) & (y < y[i_se] + 40))
@@ -149,14 +155,14 @@ def _lip_edge(walk: np.ndarray, lips: np.ndarray, what: str) -> int:
     return int(walk[int(np.argmax(inside)) + past[0]])
 
 
-def _off_chord(prof: np.ndarray, a: np.ndarray, b: np.ndarray, behind: bool) -> int:
-    """Index of the profile sample between points a and b (in height, and not behind b: the throat) farthest
-    behind (or in front of) the chord a-b."""
+def _off_chord(prof: np.ndarray, a: np.ndarray, b: np.ndarray, behind: bool, depth: float = 5.0) -> int:
+    """Index of the profile sample between points a and b (in height, and at most ``depth`` mm behind the
+    nearer of them: not the throat or the mouth) farthest behind (or in front of) the chord a-b."""
     y, z = prof[:, 1], prof[:, 2]
     lo, hi = sorted((a[1], b[1]))
-    idx = np.flatnonzero((y > lo) & (y < hi) & (z > min(a[2], b[2]) - 5.0))
+    idx = np.flatnonzero((y > lo) & (y < hi) & (z > min(a[2], b[2]) - depth))
     if not len(idx):
-        raise LandmarkError("the chin profile is too short to place sublabiale and pogonion.")
+        raise LandmarkError(f"the profile between heights {lo:.1f} and {hi:.1f} mm is too short for a landmark.")
     t = (b - a)[1:]
     normal = np.array([-t[1], t[0]]) / np.linalg.norm(t)          # in (y, z)
     if normal[1] < 0:
