@@ -33,6 +33,9 @@ def register(sub) -> None:
                    help="plausible-target samples for the per-vertex spread (skin field age_spread_mm)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the samples")
     p.add_argument("--clamp-age", action="store_true", help="clamp ages outside the tables' range (with a warning)")
+    p.add_argument("--no-shape-prior", action="store_true",
+                   help="between the landmarks keep the head's own shape instead of the target age's (MakeHuman's "
+                        "age shapes, docs/aging.md); the tabulated distances are met either way")
     p.add_argument("-o", "--output", required=True, help="the aged head file (.head)")
     p.add_argument("--export-skin", metavar="MESH", help="also write the aged skin (.obj, .ply, .stl, .glb)")
     p.add_argument("--export-landmarks", metavar="CSV", help="also write the aged landmarks: name,layer,x,y,z")
@@ -62,7 +65,8 @@ def run(args) -> int:
     ages = series_ages(start, args.to, args.series) if args.series else [args.to]
     for age in ages:
         result = age_head(head, age, sex=args.sex, from_age=args.age, norms=norms, puffiness=args.puffiness,
-                          samples=args.samples, seed=args.seed, clamp_age=args.clamp_age)
+                          samples=args.samples, seed=args.seed, clamp_age=args.clamp_age,
+                          shape_prior=not args.no_shape_prior)
         single = len(ages) == 1
         _write(result, args, (lambda p: p) if single else (lambda p, a=age: _suffixed(p, a)))
         _summary(result)
@@ -109,7 +113,7 @@ def _record(case, head, result, args) -> None:
                           "aging.seed": args.seed})
     params = {"sex": result.sex, "from_age": float(result.age_from), "to_age": float(result.age_to),
               "table": table, "puffiness": float(args.puffiness), "samples": int(args.samples),
-              "seed": int(args.seed)}
+              "seed": int(args.seed), "shape_prior": not args.no_shape_prior}
     inputs = {"head": head_sha256(head), "norm_tables": norm_tables_sha256(table)}
     record(case, Outcome("age", result.head, params, inputs, result.metrics()), make_current=False)
 

@@ -71,7 +71,8 @@ def _execute_age(head, p: dict, progress=None, cancel=None):
     norms = load_norms([p["table"]] if p.get("table") else None)
     result = age_head(head, float(p["to_age"]), sex=p["sex"], from_age=float(p["from_age"]), norms=norms,
                       puffiness=float(p.get("puffiness", 0.0)), samples=int(p.get("samples", 0)),
-                      seed=int(p.get("seed", 0)), progress=progress, cancel=cancel)
+                      seed=int(p.get("seed", 0)), progress=progress, cancel=cancel,
+                      shape_prior=bool(p.get("shape_prior", True)))
     return result.head, result.metrics()
 
 

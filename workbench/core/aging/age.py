@@ -5,15 +5,30 @@ from __future__ import annotations
 
 import itertools
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from workbench.core.aging.growth import (
     REST_KEY,
     final_warp,
     prepare,
     solve_targets,
+)
+from workbench.core.aging.prior import (
+    MAX_PRIOR_MM,
+    ResidualWarp,
+    clip_length,
+    eye_fade,
+    face_fade,
+    keep_landmarks,
+    load_prior,
+    neck_fade,
+    pin_fade,
+    plane_fade,
+    residual,
+    smooth_on_skin,
 )
 from workbench.core.aging.skull import thickness_scales
 from workbench.core.aging.solver import Solution
@@ -97,6 +112,54 @@ def check_age(age: float, norms: NormSet, sex: str, clamp: bool, what: str, warn
     return clamped
 
 
+def held_points(head, per_part: int = 24) -> np.ndarray:
+    """A few vertices of each eye, tooth row and the tongue: the age prior's skin shape does not move them."""
+    rng = np.random.default_rng(0)
+    out = []
+    for part in ("eyes", "upper_teeth", "lower_teeth", "tongue"):
+        v = head.part(part).vertices
+        if len(v):
+            out.append(v[rng.choice(len(v), min(per_part, len(v)), replace=False)])
+    return np.vstack(out) if out else np.zeros((0, 3))
+
+
+def with_spaced(points: np.ndarray, extra: list, spacing_mm: float = 2.0) -> np.ndarray:
+    """``points`` followed by the ``extra`` points that lie at least ``spacing_mm`` from every point kept."""
+    kept = [np.asarray(points, dtype=float)]
+    for p in (p for block in extra for p in np.asarray(block, dtype=float).reshape(-1, 3)):
+        if cKDTree(np.vstack(kept)).query(p)[0] >= spacing_mm:
+            kept.append(p[None])
+    return np.vstack(kept)
+
+
+def with_age_shape(head, control: np.ndarray, sex: str, age_from: float, age_to: float, *, planes=()):
+    """The head with the age prior's local shape for ``age_to`` (zero at the warp's ``control`` points, so the
+    tabulated distances are untouched), or None when no prior applies (no bundled prior, a skin not derived
+    from the reference, no age change)."""
+    prior = load_prior(sex)
+    if prior is None or abs(age_to - age_from) < 1e-9:
+        return None
+    skin = head.skin
+    offsets = prior.offsets(skin, age_from, age_to)
+    if offsets is None:
+        return None
+    control = np.asarray(control, dtype=float)
+    n_lm = len(head.skin_landmarks.names)
+    sp = head.skin_landmarks.points
+    at_landmarks = np.einsum("nk,nkd->nd", sp.barycentric, offsets[skin.faces[sp.triangles]])
+    nearest = cKDTree(skin.vertices).query(control[n_lm:])[1]
+    r = residual(offsets, skin.vertices, control, np.vstack([at_landmarks, offsets[nearest]]))
+    landmarks = head.skin_landmark_positions()
+    fade = neck_fade(skin.vertices, landmarks) * eye_fade(skin.vertices, landmarks) * \
+        face_fade(skin.vertices, landmarks) * \
+        pin_fade(skin.vertices, control[n_lm:]) * plane_fade(skin.vertices, planes)
+    r = clip_length(smooth_on_skin(r, skin.faces) * fade[:, None], MAX_PRIOR_MM)
+    keep_landmarks(r, skin.faces[sp.triangles], sp.barycentric)
+    shaped = head.warped(ResidualWarp(skin.vertices, r, held=held_points(head)))
+    shaped.skin = skin.with_vertices(skin.vertices + r)
+    return shaped
+
+
 def targets_from_rest(norms: NormSet, prep, rest: dict | None, sex: str, age_from: float,
                       age_to: float) -> tuple[list, list, dict]:
     """(targets, skipped, basis values): each measurement moved in its distribution from the head's state before
@@ -128,8 +191,10 @@ def targets_from_rest(norms: NormSet, prep, rest: dict | None, sex: str, age_fro
 
 def age_head(head, to_age: float, sex: str | None = None, from_age: float | None = None,
              norms: NormSet | None = None, puffiness: float = 0.05, samples: int = 0, seed: int = 0,
-             clamp_age: bool = False, progress=None, cancel=None) -> AgingResult:
-    """The head grown (or made younger) from ``from_age`` (default: its metadata age) to ``to_age``."""
+             clamp_age: bool = False, progress=None, cancel=None, *, shape_prior: bool = True) -> AgingResult:
+    """The head grown (or made younger) from ``from_age`` (default: its metadata age) to ``to_age``.
+
+    ``shape_prior``: between the landmarks the face takes the target age's shape (core/aging/prior.py)."""
     sex = sex or head.sex
     if sex not in ("f", "m"):
         raise InputError(f"unknown sex {sex!r}: use f or m (the norm tables are by sex).")
@@ -155,10 +220,24 @@ def age_head(head, to_age: float, sex: str | None = None, from_age: float | None
     step(0.2, "solving for the new landmarks")
     solution, scale, constraints = solve_targets(prep, targets)
     t1 = time.perf_counter()
+    arc_targets = [(t, t.target) for t in targets if t.kind == "arc"]    # final_warp sets the arcs' targets
     warp = final_warp(prep, targets, solution.positions, puff_factor(puffiness, age_from, age_to))
     step(0.4, "warping the head")
     thickness, notes = thickness_scales(head, warp, targets)
-    aged = head.warped(warp, thickness_scale=thickness or None)
+    shaped = None
+    if shape_prior:
+        # The prior leaves every control point of the warp and the whole head-circumference tape in place.
+        fixed = with_spaced(warp.source, [hull for hull, _, _ in prep.sections.values()])
+        planes = [(hull.mean(0), normal) for hull, normal, _ in prep.sections.values()]
+        shaped = with_age_shape(head, fixed, sex, age_from, age_to, planes=planes)
+        if shaped is not None:               # aim the landmarks' chord correction at the shaped triangles
+            for t, value in arc_targets:
+                t.target = value
+            sp = head.skin_landmarks.points
+            corners = shaped.skin.vertices[shaped.skin.faces[sp.triangles]]
+            warp = final_warp(replace(prep, corners=corners), targets, solution.positions,
+                              puff_factor(puffiness, age_from, age_to))
+    aged = (shaped or head).warped(warp, thickness_scale=thickness or None)
     t2 = time.perf_counter()
     result = AgingResult(aged, targets, skipped, warnings, conflicts(constraints, solution), solution, scale,
                          {"solve_s": t1 - t0, "warp_s": t2 - t1}, age_from, age_to, sex)
@@ -173,7 +252,7 @@ def age_head(head, to_age: float, sex: str | None = None, from_age: float | None
     aged.metadata.setdefault("history", [])
     aged.metadata["history"] = list(aged.metadata["history"]) + [
         {"operation": "age", "from": age_from, "to": age_to, "sex": sex, "norms": norms.names,
-         "puffiness": puffiness, "samples": samples}]
+         "puffiness": puffiness, "samples": samples, "shape_prior": shaped is not None}]
     if samples:
         step(0.5, f"sampling {samples} plausible targets")
         aged.skin_fields["age_spread_mm"] = spread_field(head, prep, norms, sex=sex, age_from=age_from,
