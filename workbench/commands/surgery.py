@@ -107,9 +107,10 @@ def write_picture(result, path, view: str = "right"):
     images = [render_head(result.before, **common), render_head(result.head, **common),
               render_head(result.head, scalars=result.skin_change, scalar_title="skin change (mm)", **common)]
     images.append(profile_overlay(result.before, result.head, images[0].shape[:2]))
-    sheet = caption_row(images, ["before", "after: " + ", ".join(result.plan.moved_parts()),
-                                 f"skin change, up to {result.skin_change.max():.1f} mm",
-                                 "midline profiles: before grey, after red"])
+    band = np.full((48, images[0].shape[1], 3), 255, np.uint8)           # a white band for the captions
+    sheet = caption_row([np.vstack([band, im[:, :, :3]]) for im in images],
+                        ["before", "after", f"skin change (max {result.skin_change.max():.1f} mm)",
+                         "profiles: before grey, after red"])
     with atomic_path(path) as tmp:
         Image.fromarray(sheet).save(tmp, format="PNG")
     return path

@@ -30,7 +30,7 @@ from workbench.core.geometry.raycast import RayScene
 from workbench.core.model.muscles import head_scale
 from workbench.core.simulation import build_system, kernels, parameters_for_head
 from workbench.core.simulation.muscle_layer import TONE
-from workbench.core.surgery.segments import BonePoints, Pieces
+from workbench.core.surgery.segments import BonePoints, Pieces, smoothstep
 
 TOLERANCE = 1e-3          # mm: settled when no skin vertex moves more than this over one chunk of steps
 CHUNK = 25                # relaxation steps between checks
@@ -38,6 +38,7 @@ MAX_STEPS = 6000          # the moves offered settle in a few hundred
 DAMPING = 40.0            # 1/s on the skin: about critical for the slowest skin modes (tried 20-80: same end)
 HEALED_TETHER = 10.0      # × the animation's skull tethers: the healed tissue re-attached to its bone (below)
 REACH_GAP = 15.0          # mm (× head size): a piece this much further than the nearest one has no share
+DEEP = (2.0, 4.0)         # × the median tissue depth: deeper skin (the neck) fades from following its bone to staying
 REACH_POWER = 2.0         # tissue-frame blend over the bone pieces ∝ (nearest distance / distance)^power (below)
 
 
@@ -85,6 +86,7 @@ class SoftTissueSolve:
         self.kd = s.params.stiffness("muscle_drive_stiffness") * TONE     # relaxed muscles
         self.origin_ties = self._tie_origins()
         self.scale = head_scale(head)
+        self.median_depth = float(np.median(np.linalg.norm(s.kin_rest[s.home_slice] - s.kin_rest[: s.n_skin], axis=1)))
         self.dt = 0.9 * s.largest_stable_dt()
         self.keep, self.gain = self._damping()
 
@@ -136,7 +138,12 @@ class SoftTissueSolve:
         gap = np.clip(1.0 - (d - nearest) / (REACH_GAP * self.scale), 0.0, 1.0)
         w = (nearest / d) ** REACH_POWER * gap ** 2
         w /= w.sum(axis=1, keepdims=True)
-        return np.einsum("ns,sij->nij", w, np.stack(transforms))
+        # Tissue far from any bone (the neck below the jaw) stays: the neck and its hyoid are not modelled.
+        depth = self.median_depth
+        stay = smoothstep((nearest[:, 0] - DEEP[0] * depth) / ((DEEP[1] - DEEP[0]) * depth))
+        identity = np.eye(4)[:3]
+        return (1.0 - stay)[:, None, None] * np.einsum("ns,sij->nij", w, np.stack(transforms)) + \
+            stay[:, None, None] * identity
 
     def kinematics(self, pieces: dict) -> Kinematics:
         """Every kinematic point moved: the skin's anchors and tethered rest places with the skin vertex's tissue
