@@ -67,7 +67,7 @@ class LandmarkFile:
             return ""
         cat = catalogue()
         hints = [f"{n} is a {cat.layer(n)} landmark (give its layer)" for n in self.unknown if n in cat]
-        hints += [f"did you mean {close[0]} for {n}?" for n in self.unknown if n not in cat
+        hints += [f"{n}: did you mean {close[0]}" for n in self.unknown if n not in cat
                   for close in [difflib.get_close_matches(n, cat.names, n=1, cutoff=0.6)] if close]
         return (f"{len(self.unknown)} landmark name(s) in {self.source or 'the file'} are not in the catalogue for "
                 f"their layer and are not used: {', '.join(self.unknown[:20])}"
