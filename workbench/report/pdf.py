@@ -145,17 +145,26 @@ def _maps(pictures: list, st, title: str, missing: str) -> list:
     return out
 
 
+LONG_CELL_CHARS = 400       # identification entries longer than this are printed below the table
+
+
 def _story(content: ReportContent, pictures: list, problems: list, template: Template, st,
            integrity: list | None = None) -> list:
     story = [_p(content.title, st["title"]), _p(f"generated {content.generated}", st["small"]), Spacer(1, 4)]
     sections = template.sections
     if "identification" in sections:
         story.append(_p("Case identification", st["h1"]))
-        data = [[_p(k, st["cell"]), _p(v, st["body"])] for k, v in content.identification]
+        # A table row cannot break across pages: long entries (notes of any length) follow the table as text.
+        long = [(k, v) for k, v in content.identification if len(v) > LONG_CELL_CHARS]
+        data = [[_p(k, st["cell"]), _p("see below" if (k, v) in long else v, st["body"])]
+                for k, v in content.identification]
         t = Table(data, colWidths=[32 * mm, TEXT_W - 32 * mm])
         t.setStyle(TableStyle([("GRID", (0, 0), (-1, -1), 0.25, colors.HexColor("#9aa5b1")),
                                ("VALIGN", (0, 0), (-1, -1), "TOP")]))
         story.append(t)
+        for k, v in long:
+            story.append(_p(k, st["h2"]))
+            story += [_p(par, st["body"]) for par in v.split("\n\n") if par.strip()]
         if content.missing:
             story.append(_p("What this case does not contain", st["h2"]))
             story += [_p("• " + m, st["missing"]) for m in content.missing]
