@@ -55,6 +55,25 @@ def test_mandibular_advance_moves_the_body_and_the_chin_follows(head, solver):
     assert np.allclose(out.skin_fields["surgery_change_mm"], result.skin_change)
 
 
+def test_compiled_and_numpy_relaxation_steps_agree(head, solver, monkeypatch):
+    from workbench.core.simulation import kernels
+
+    if kernels.leapfrog_steps is None:
+        pytest.skip("numba is not installed: only the numpy steps exist")
+    kin = solver.kinematics(BoneSegments(head).plan_pieces(SurgicalPlan(maxilla_advance=4)))
+    s = solver.system
+    start = np.concatenate([kin.skin_rigid, kin.points[s.drive_slice]])
+    runs = []
+    for compiled in (True, False):
+        if not compiled:
+            monkeypatch.setattr(kernels, "leapfrog_steps", None)
+        x, v = start.copy(), np.zeros_like(start)
+        solver._steps(40, x, v, kin, solver._terms(kin))
+        runs.append(x)
+    assert np.abs(runs[0] - start).max() > 0.05                            # the steps do move the tissue
+    assert np.abs(runs[0] - runs[1]).max() < 1e-6
+
+
 def test_setback_is_the_mirror_of_advance(head, solver):
     result = operate(head, SurgicalPlan(mandible_advance=-6), solver)
     assert np.allclose(_moved(head, result.head, "pogonion"), [0, 0, -6], atol=1e-9)

@@ -175,6 +175,8 @@ def run(args) -> int:
     print(f"operated: {', '.join(f'{m}' for m in plan.moved_parts())}; soft tissue settled in {result.steps} steps, "
           f"{s['solve_s']:.2f} s (set-up {s['setup_s']:.2f} s); skin moved up to {result.skin_change.max():.2f} mm; "
           f"{result.folds} folded triangles, {result.bone_through_skin} bone vertices through the skin")
+    if len(plan.moved_parts()) > 1 and result.ratios():
+        print("  (the literature's ratios are for single moves; in a combined plan each soft point sums them)")
     for row in result.ratios():
         print(f"  {row['soft']:>3s}/{row['hard']:<13s} {row['soft_mm']:6.2f} / {row['hard_mm']:6.2f} mm = "
               f"{row['ratio']:.2f} (published {row['published'][0]:g}-{row['published'][1]:g})")

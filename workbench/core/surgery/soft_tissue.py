@@ -89,6 +89,7 @@ class SoftTissueSolve:
         self.median_depth = float(np.median(np.linalg.norm(s.kin_rest[s.home_slice] - s.kin_rest[: s.n_skin], axis=1)))
         self.dt = 0.9 * s.largest_stable_dt()
         self.keep, self.gain = self._damping()
+        self._load_kernel()
 
     # -- set-up ----------------------------------------------------------------------------------
     @staticmethod
@@ -209,6 +210,22 @@ class SoftTissueSolve:
             vn = np.einsum("ij,ij->i", v[below], kin.normals[below])
             v[below] -= np.minimum(vn, 0.0)[:, None] * kin.normals[below]
 
+    def _terms(self, kin: Kinematics) -> tuple:
+        """The constant terms of the kernel's step for these kinematic points."""
+        s = self.system
+        V = s.n_skin
+        return (s.dk1 @ kin.points, s.dx2.T @ (s.k2[:, None] * (s.dk2 @ kin.points - kin.offsets)),
+                np.where(np.isfinite(s.clearance), s.clearance, -1e30), np.full(s.n_dyn - V, self.kd),
+                np.ascontiguousarray(kin.points[s.drive_slice]), np.ascontiguousarray(kin.points[:V]),
+                np.ascontiguousarray(kin.normals))
+
+    def _load_kernel(self) -> None:
+        """Zero steps at rest: loads (or compiles) the compiled kernel here, in the set-up, not in the first solve."""
+        s = self.system
+        rest = Kinematics(s.kin_rest, s.normal, s.off2, s.kin_rest[s.home_slice])
+        x, v = s.rest.copy(), np.zeros_like(s.rest)
+        self._steps(0, x, v, rest, self._terms(rest))
+
     def solve(self, pieces: dict, *, cancel=None, tolerance: float = TOLERANCE) -> Equilibrium:
         """The tissue at equilibrium over the moved bone, by dynamic relaxation from the rigidly moved tissue."""
         start = time.perf_counter()
@@ -217,10 +234,7 @@ class SoftTissueSolve:
         kin = self.kinematics(pieces)
         x = np.concatenate([kin.skin_rigid, kin.points[s.drive_slice]])
         v = np.zeros_like(x)
-        terms = (s.dk1 @ kin.points, s.dx2.T @ (s.k2[:, None] * (s.dk2 @ kin.points - kin.offsets)),
-                 np.where(np.isfinite(s.clearance), s.clearance, -1e30), np.full(s.n_dyn - V, self.kd),
-                 np.ascontiguousarray(kin.points[s.drive_slice]), np.ascontiguousarray(kin.points[:V]),
-                 np.ascontiguousarray(kin.normals))
+        terms = self._terms(kin)
         done, moved = 0, np.inf
         while done < MAX_STEPS:
             before = x[:V].copy()
