@@ -3,11 +3,27 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
 
-from workbench import __version__
-from workbench.core.errors import HeadShopError
+
+def _no_code_from_the_current_folder() -> None:
+    """`python -m workbench.cli` puts the current folder first on sys.path, so a ./scipy/ or a plugin's
+    .dist-info there would be imported; the job processes would inherit it. Drop it (workbench itself is already
+    imported) and start every child interpreter with the safe path (PYTHONSAFEPATH, Python 3.11+)."""
+    os.environ["PYTHONSAFEPATH"] = "1"
+    if sys.flags.safe_path:
+        return
+    if sys.path and sys.path[0] == os.getcwd():
+        del sys.path[0]
+    sys.path[:] = [p for p in sys.path if p != ""]
+
+
+_no_code_from_the_current_folder()
+
+from workbench import __version__  # noqa: E402  (after the path is made safe)
+from workbench.core.errors import HeadShopError  # noqa: E402
 
 
 def build_parser() -> argparse.ArgumentParser:
