@@ -74,6 +74,14 @@ def run(args) -> int:
         if lm.unknown:
             print(f"fit: {lm.unknown_message()}", file=sys.stderr)
         landmarks = lm.as_dict("skin")
+        known = [n for n in landmarks if n not in lm.unknown]
+        if not known:                         # never switch to an automatic fit behind the user's back
+            from workbench.core.errors import LandmarkError
+
+            raise LandmarkError(f"--landmarks {args.landmarks}: the file holds no skin landmark Head Shop knows "
+                                f"({len(lm.names)} point(s) read{'; ' + lm.unknown_message() if lm.unknown else ''}"
+                                "); give a file with at least three named skin landmarks, or leave out "
+                                "--landmarks for an automatic fit.")
     reference = load_head_or_reference(args.reference)
     result = fit_head(scan, reference, landmarks=landmarks, iterations=args.iterations,
                       progress=_progress(args.quiet), scale_known=not report.arbitrary)
