@@ -171,3 +171,20 @@ def test_headshop_surgery_refuses_bad_input_and_writes_nothing(tmp_path, capsys)
                  "-o", str(out)]) == 1
     assert "misses the mandible" in capsys.readouterr().err
     assert not list(tmp_path.iterdir())
+
+
+def test_the_profile_overlay_shows_the_chin_come_forward(head, solver):
+    from workbench.commands.surgery import midline_profile, profile_overlay
+
+    after = operate(head, SurgicalPlan(mandible_advance=6), solver).head
+    pg = head.skin_landmark_positions()["pg"]
+    a, b = midline_profile(head), midline_profile(after)
+    at = lambda line: line[np.argmin(np.abs(line[:, 1] - pg[1])), 0]   # noqa: E731  profile depth at pg's height
+    assert 5.0 < at(b) - at(a) < 6.5
+    n = head.skin_landmark_positions()["n"]
+    assert abs(b[np.argmin(np.abs(b[:, 1] - n[1])), 0] - a[np.argmin(np.abs(a[:, 1] - n[1])), 0]) < 0.05
+    image = profile_overlay(head, after, (320, 320))
+    assert image.shape == (320, 320, 3)
+    red = (image[:, :, 0] > 150) & (image[:, :, 1] < 80)
+    grey = (image[:, :, 0] == 150) & (image[:, :, 1] == 150)
+    assert red.sum() > 100 and grey.sum() > 20

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 from workbench.core.errors import InputError
+from workbench.render.views import VIEW_NAMES
 
 MESH_SUFFIXES = (".ply", ".obj", ".stl", ".off")
 MOVES = (("mandible_advance", "MM", "mandibular body forward (sagittal split; negative: setback)"),
@@ -39,7 +40,8 @@ def register(sub) -> None:
                    "landmark and measurement changes as JSON")
     p.add_argument("--picture", metavar="P.png", help="before and after in right profile at one scale (orthographic) "
                    "and the skin's change in mm as a colour map")
-    p.add_argument("--view", default="right", help="the picture's view (default right profile; three-quarter, ...)")
+    p.add_argument("--view", default="right", choices=VIEW_NAMES,
+                   help="the picture's view (default right: the right profile)")
     p.set_defaults(func=run)
 
 
@@ -94,12 +96,11 @@ def write_landmarks_csv(head, path) -> None:
                 writer.writerow([name, layer] + [f"{c:.4f}" for c in p])
 
 
-def write_picture(result, path, view: str = "right"):
-    """Before, after (one scale: the camera framed on both skins, orthographic) and the change map, side by side."""
+def before_after_picture(result, view: str = "right"):
+    """(H, W, 3) uint8: before, after (one scale: the camera framed on both skins, orthographic), the change map
+    and the midline profiles, side by side."""
     import numpy as np
-    from PIL import Image
 
-    from workbench.core.io.atomic import atomic_path
     from workbench.render.pictures import caption_row, render_head
 
     frame = np.vstack([result.before.skin.vertices, result.head.skin.vertices])
@@ -108,12 +109,9 @@ def write_picture(result, path, view: str = "right"):
               render_head(result.head, scalars=result.skin_change, scalar_title="skin change (mm)", **common)]
     images.append(profile_overlay(result.before, result.head, images[0].shape[:2]))
     band = np.full((48, images[0].shape[1], 3), 255, np.uint8)           # a white band for the captions
-    sheet = caption_row([np.vstack([band, im[:, :, :3]]) for im in images],
-                        ["before", "after", f"skin change (max {result.skin_change.max():.1f} mm)",
-                         "profiles: before grey, after red"])
-    with atomic_path(path) as tmp:
-        Image.fromarray(sheet).save(tmp, format="PNG")
-    return path
+    return caption_row([np.vstack([band, im[:, :, :3]]) for im in images],
+                       ["before", "after", f"skin change (max {result.skin_change.max():.1f} mm)",
+                        "profiles: before grey, after red"])
 
 
 def midline_profile(head, step: float = 0.5):
@@ -147,7 +145,7 @@ def profile_overlay(before, after, shape):
 
 
 def run(args) -> int:
-    from workbench.core.io.atomic import atomic_open, check_outputs
+    from workbench.core.io.atomic import atomic_open, atomic_path, check_outputs
     from workbench.core.io.headfile import save_head
     from workbench.core.io.meshio import write_mesh
     from workbench.core.reference.heads import load_head_or_reference
@@ -159,6 +157,9 @@ def run(args) -> int:
     plan = plan_from_args(args)
     head = load_head_or_reference(args.head)
     result = operate(head, plan)
+    # Everything computed before the first file is written, so a failure leaves no outputs behind.
+    metrics = result.metrics() if args.metrics else None
+    picture = before_after_picture(result, view=args.view) if args.picture else None
     written = [str(save_head(result.head, args.output))]
     if args.export_skin:
         written.append(str(write_mesh(result.head.skin, args.export_skin)))
@@ -167,10 +168,14 @@ def run(args) -> int:
         written.append(args.export_landmarks)
     if args.metrics:
         with atomic_open(args.metrics, "w", encoding="utf-8") as fh:
-            json.dump(result.metrics(), fh, indent=1)
+            json.dump(metrics, fh, indent=1)
         written.append(args.metrics)
-    if args.picture:
-        written.append(str(write_picture(result, args.picture, view=args.view)))
+    if picture is not None:
+        from PIL import Image
+
+        with atomic_path(args.picture) as tmp:
+            Image.fromarray(picture).save(tmp, format="PNG")
+        written.append(args.picture)
     s = result.seconds
     print(f"operated: {', '.join(f'{m}' for m in plan.moved_parts())}; soft tissue settled in {result.steps} steps, "
           f"{s['solve_s']:.2f} s (set-up {s['setup_s']:.2f} s); skin moved up to {result.skin_change.max():.2f} mm; "
