@@ -65,6 +65,12 @@ def recover(path) -> Case:
     return case
 
 
+def discard_autosave_file(side: Path) -> None:
+    """Remove one sidecar by its own path (an earlier session's untitled autosave once recovered)."""
+    with contextlib.suppress(OSError):
+        Path(side).unlink()
+
+
 def discard_autosave(path=None) -> None:
     with contextlib.suppress(OSError):
         autosave_path(path).unlink()

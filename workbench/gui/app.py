@@ -24,6 +24,8 @@ def run_gui(path: str | None = None, screenshot: str | None = None, exit_after: 
     window.resize(1600, 1000)
     window.show()
     window.files.open(path or "reference")
+    if not (screenshot or exit_after):          # people, not automation: offer what a crash left behind
+        QTimer.singleShot(0, window.files.offer_recovery)
     if panel:
         window.raise_panel(panel)
     result = {"rc": 0}

@@ -61,6 +61,36 @@ class CaseFiles(QObject):
             self.messages.show_error("The case's scan cannot be read", scan_error)
         return True
 
+    def recoverable(self) -> list[Path]:
+        """Autosaves an earlier session left: untitled cases' sidecars and those of recent case files that are
+        newer than the file, newest first."""
+        found = list(autosave_mod.untitled_recoveries())
+        found += [side for p in recent_mod.recent_files() if is_case_file(p)
+                  for side in [autosave_mod.find_recovery(p)] if side is not None]
+        return sorted(set(found), key=lambda p: p.stat().st_mtime, reverse=True)
+
+    def offer_recovery(self) -> bool:
+        """At start-up: say which cases have unsaved work from a crash and open the newest when asked to."""
+        found = self.recoverable()
+        if not found:
+            return False
+        names = "\n".join(f"  {p.name[: -len(autosave_mod.SIDE)]}" for p in found[:8])
+        more = f"\n  … and {len(found) - 8} more" if len(found) > 8 else ""
+        if not self.messages.ask("Recover unsaved work?", f"{len(found)} case(s) have unsaved work from an earlier "
+                                 f"session:\n{names}{more}\n\nOpen the most recent ({found[0].name})?"):
+            return False
+        try:
+            case = autosave_mod.recover(found[0])
+        except Exception as exc:
+            self.messages.show_error(f"Cannot recover {found[0].name}", exc)
+            return False
+        self.session.open(case)
+        if case.path is None:                    # an untitled case's work now lives in this session's autosave
+            self.autosave()
+            autosave_mod.discard_autosave_file(found[0])
+        self.messages.status(f"Recovered unsaved work from {found[0].name}")
+        return True
+
     def open_reference(self, sex: str = "f") -> bool:
         return self.open(f"reference:{sex}")
 
