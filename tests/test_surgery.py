@@ -48,6 +48,8 @@ def test_mandibular_advance_moves_the_body_and_the_chin_follows(head, solver):
     pg = _moved(head, out, "pg")[2] / 6.0
     sl = _moved(head, out, "sl")[2] / 6.0
     assert 0.85 < pg <= 1.05 and 0.9 < sl <= 1.1
+    depths = result.depth_changes()                                    # the chin and lower lip keep their
+    assert abs(depths["pogonion"]["change"]) < 0.2 and abs(depths["supramentale"]["change"]) < 0.2  # thickness
     assert abs(_moved(head, out, "n")).max() < 0.05 and abs(_moved(head, out, "g")).max() < 0.05
     assert result.folds == 0
     assert result.head.metadata["history"][-1]["operation"] == "surgery"
@@ -93,6 +95,7 @@ def test_le_fort_advance_and_impaction_carry_the_upper_teeth_and_the_mandible_au
     assert rise == pytest.approx(3.0, abs=0.3)                              # the teeth stay in occlusion
     sn = _moved(head, out, "sn")[2] / 5.0
     assert 0.5 < sn < 1.0
+    assert -2.0 < result.depth_changes()["prosthion"]["change"] < -0.3     # the upper lip thins over the teeth
     assert result.folds == 0
 
 

@@ -72,6 +72,13 @@ class SurgeryResult:
                              "mm": float(np.linalg.norm(d))}
         return out
 
+    def depth_changes(self) -> dict:
+        """skull landmark -> {skin, before, after, change} mm: the soft-tissue depth over each paired landmark
+        (chin and lips keep theirs over a segment that carries them; a lip stretched over advanced teeth thins)."""
+        before, after = self.before.soft_tissue_depths(), self.head.soft_tissue_depths()
+        return {b: {"skin": self.head.pairs[b], "before": d, "after": after[b], "change": after[b] - d}
+                for b, d in before.items() if b in after}
+
     def measurement_changes(self, norms=None) -> list[dict]:
         """Every tabulated measurement (bundled norm tables, or ``norms``) before and after, with its z-scores."""
         norms = norms if norms is not None else load_norms()
@@ -96,7 +103,7 @@ class SurgeryResult:
                 "bone_through_skin": self.bone_through_skin, "skin_on_clearance": self.on_clearance,
                 "skin_change_mm": {"max": float(change.max()), "p95": float(np.percentile(change, 95)),
                                    "median": float(np.median(change))},
-                "ratios": self.ratios(), "landmarks": self.landmark_changes(),
+                "ratios": self.ratios(), "landmarks": self.landmark_changes(), "tissue_depths": self.depth_changes(),
                 "measurements": self.measurement_changes(), "notes": list(self.notes)}
 
 
