@@ -191,3 +191,19 @@ def test_the_profile_overlay_shows_the_chin_come_forward(head, solver):
     red = (image[:, :, 0] > 150) & (image[:, :, 1] < 80)
     grey = (image[:, :, 0] == 150) & (image[:, :, 1] == 150)
     assert red.sum() > 100 and grey.sum() > 20
+
+
+def test_a_head_derived_by_a_warp_is_operated_alike(head, solver):
+    """A derived head (the reference scaled by 0.9) gets its cuts from its own landmarks: the bone moves the same
+    millimetres and the chin follows in the same proportion."""
+    from workbench.core.geometry.warp import SimilarityWarp
+
+    src = np.array([[0.0, 0, 0], [100, 0, 0], [0, 100, 0], [0, 0, 100]])
+    small = head.warped(SimilarityWarp(src, 0.9 * src))
+    plan = SurgicalPlan(mandible_advance=5)
+    ours = operate(small, plan)
+    theirs = operate(head, plan, solver)
+    assert np.allclose(_moved(small, ours.head, "pogonion"), [0, 0, 5], atol=1e-9)
+    ratio = lambda r: _moved(r.before, r.head, "pg")[2] / 5.0          # noqa: E731
+    assert abs(ratio(ours) - ratio(theirs)) < 0.05
+    assert ours.folds == 0 and ours.bone_through_skin == 0
