@@ -43,6 +43,8 @@ def digests() -> dict:
     content.pop("generated")
     for row in content["audit"]["rows"]:          # the audit log's clock time is the one thing meant to differ
         row[1] = ""
+    # ... and the installed package versions (the environment, pinned by the lock, not a result)
+    content["identification"] = [r for r in content["identification"] if not str(r[0]).startswith("Packages")]
     return {
         "fit_skin": _sha(fitted.skin.vertices, fitted.skin.faces),
         "fit_skull": _sha(fitted.skull.vertices, fitted.mandible.vertices),

@@ -11,6 +11,7 @@ import numpy as np
 from workbench.core.errors import HeadShopError
 from workbench.document.audit import file_sha256, head_sha256, software_version
 from workbench.document.case import Case
+from workbench.document.environment import package_versions
 from workbench.document.integrity import reported_digest
 
 KAHLER_2002 = ("Kähler K, Haber J, Yamauchi H, Seidel H-P (2002). Head shop: Generating animated head models "
@@ -88,6 +89,7 @@ def identification(case: Case) -> list:
             ("Current age", f"{case.age:g} years" if case.age is not None else "(not entered)"),
             ("Target ages", ", ".join(f"{a:g}" for a in case.target_ages) or "(none)"),
             ("Norm table", case.norm_table or "default bundled tables"), ("Software", software_version()),
+            ("Packages (this report)", ", ".join(f"{k} {v}" for k, v in package_versions().items())),
             ("Notes", i.notes or "(none)")]
 
 
