@@ -18,7 +18,6 @@ from reference_calibrate import (
     AGE,
     ROUNDS,
     calibration_warp,
-    fit_morphs,
     norm_tables,
     norms_provenance,
     summary,
@@ -105,12 +104,6 @@ def level_frame(mh):
     return skin, ids, helpers, lm
 
 
-def _placed(mh):
-    """(skin, landmarks) of the generous head region as it stands."""
-    skin, ids = head_skin(mh, -140.0)
-    return skin, place_skin_landmarks(skin, region_masks(mh, ids), helper_meshes(mh)["eyes"], eye_centres(mh))
-
-
 def build_skin(anny: Source, sex: str, rounds: int = ROUNDS):
     mh = load_makehuman(anny, sex)
     apply_frame(mh, np.eye(3), eye_centres(mh).mean(0))
@@ -119,9 +112,6 @@ def build_skin(anny: Source, sex: str, rounds: int = ROUNDS):
     norms = norm_tables()
     record = {"age": AGE, "sex": sex, "rounds": rounds, "norm_tables": norms_provenance(norms),
               "z_makehuman": z_scores(skin, lm, SKIN_NAMES, sex, norms)}
-    if rounds:
-        record["makehuman_targets"] = fit_morphs(mh, anny, lambda m: _placed(m), sex, norms, log)
-        skin, ids, helpers, lm = level_frame(mh)
     for r in range(rounds):
         warp, z = calibration_warp(skin, lm, SKIN_NAMES, sex, norms)
         log(f"calibration round {r + 1}: {summary(z)}")

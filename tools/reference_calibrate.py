@@ -1,11 +1,7 @@
 """Calibrate the reference skin to the bundled norms at its stated age and sex (issue 14 item 5).
 
 MakeHuman's young-adult average is small-headed and small-faced against the norm tables (head circumference
--2.8 SD, n-gn -2.3 SD for the female). Two stages. First MakeHuman's own modelling targets (head, forehead,
-nose, mouth, eyes, ears, chin; the anny wheel) are mixed in with the weights that bring the z-scores closest
-to 0 (a bounded, damped least-squares fit of the z-scores' response to each target), so the shape changes
-the way MakeHuman's artists made it change. Then each round of the second stage measures the
-skin with its rule-placed landmarks, asks the
+-2.8 SD, n-gn -2.3 SD for the female). Each round measures the skin with its rule-placed landmarks, asks the
 project's aging solve (workbench.core.aging) for every tabulated measurement at z = 0 at the same age, and
 carries the whole MakeHuman mesh (skin, teeth, tongue, rig cubes) by the solve's one thin-plate spline; the eyes
 follow the similarity that best matches the spline over them, so they stay spheres. The landmarks are then
@@ -19,14 +15,11 @@ import hashlib
 from dataclasses import dataclass
 
 import numpy as np
-from reference_sources import DM_TO_MM, MPFB, read_target
-from scipy.optimize import lsq_linear
 
 from workbench.core.aging.growth import final_warp, prepare, solve_targets
 from workbench.core.aging.solver import soft_pairs
 from workbench.core.aging.targets import build_targets, repair_triangles
 from workbench.core.anthropometry.norms import NormSet, load_norms
-from workbench.core.errors import HeadShopError
 from workbench.core.geometry.mesh import Mesh, SurfacePoints
 from workbench.core.geometry.warp import SimilarityWarp
 from workbench.core.model.head import LandmarkSet
@@ -58,67 +51,6 @@ class _Landmarked:
 
     def landmark_positions(self) -> dict:
         return dict(zip(self.skin_landmarks.names, self.skin_landmarks.points.positions(self.skin)))
-
-
-# MakeHuman's modelling sliders the first stage may set, each within ±MORPH_LIMIT: name -> (target
-# members at +1, at -1), both sides for a bilateral one. Chosen for the measurements MakeHuman's average misses.
-def _slider(stem: str, up: str = "incr", down: str = "decr") -> tuple[list, list]:
-    folder, name = stem.split("/")
-    names = [f"r-{name}", f"l-{name}"] if folder in ("eyes", "ears") else [name]
-    return tuple([f"{MPFB}targets/{folder}/{n}-{end}.target.gz" for n in names] for end in (up, down))
-
-
-MORPHS = {stem.split("/")[1] + ("" if up == "incr" else f"-{up}"): _slider(stem, up, down) for stem, up, down in (
-    ("head/head-scale-horiz", "incr", "decr"), ("head/head-scale-vert", "incr", "decr"),
-    ("head/head-scale-depth", "incr", "decr"), ("forehead/forehead-temple", "incr", "decr"),
-    ("nose/nose-trans", "forward", "backward"), ("nose/nose-greek", "incr", "decr"),
-    ("nose/nose-scale-depth", "incr", "decr"), ("nose/nose-scale-vert", "incr", "decr"),
-    ("mouth/mouth-upperlip-height", "incr", "decr"), ("mouth/mouth-lowerlip-height", "incr", "decr"),
-    ("mouth/mouth-cupidsbow-width", "incr", "decr"), ("ears/ear-scale", "incr", "decr"),
-    ("chin/chin-height", "incr", "decr"), ("eyes/eye-trans", "out", "in"))}
-MORPH_LIMIT = 0.5          # half of MakeHuman's slider range: the shape stays a moderate variation of its average
-MORPH_PROBE = 0.5          # each slider's effect on the z-scores is measured at ±0.5 (per unit: central difference)
-MORPH_DAMPING = 1.0        # z² per unit slider²: prefer small settings where the z-scores barely differ
-
-
-def fit_morphs(mh, src, place, sex: str, norms: NormSet, log) -> dict:
-    """Set MakeHuman's modelling sliders on ``mh`` (in place, each within ±MORPH_LIMIT) to bring the z-scores
-    closest to 0: one bounded, damped least-squares solve on the z-scores' response to each slider (central
-    differences at ±MORPH_PROBE, the landmarks placed by their rules on the morphed skin). ``place(mh) -> (skin,
-    landmarks)``.
-    Returns the settings (name -> value, the zero ones left out)."""
-    from workbench.core.reference.landmark_rules import SKIN_NAMES
-
-    base = mh.vertices.copy()
-    n = len(base)
-    offsets = {k: tuple(sum(read_target(src, m, n) for m in side) * DM_TO_MM @ mh.frame.T for side in sides)
-               for k, sides in MORPHS.items()}
-
-    def z_at(settings: dict) -> dict:
-        v = base + sum(abs(w) * offsets[k][0 if w > 0 else 1] for k, w in settings.items())
-        mh.vertices = 0.5 * (v + v[mh.mirror] * np.array([-1.0, 1.0, 1.0]))
-        skin, lm = place(mh)
-        return z_scores(skin, lm, SKIN_NAMES, sex, norms)
-
-    z0 = z_at({})
-    ids = sorted(z0)
-    names, cols = [], []
-    for k in MORPHS:
-        try:
-            up, down = z_at({k: MORPH_PROBE}), z_at({k: -MORPH_PROBE})
-        except HeadShopError as exc:          # a slider the rules cannot follow that far is left out
-            log(f"MakeHuman slider {k} left out: {exc}")
-            continue
-        names.append(k)
-        cols.append([(up.get(i, z0[i]) - down.get(i, z0[i])) / (2 * MORPH_PROBE) for i in ids])
-    jac = np.array(cols).T
-    a = np.vstack([jac, np.sqrt(MORPH_DAMPING) * np.eye(len(names))])
-    b = np.r_[-np.array([z0[i] for i in ids]), np.zeros(len(names))]
-    w = lsq_linear(a, b, bounds=(-MORPH_LIMIT, MORPH_LIMIT)).x
-    settings = {k: round(float(x), 4) for k, x in zip(names, w) if abs(x) > 1e-4}
-    z1 = z_at(settings)
-    log(f"MakeHuman sliders {', '.join(f'{k} {x:+.2f}' for k, x in settings.items())}: {summary(z1)}")
-    return settings
 
 
 def norm_tables() -> NormSet:

@@ -20,8 +20,7 @@ SKIN_NAMES = MIDLINE + tuple(f"{c}_{s}" for c in BILATERAL for s in ("r", "l"))
 
 # Documented judgement where the surface alone does not fix a point (see docs/reference-head.md).
 CHIN_DEPTH = 40.0           # mm behind labiale inferius still counted as chin (not throat) for gnathion
-BROW_ABOVE_PRN = (25.0, 70.0)   # mm above the nose tip where the brow's most anterior point is sought (for se)
-SE_BELOW_BROW = 3.0         # mm: sellion lies at least this far below that point
+SE_TO_N_MIN = 1.0           # mm: n at least this far above se, g at least twice that (a nearly straight profile)
 NASION_FRACTION = 0.35      # n lies this far from se towards g along the profile height (n over the suture)
 ORBITALE_BELOW_PI = 9.0     # mm: the infraorbital rim lies about 9 mm below the lower lid margin
 MF_X_FRACTION = 0.55        # mf lies at 55 % of en's distance from the midline (mf-mf ≈ 0.55 en-en)
@@ -60,17 +59,14 @@ def midline_landmarks(probe: Probe, skin: Mesh, mouth_y: float, lips: np.ndarray
     y, z = prof[:, 1], prof[:, 2]
     i_prn = int(np.argmax(np.where(y < out["v"][1] - 80, z, -np.inf)))   # nose tip: most anterior below the brow
     out["prn"] = prof[i_prn]
-    # se: the deepest profile point between the nose tip and the brow (its most anterior point BROW_ABOVE_PRN
-    # above the tip), at least SE_BELOW_BROW under the brow, so a nearly straight (Greek) profile keeps se, n and
-    # g apart.
-    brow0 = np.flatnonzero((y > y[i_prn] + BROW_ABOVE_PRN[0]) & (y < y[i_prn] + BROW_ABOVE_PRN[1]))
-    above = np.flatnonzero((y > y[i_prn]) & (y < y[brow0[np.argmax(z[brow0])]] - SE_BELOW_BROW))
+    above = np.flatnonzero((y > y[i_prn]) & (y < y[i_prn] + 50))
     i_se = above[np.argmin(z[above])]
     out["se"] = prof[i_se]
-    brow = np.flatnonzero((y > y[i_se]) & (y < y[i_se] + 40))
+    brow = np.flatnonzero((y > y[i_se] + 2 * SE_TO_N_MIN) & (y < y[i_se] + 40))
     i_g = brow[np.argmax(z[brow])]
     out["g"] = prof[i_g]
-    out["n"] = prof[np.argmin(np.abs(y - (y[i_se] + NASION_FRACTION * (y[i_g] - y[i_se]))))]
+    n_y = y[i_se] + max(NASION_FRACTION * (y[i_g] - y[i_se]), SE_TO_N_MIN)
+    out["n"] = prof[np.argmin(np.abs(y - n_y))]
     # Below the nose, by bands: sto at the mouth corners' height (the middle of the oral fissure where frontal
     # rays pass between the lips, or the deepest sample there if they meet).
 
