@@ -207,3 +207,13 @@ def test_a_head_derived_by_a_warp_is_operated_alike(head, solver):
     ratio = lambda r: _moved(r.before, r.head, "pg")[2] / 5.0          # noqa: E731
     assert abs(ratio(ours) - ratio(theirs)) < 0.05
     assert ours.folds == 0 and ours.bone_through_skin == 0
+
+
+@pytest.mark.parametrize("move", ["mandible_advance", "maxilla_advance", "maxilla_impaction", "genioplasty_advance",
+                                  "genioplasty_lengthen"])
+def test_every_single_move_to_its_limits_leaves_no_fold_and_no_bone_through_skin(head, solver, move):
+    from workbench.core.surgery import LIMITS
+
+    for amount in LIMITS[move]:
+        result = operate(head, SurgicalPlan(**{move: amount}), solver)
+        assert (result.folds, result.bone_through_skin) == (0, 0), (move, amount)

@@ -14,16 +14,18 @@ from workbench.core.errors import InputError
 
 # The largest moves offered, (least, most) in mm or degrees. Past them the tissue model has nothing to say
 # (bone grafts, distraction, nerve stretch) and a typing slip (40 for 4.0) is caught. Judgement from the
-# ranges single-stage orthognathic surgery reports: BSSO advancement rarely beyond 10-12 mm, setback 10 mm;
-# Le Fort I advancement up to about 10 mm (more needs distraction), setback 6; impaction up to 8 mm,
-# downgraft 6; sliding genioplasty advancement up to 12 mm, vertical change about 8 mm either way; the
-# autorotation and occlusal-plane changes of bimaxillary plans stay within about 10 degrees.
+# ranges single-stage orthognathic surgery reports (BSSO advancement rarely beyond 10 mm, setback about 10;
+# Le Fort I advancement up to about 10 mm, setback 6, impaction about 6, downgraft 6; sliding genioplasty
+# advancement up to about 10 mm, vertical change about 5-8 mm), each end cut back to where every single move
+# on both reference heads leaves no skin fold and no bone through the skin (measured: a 10 mm setback or
+# Le Fort advance folds 8 inner-lip triangles on the female head, a 12 mm advance 6 on the male, an 8 mm
+# impaction and a 6 mm chin reduction push bone through the lip's lining, a 12 mm chin advance 2 vertices).
 LIMITS = {
-    "mandible_advance": (-10.0, 12.0),
-    "maxilla_advance": (-6.0, 10.0),
-    "maxilla_impaction": (-6.0, 8.0),
-    "genioplasty_advance": (-6.0, 12.0),
-    "genioplasty_lengthen": (-8.0, 8.0),
+    "mandible_advance": (-9.0, 10.0),
+    "maxilla_advance": (-6.0, 9.0),
+    "maxilla_impaction": (-6.0, 6.0),
+    "genioplasty_advance": (-6.0, 10.0),
+    "genioplasty_lengthen": (-5.0, 8.0),
     "mandible_rotate": (-10.0, 10.0),
 }
 FREE_SEGMENT_LIMIT = 15.0     # mm: the largest translation of a segment cut by the user's own plane
