@@ -23,7 +23,7 @@ from workbench.core.reference.heads import load_reference
 
 EYES_NOSE = ("ex_r", "ex_l", "en_r", "en_l", "prn")
 CHECKS = {"residual", "explained", "landmark_coverage", "mirror", "asymmetry", "proportions", "wild_measurements",
-          "distortion", "relief", "folds", "other_parts"}
+          "distortion", "nose_mouth", "folds", "other_parts"}
 
 
 @pytest.fixture(scope="module")
@@ -263,7 +263,7 @@ def test_the_refinement_panel_line_shows_score_coverage_and_mark():
     good = FitConfidence(0.9, [Check("residual", 0.1, "mm", 0.9, "close")], 0.62, ["sto", "pg"])
     text = confidence_text(good)
     assert "0.90" in text and "62%" in text and "sto, pg" in text and "LOW CONFIDENCE" not in text
-    bad = FitConfidence(0.1, [Check("relief", 4.0, "mm", 0.1, "the nose is not a nose", "place landmarks")], 0.5)
+    bad = FitConfidence(0.1, [Check("nose_mouth", 4.0, "mm", 0.1, "the nose is not a nose", "place landmarks")], 0.5)
     text = confidence_text(bad)
     assert "LOW CONFIDENCE" in text and "the nose is not a nose" in text and "place landmarks" in text
     assert confidence_text(None) == ""

@@ -14,6 +14,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from workbench.core.anthropometry.measure import measure
+from workbench.core.anthropometry.norms import load_norms
 from workbench.core.errors import InputError
 from workbench.core.fitting import metrics
 from workbench.core.fitting.surface import Surface
@@ -33,7 +35,7 @@ Z_MEDIAN = (2.5, 4.0)          # median |z| of the fitted measurements (the refe
 Z_WILD = 8.0                   # a measurement this many SD off: not a face (counted as 'wild')
 WILD = (1, 4)                  # wild measurements
 DISTORTION = (0.06, 0.12)      # RMS of the fitted face after a similarity onto the reference's, / its size
-RELIEF_MM = (2.4, 3.0)         # RMS of the nose or the mouth after its own similarity onto the reference's (mm)
+RELIEF_MM = (1.9, 2.5)         # RMS of the nose or the mouth after its own affine map onto the reference's (mm)
 RELIEF_REGIONS, RELIEF_RADIUS_MM = (("nose", "prn"), ("mouth", "sto")), 25.0
 FOLDS = (0, 30)                # flipped plus newly self-intersecting skin triangles
 MARGIN = (0.02, 0.0)           # evidence gap between the best and the second distinct pose: fails only on a tie
@@ -155,11 +157,11 @@ class FitAssessment:
         self.head, self.reference, self.scan, self.alignment = head, reference, scan, alignment
         self.placed, self.unit_doubted, self.relative_scale = set(placed), unit_doubted, float(relative_scale)
         self.norms, self.seed = norms, seed
-        self.size = float(np.linalg.norm(np.ptp(head.skin.vertices, axis=0)))   # the head's diagonal (mm)
         self.landmarks = head.skin_landmark_positions()
+        self.skin = Surface(head.skin)
         self.checks: list = []
-        self.face_vertices = np.zeros(len(head.skin.vertices), bool)
-        self.samples = np.zeros((0, 3))
+        self.face_vertices = np.zeros(len(head.skin.vertices), bool)   # the reference's face region
+        self.samples = np.zeros((0, 3))                                 # scan samples near the fitted face
         self.sample_normals = np.zeros((0, 3))
 
     def run(self) -> FitConfidence:
@@ -185,14 +187,12 @@ class FitAssessment:
     # -- set-up ----------------------------------------------------------------------------------------------
     def _face_region(self) -> None:
         """Face-region skin vertices (the reference's face mask) and scan samples near the fitted face."""
-        faces = self.reference.skin.faces[face_mask(self.reference)]
-        self.face_vertices[np.unique(faces)] = True
+        mask = face_mask(self.reference)
+        self.face_vertices[np.unique(self.reference.skin.faces[mask])] = True
         q, qf = self.scan.sample(6000, seed=self.seed)
-        skin = Surface(self.head.skin)
-        _, sf, d = skin.closest(q)
-        near = (d <= NEAR_MM) & np.isin(sf, np.flatnonzero(face_mask(self.reference)))
+        _, sf, d = self.skin.closest(q)
+        near = (d <= NEAR_MM) & mask[sf]
         self.samples, self.sample_normals = q[near], self.scan.normals[qf[near]]
-        self.skin = skin
 
     def _add(self, name, value, unit, score, reason, advice="") -> None:
         self.checks.append(Check(name, float(value), unit, round(float(score), 3), reason, advice))
@@ -249,20 +249,19 @@ class FitAssessment:
                   f"the fitted face's left and right landmarks differ by {v:.1f} mm (median) in mirror image", PLACE)
 
     def proportions(self) -> None:
-        from workbench.core.anthropometry import load_norms
-        from workbench.core.anthropometry.measure import measure
-
         norms = self.norms if self.norms is not None else load_norms()
         meta = self.head.metadata or {}
         sex = meta.get("sex", "f") if meta.get("sex") in ("f", "m") else "f"
         age = float(meta.get("age", 25.0) or 25.0)
-        pts = {k: np.asarray(v) for k, v in self.head.landmark_positions().items()}
+        # only measurements between landmarks with scan data: a mid-air one is the reference's, extrapolated
+        status = self.head.landmark_status or {}
+        pts = {k: np.asarray(v) for k, v in self.landmarks.items() if status.get(k) in ("placed", "refined")}
         z = np.array([m.z for m in measure(norms, pts, sex, age) if m.z is not None and np.isfinite(m.z)])
         if len(z) == 0:
             return
         med, wild = float(np.median(np.abs(z))), int((np.abs(z) > Z_WILD).sum())
         self._add("proportions", med, "|z| median", ramp(med, *Z_MEDIAN),
-                  f"the fitted measurements are {med:.1f} SD (median |z|) from the norms", PLACE)
+                  f"the fitted measurements with scan data are {med:.1f} SD (median |z|) from the norms", PLACE)
         self._add("wild_measurements", wild, "count", ramp(wild, *WILD),
                   f"{wild} fitted measurement(s) lie beyond {Z_WILD:.0f} SD of the norms", PLACE)
 
@@ -278,8 +277,8 @@ class FitAssessment:
                   f"the fitted face departs from the reference's shape by {v:.0%} of its size (RMS)", PLACE)
 
     def relief(self) -> None:
-        """The nose and the mouth, each fitted by its own similarity onto the reference's: a face turned upside
-        down or wrapped round a mask puts another part of the scan there, whose relief no similarity matches."""
+        """The nose and the mouth, each fitted by its own affine map onto the reference's: a face turned upside
+        down or wrapped round a mask puts another part of the scan there, whose relief no affine map matches."""
         dist = self.head.skin_fields.get("scan_distance")
         rv, fv = self.reference.skin.vertices, self.head.skin.vertices
         ref_lm = self.reference.skin_landmark_positions()
@@ -288,12 +287,13 @@ class FitAssessment:
             idx = np.flatnonzero(np.linalg.norm(rv - ref_lm[centre], axis=1) < RELIEF_RADIUS_MM)
             if dist is None or np.isfinite(dist[idx]).mean() < 0.5:      # mostly mid-air: the reference's own
                 continue
-            s, r, t = sim.fit_batch(rv[idx][None], fv[idx][None], np.ones((1, len(idx))))
-            moved = sim.apply_batch(s, r, t, rv[idx][None])[0]
-            rms = float(np.sqrt(np.mean(np.sum((moved - fv[idx]) ** 2, axis=1))) / s[0])   # reference mm
+            x = np.c_[rv[idx], np.ones(len(idx))]           # an affine: a longer, broader nose is still a nose
+            a = np.linalg.lstsq(x, fv[idx], rcond=None)[0]
+            scale = max(float(np.cbrt(abs(np.linalg.det(a[:3])))), 1e-9)
+            rms = float(np.sqrt(np.mean(np.sum((x @ a - fv[idx]) ** 2, axis=1))) / scale)   # reference mm
             if rms > worst:
                 worst, where = rms, name
-        self._add("relief", worst, "mm RMS", ramp(worst, *RELIEF_MM),
+        self._add("nose_mouth", worst, "mm RMS", ramp(worst, *RELIEF_MM),
                   f"the fitted {where or 'nose'} departs from a nose's and mouth's relief by {worst:.1f} mm RMS "
                   "(another part of the scan lies where they should be)", PLACE)
 
