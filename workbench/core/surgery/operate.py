@@ -206,6 +206,11 @@ def operate(head, plan: SurgicalPlan, solver: SoftTissueSolve | None = None, *, 
     folds = flipped_triangles(head.skin.faces, head.skin.vertices, eq.skin)
     through = bone_through_skin(head, out)
     notes = []
+    if folds:
+        notes.append(f"{folds} skin triangles folded over (most likely at the lips' inner edges); a smaller move "
+                     "or fewer moves at once avoids them")
+    if through:
+        notes.append(f"{through} bone vertices came through the skin; plan a smaller move")
     if auto:
         notes.append(f"the mandible turned {auto:.2f}° closed about the condyles with the maxillary impaction "
                      "(autorotation), so the lower teeth stay in occlusion")
