@@ -76,7 +76,7 @@ def main() -> int:
                     pub, flag = f"{published[0]:g}-{published[1]:g}", "yes" if ok else "NO"
                 else:
                     pub, flag = "—", ""
-                print(f"{sex:4s} {label:24s} {soft + '/' + hard:>20s} {s:8.2f} {h:8.2f} {ratio:6.2f} {pub:>10s} "
+                print(f"{sex:4s} {label:24s} {soft + '/' + hard:>20s} {s:8.2f} {h:8.2f} {ratio:6.3f} {pub:>10s} "
                       f"{flag:>3s} {r0:6.2f} {result.seconds['solve_s']:8.2f} {result.steps:6d} {result.folds:5d} "
                       f"{result.bone_through_skin:7d}")
     print(f"ratios inside the published range: {inside} of {total}")
