@@ -134,11 +134,21 @@ def test_landmarks_in_four_formats_read_back_independently(aged_case, tmp_path):
     assert [r["name"] for r in rows] == names == [p["label"] for p in points] == [r[11] for r in fcsv] \
         == [p.get("name") for p in pp]
     assert {r["layer"] for r in rows} == {"skin", "skull"} and len(names) == 82
+    # Slicer's files hold the standard frame (x left, y up, z forward) as LPS: L = x, P = -z, S = y.
+    assert mrk["markups"][0]["coordinateSystem"] == "LPS"
+    assert "# CoordinateSystem = LPS" in (tmp_path / "lm.fcsv").read_text()
     for k, n in enumerate(names):
+        x, y, z = pos[n]
         np.testing.assert_allclose(got[n], pos[n], atol=1e-6)
-        np.testing.assert_allclose(points[k]["position"], pos[n], atol=1e-6)
-        np.testing.assert_allclose([float(v) for v in fcsv[k][1:4]], pos[n], atol=1e-6)
+        np.testing.assert_allclose(points[k]["position"], [x, -z, y], atol=1e-6)
+        np.testing.assert_allclose([float(v) for v in fcsv[k][1:4]], [x, -z, y], atol=1e-6)
         np.testing.assert_allclose([float(pp[k].get(c)) for c in "xyz"], pos[n], atol=1e-6)
+    # Read back, the Slicer files give the standard frame again.
+    from workbench.core.io.landmark_io import read_landmarks
+
+    for suffix in (".mrk.json", ".fcsv"):
+        back = read_landmarks(tmp_path / f"lm{suffix}")
+        np.testing.assert_allclose(back.positions, [pos[n] for n in names], atol=1e-6)
 
 
 def test_scan_landmarks_keep_their_status(aged_case, tmp_path):

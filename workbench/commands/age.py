@@ -40,6 +40,9 @@ def register(sub) -> None:
     p.add_argument("--export-skin", metavar="MESH", help="also write the aged skin (.obj, .ply, .stl, .glb)")
     p.add_argument("--export-landmarks", metavar="CSV", help="also write the aged landmarks: name,layer,x,y,z")
     p.add_argument("--metrics", metavar="OUT.json", help="write every measurement's way to the target")
+    p.add_argument("--frame", choices=("scan", "standard"), default="scan",
+                   help="frame of --export-skin/--export-landmarks: the scan's own frame and units when the head "
+                        "was fitted to one (default, like fit's exports), or the standard frame in mm")
     add_case_option(p)
     p.set_defaults(func=run)
 
@@ -121,18 +124,23 @@ def _record(case, head, result, args) -> None:
 def _write(result, args, name) -> None:
     from workbench.core.io.atomic import atomic_open
     from workbench.core.io.headfile import save_head
+    from workbench.core.model.frames import apply_similarity, export_frame
 
     save_head(result.head, name(args.output))
+    matrix, unit, mm_per_unit = export_frame(result.head, args.frame)   # the same rule as fit's exports
     if args.export_skin:
         from workbench.core.io.meshio import write_mesh
 
-        write_mesh(result.head.skin, name(args.export_skin))
+        skin = result.head.skin.with_vertices(apply_similarity(matrix, result.head.skin.vertices))
+        skin.unit, skin.mm_per_unit = unit, mm_per_unit
+        write_mesh(skin, name(args.export_skin))
     if args.export_landmarks:
         with atomic_open(name(args.export_landmarks), "w", encoding="utf-8", newline="") as fh:
             fh.write("name,layer,x,y,z\n")
             for layer, pos in (("skin", result.head.skin_landmark_positions()),
                                ("skull", result.head.skull_landmark_positions())):
                 for n, p in pos.items():
+                    p = apply_similarity(matrix, p)
                     fh.write(f"{n},{layer},{p[0]:.4f},{p[1]:.4f},{p[2]:.4f}\n")
     if args.metrics:
         with atomic_open(name(args.metrics), "w", encoding="utf-8") as fh:

@@ -15,9 +15,9 @@ def register(sub) -> None:
                         "below add to it or rename its files")
     p.add_argument("--head", default="current",
                    help="which head: current (default), fitted, or a target age of the case (e.g. 12)")
-    p.add_argument("--frame", choices=("standard", "scan"), default="standard",
-                   help="standard: anthropometric frame in mm (default); scan: the scan's own frame and units "
-                        "(the head's standard_to_scan), to overlay the scan in other tools")
+    p.add_argument("--frame", choices=("standard", "scan"), default="scan",
+                   help="scan: the scan's own frame (default, like fit's and age's exports; a head with no scan "
+                        "stays standard); standard: the anthropometric frame in mm")
     p.add_argument("--meshes", metavar="OUT", help="OUT.obj (+ .mtl), OUT.ply / OUT.stl (one per part), OUT.glb")
     p.add_argument("--parts", default="all", help="parts to export: skin,skull,mandible,eyes,teeth,tongue or all")
     p.add_argument("--age-series", metavar="OUT.glb", help="GLB with one morph target per aged head of the case")
@@ -119,9 +119,10 @@ def run(args) -> int:
                    ("--age-video", args.age_video, (".mp4", ".gif")), ("--animation", args.animation, (".glb",))])
     case = load_case(args.case)
     head = choose_head(case, args.head)
-    if args.frame == "scan":
-        from workbench.core.model.frames import in_scan_frame
+    from workbench.core.model.frames import in_scan_frame, in_standard_frame
 
+    scan_frame = args.frame == "scan" and not in_standard_frame(head)
+    if scan_frame:
         head = in_scan_frame(head)
     written = []
     if args.meshes:
@@ -130,9 +131,11 @@ def run(args) -> int:
         written += export_meshes.write_age_series_glb(age_heads(case), args.age_series,
                                                       export_meshes.parse_parts(args.parts))
     if args.landmarks:
-        written.append(export_tables.write_landmark_file(export_tables.head_landmark_file(head), args.landmarks))
+        landmarks = export_tables.head_landmark_file(head, standard_frame=not scan_frame)
+        written.append(export_tables.write_landmark_file(landmarks, args.landmarks))
     if args.landmarks_csv:
-        written.append(export_tables.write_landmark_file(export_tables.head_landmark_file(head), args.landmarks_csv))
+        landmarks = export_tables.head_landmark_file(head, standard_frame=not scan_frame)
+        written.append(export_tables.write_landmark_file(landmarks, args.landmarks_csv))
         if case.landmarks and not args.scan_landmarks:
             args.scan_landmarks = str(Path(args.dir) / "scan-landmarks.csv")
     if args.scan_landmarks:

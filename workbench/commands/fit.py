@@ -105,32 +105,28 @@ def run(args) -> int:
     return 0
 
 
-def _to_export(points: np.ndarray, head, frame: str, scale_to_mm: float) -> np.ndarray:
-    """Standard-frame mm → the scan's own frame and file units (or unchanged for --frame standard)."""
-    if frame == "standard":
-        return points
-    m = head.standard_to_scan
-    return (points @ m[:3, :3].T + m[:3, 3]) / scale_to_mm
-
-
 def _write_all(result, args, report) -> None:
     """Build every output first, then write each atomically."""
     from workbench.core.geometry.mesh import Mesh
     from workbench.core.io.headfile import save_head
     from workbench.core.io.landmark_io import LandmarkFile, write_landmarks
     from workbench.core.io.meshio import write_mesh
+    from workbench.core.model.frames import apply_similarity, export_frame
 
     head = result.head
     head.metadata["scan"] = {"file": str(args.scan), "unit": report.unit, "scale_to_mm": report.scale_to_mm,
                              "unit_confidence": report.confidence}
-    conv = lambda p: _to_export(p, head, args.frame, report.scale_to_mm)  # noqa: E731
+    matrix, unit, mm_per_unit = export_frame(head, args.frame)
+    conv = lambda p: apply_similarity(matrix, p)  # noqa: E731
     outputs = []
     if args.export_skin:
-        outputs.append(("mesh", args.export_skin, Mesh(conv(head.skin.vertices), head.skin.faces, "skin")))
+        outputs.append(("mesh", args.export_skin, Mesh(conv(head.skin.vertices), head.skin.faces, "skin",
+                                                       unit=unit, mm_per_unit=mm_per_unit)))
     if args.export_skull:
         n = len(head.skull.vertices)
         skull = Mesh(conv(np.vstack([head.skull.vertices, head.mandible.vertices])),
-                     np.vstack([head.skull.faces, head.mandible.faces + n]), "skull")
+                     np.vstack([head.skull.faces, head.mandible.faces + n]), "skull", unit=unit,
+                     mm_per_unit=mm_per_unit)
         outputs.append(("mesh", args.export_skull, skull))
     if args.export_landmarks:
         skin, bone = head.skin_landmark_positions(), head.skull_landmark_positions()

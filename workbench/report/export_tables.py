@@ -13,15 +13,18 @@ from workbench.document.case import Case
 from workbench.report.content import RECORD_FIELDS, measurement_records
 
 
-def head_landmark_file(head):
-    """Skin and skull landmarks of a head (standard frame, mm) with their status."""
+def head_landmark_file(head, *, standard_frame: bool = True):
+    """Skin and skull landmarks of a head with their status; ``standard_frame``: the head is in the standard
+    frame (mm), so Slicer files get it as LPS with the axes converted."""
+    from workbench.core.io.landmark_formats import STANDARD
     from workbench.core.io.landmark_io import LandmarkFile
 
     pos = head.landmark_positions()
     names = list(head.skin_landmarks.names) + list(head.skull_landmarks.names)
     layers = ["skin"] * len(head.skin_landmarks.names) + ["skull"] * len(head.skull_landmarks.names)
     status = [head.landmark_status.get(n, "reference") for n in names]
-    return LandmarkFile(names, np.array([pos[n] for n in names]).reshape(-1, 3), layers, status)
+    return LandmarkFile(names, np.array([pos[n] for n in names]).reshape(-1, 3), layers, status,
+                        coordinate_system=STANDARD if standard_frame else None)
 
 
 def scan_landmark_file(case: Case, set_name: str = "scan"):

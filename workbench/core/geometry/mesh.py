@@ -18,6 +18,9 @@ class Mesh:
     name: str = ""
     # Optional per-vertex data such as colours or component labels, same length as vertices.
     vertex_data: dict = field(default_factory=dict)
+    # The unit of the coordinates: mm inside Head Shop; an export in a scan's own units says so in its header.
+    unit: str = "mm"
+    mm_per_unit: float = 1.0
 
     def __post_init__(self):
         self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float64).reshape(-1, 3)
@@ -25,12 +28,12 @@ class Mesh:
 
     def copy(self) -> Mesh:
         return Mesh(self.vertices.copy(), self.faces.copy(), self.name,
-                    {k: np.array(v, copy=True) for k, v in self.vertex_data.items()})
+                    {k: np.array(v, copy=True) for k, v in self.vertex_data.items()}, self.unit, self.mm_per_unit)
 
     def with_vertices(self, vertices: np.ndarray) -> Mesh:
         """Same topology, new positions."""
         return Mesh(np.asarray(vertices, dtype=np.float64).copy(), self.faces.copy(), self.name,
-                    {k: np.array(v, copy=True) for k, v in self.vertex_data.items()})
+                    {k: np.array(v, copy=True) for k, v in self.vertex_data.items()}, self.unit, self.mm_per_unit)
 
     @property
     def n_vertices(self) -> int:

@@ -159,6 +159,28 @@ def write_csv(lm: LandmarkFile, path) -> None:
 # ---------------------------------------------------------------- 3D Slicer .mrk.json
 
 
+# The standard frame (x subject's left, y up, z forward) is not one of Slicer's: its files get LPS (x left,
+# y posterior, z superior) with the axes converted, and a description that lets Head Shop convert them back.
+STANDARD = "headshop-standard"
+STANDARD_NOTE = "Head Shop standard frame, written as LPS (L = x, P = -z, S = y)"
+_STD_TO_LPS = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+
+
+def standard_to_lps(points: np.ndarray) -> np.ndarray:
+    return np.asarray(points, dtype=float) @ _STD_TO_LPS.T
+
+
+def lps_to_standard(points: np.ndarray) -> np.ndarray:
+    return np.asarray(points, dtype=float) @ _STD_TO_LPS
+
+
+def _for_slicer(lm: LandmarkFile) -> tuple[np.ndarray, str, str]:
+    """(positions, Slicer coordinate system, description) to write ``lm`` in."""
+    if lm.coordinate_system == STANDARD:
+        return standard_to_lps(lm.positions), "LPS", STANDARD_NOTE
+    return np.asarray(lm.positions, dtype=float), lm.coordinate_system or "LPS", ""
+
+
 def read_mrk_json(path) -> LandmarkFile:
     """Slicer markups JSON: every markup's controlPoints (label, position, positionStatus, description)."""
     try:
@@ -187,20 +209,24 @@ def read_mrk_json(path) -> LandmarkFile:
     inferred = _infer_layers(names)
     filled = [lay or inf for lay, inf in zip(layers, inferred)]
     system = "/".join(sorted(systems)) if systems else None
-    return LandmarkFile(names, np.array(pos).reshape(-1, 3), filled, status, coordinate_system=system)
+    points = np.array(pos).reshape(-1, 3)
+    if system == "LPS" and all(str(m.get("description", "")) == STANDARD_NOTE for m in markups):
+        points, system = lps_to_standard(points), STANDARD          # one of our standard-frame exports
+    return LandmarkFile(names, points, filled, status, coordinate_system=system)
 
 
 def write_mrk_json(lm: LandmarkFile, path) -> None:
     """One Slicer 'Fiducial' markup in file order; each point's description carries its layer."""
+    positions, system, note = _for_slicer(lm)
     points = [{
         "id": str(i + 1), "label": name, "description": lm.layer_list[i], "associatedNodeID": "",
-        "position": [float(v) for v in lm.positions[i]],
+        "position": [float(v) for v in positions[i]],
         "orientation": [-1.0, -0.0, -0.0, -0.0, -1.0, -0.0, 0.0, 0.0, 1.0],
         "selected": True, "locked": False, "visibility": True,
         "positionStatus": (lm.status[i] if lm.status and lm.status[i] in ("defined", "preview", "undefined")
                            else "defined"),
     } for i, name in enumerate(lm.names)]
-    markup = {"type": "Fiducial", "coordinateSystem": lm.coordinate_system or "LPS", "coordinateUnits": "mm",
+    markup = {"type": "Fiducial", "coordinateSystem": system, "coordinateUnits": "mm", "description": note,
               "locked": False, "fixedNumberOfControlPoints": False, "labelFormat": "%N-%d",
               "lastUsedControlPointNumber": len(points), "name": "headshop landmarks",
               "controlPoints": points, "measurements": []}
@@ -234,17 +260,22 @@ def read_fcsv(path) -> LandmarkFile:
     pos = np.array([[_number(r[col[a]], f"{a} of {r[col['label']]!r}", str(path)) for a in "xyz"] for r in body])
     desc = [r[col["desc"]].strip().lower() if "desc" in col and len(r) > col["desc"] else "" for r in body]
     layers = [d if d in LAYERS else inf for d, inf in zip(desc, _infer_layers(names))]
+    if (system or "LPS") == "LPS" and any(line.strip() == f"# {STANDARD_NOTE}" for line in lines):
+        return LandmarkFile(names, lps_to_standard(pos.reshape(-1, 3)), layers, None, coordinate_system=STANDARD)
     return LandmarkFile(names, pos.reshape(-1, 3), layers, None, coordinate_system=system or "LPS")
 
 
 def write_fcsv(lm: LandmarkFile, path) -> None:
     buf = io.StringIO()
     buf.write("# Markups fiducial file version = 4.11\n")
-    buf.write(f"# CoordinateSystem = {lm.coordinate_system or 'LPS'}\n")
+    positions, system, note = _for_slicer(lm)
+    buf.write(f"# CoordinateSystem = {system}\n")
+    if note:
+        buf.write(f"# {note}\n")
     buf.write("# columns = " + ",".join(FCSV_COLUMNS) + "\n")
     writer = csv.writer(buf, lineterminator="\n")
     for i, name in enumerate(lm.names):
-        x, y, z = (repr(float(v)) for v in lm.positions[i])
+        x, y, z = (repr(float(v)) for v in positions[i])
         writer.writerow([f"vtkMRMLMarkupsFiducialNode_{i}", x, y, z, 0, 0, 0, 1, 1, 1, 0, name, lm.layer_list[i], ""])
     with open(path, "w", encoding="utf-8", newline="") as fh:
         fh.write(buf.getvalue())

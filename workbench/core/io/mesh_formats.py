@@ -95,7 +95,7 @@ def fan_triangulate(polys: list[list[int]]) -> np.ndarray:
 
 def write_obj(mesh: Mesh, path) -> None:
     with open(path, "w", encoding="utf-8") as fh:
-        fh.write(f"# Head Shop mesh {mesh.name}, units: mm\n")
+        fh.write(f"# Head Shop mesh {mesh.name}, units: {mesh.unit}\n")
         np.savetxt(fh, mesh.vertices, fmt="v %.10g %.10g %.10g")
         np.savetxt(fh, mesh.faces + 1, fmt="f %d %d %d")
 
@@ -149,7 +149,7 @@ def _trimesh_export(mesh: Mesh, path, file_type: str) -> None:
 
 def write_ply(mesh: Mesh, path) -> None:
     """Binary little-endian PLY with double coordinates, so mm positions survive exactly."""
-    header = (f"ply\nformat binary_little_endian 1.0\ncomment Head Shop mesh {mesh.name}, units: mm\n"
+    header = (f"ply\nformat binary_little_endian 1.0\ncomment Head Shop mesh {mesh.name}, units: {mesh.unit}\n"
               f"element vertex {mesh.n_vertices}\nproperty double x\nproperty double y\nproperty double z\n"
               f"element face {mesh.n_faces}\nproperty list uchar int vertex_indices\nend_header\n")
     faces = np.zeros(mesh.n_faces, dtype=[("n", "u1"), ("i", "<i4", (3,))])
@@ -165,10 +165,10 @@ def write_stl(mesh: Mesh, path) -> None:
 
 
 def write_glb(mesh: Mesh, path) -> None:
-    """Binary glTF, in metres (the glTF unit)."""
+    """Binary glTF, in metres (the glTF unit), whatever unit the mesh is in."""
     import trimesh
 
-    tm = trimesh.Trimesh(mesh.vertices / UNITS["m"], mesh.faces, process=False)
+    tm = trimesh.Trimesh(mesh.vertices * mesh.mm_per_unit / UNITS["m"], mesh.faces, process=False)
     tm.export(str(path), file_type="glb")
 
 
