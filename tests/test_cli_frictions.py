@@ -52,3 +52,12 @@ def test_an_offscreen_render_without_a_display_prints_no_x_server_warning(tmp_pa
     assert run.returncode == 0, run.stderr
     assert out.stat().st_size > 1000
     assert "bad X server" not in run.stderr and "WARN" not in run.stderr
+
+
+def test_fit_takes_every_unit_info_takes(tmp_path, capsys):
+    for unit in ("in", "25.4", "cm"):
+        assert main(["fit", str(tmp_path / "missing.ply"), "--units", unit, "-o", str(tmp_path / "x.head")]) == 1
+        assert "missing.ply" in capsys.readouterr().err            # the unit passed; the missing file did not
+    with pytest.raises(SystemExit):
+        main(["fit", str(tmp_path / "missing.ply"), "--units", "furlong", "-o", str(tmp_path / "x.head")])
+    assert "unknown unit 'furlong'" in capsys.readouterr().err

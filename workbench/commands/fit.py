@@ -1,12 +1,25 @@
 """`headshop fit SCAN [--landmarks FILE] [--iterations 3] [--units …] -o HEAD`: fit the reference head to a scan."""
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 
 import numpy as np
 
-UNIT_CHOICES = ("mm", "cm", "dm", "m", "auto")
+UNIT_CHOICES = ("mm", "cm", "dm", "m", "in", "auto")   # and any positive number of mm per unit
+
+
+def unit_argument(text: str) -> str:
+    """--units checked by the one unit parser (core/io/units.parse_units) while the options are read."""
+    from workbench.core.errors import InputError
+    from workbench.core.io.units import parse_units
+
+    try:
+        parse_units(text)
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
 
 
 def register(sub) -> None:
@@ -15,8 +28,9 @@ def register(sub) -> None:
     p.add_argument("--landmarks", metavar="FILE", help="skin landmarks placed on the scan (name,layer,x,y,z CSV "
                    "or another landmark format), in the scan's units; without it the pose is found automatically")
     p.add_argument("--iterations", type=int, default=3, help="feature-mesh refinement iterations (default 3)")
-    p.add_argument("--units", default="auto", choices=UNIT_CHOICES,
-                   help="the scan's unit (default auto: judged from the head's size; arbitrary scales are estimated)")
+    p.add_argument("--units", default="auto", type=unit_argument,
+                   help="the scan's unit: auto (default: judged from the head's size; arbitrary scales are "
+                        "estimated), mm, cm, dm, m, in, or a number of mm per file unit (as headshop info)")
     p.add_argument("--reference", default="reference", help="the head to fit (default: the bundled reference)")
     p.add_argument("-o", "--output", required=True, help="the fitted head file (.head)")
     p.add_argument("--export-skin", metavar="OUT.ply", help="also write the fitted skin")
