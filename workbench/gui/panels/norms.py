@@ -33,6 +33,8 @@ from workbench.gui.messages import StatusMessages
 from workbench.gui.turns import TurnQueue
 from workbench.gui.undo import CaseEditor
 
+FIRST_ON_SCREEN = ("id", "sex", "age_years", "mean_mm", "sd_mm", "n")
+
 
 class NormTableModel(QAbstractTableModel):
     """Rows of a norm table as editable text; validation happens on the whole table (norms.parse_table)."""
@@ -187,6 +189,11 @@ class NormsPanel(QWidget):
         self.model = NormTableModel()
         self.view = QTableView()
         self.view.setModel(self.model)
+        # What tells the rows of one measurement apart comes first on screen (the file keeps its column order):
+        # with the landmarks first, ten rows of ac-prn_l looked identical because sex and age sat off screen.
+        header = self.view.horizontalHeader()
+        for place, name in enumerate(FIRST_ON_SCREEN):
+            header.moveSection(header.visualIndex(self.model.columns.index(name)), place)
         self.view.setSelectionBehavior(QTableView.SelectRows)
         self.view.clicked.connect(self._row_clicked)
         split.addWidget(self.view)
