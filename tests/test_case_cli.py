@@ -86,3 +86,34 @@ def test_case_refusals_name_what_to_do(tmp_path, capsys):
     assert main(["report", str(other), "-o", str(tmp_path / "r.pdf"), "--case", str(case_path)]) == 1
     assert "give the case as CASE" in capsys.readouterr().err
     assert _ops(open_case(case_path)) == ["new case"]      # nothing refused reached the log
+
+
+@pytest.mark.slow
+def test_fit_into_a_case_then_replay_is_identical(tmp_path, capsys):
+    import numpy as np
+    from fitting_synth import GIVEN, face_scan, smooth_warp, truth_landmarks
+
+    from workbench.core.io.landmark_io import LandmarkFile, write_landmarks
+    from workbench.core.io.meshio import write_mesh
+    from workbench.core.reference.heads import load_reference
+
+    ref = load_reference("f")
+    truth, skin = truth_landmarks(ref, smooth_warp(ref, seed=4))
+    scan, lm = tmp_path / "scan.ply", tmp_path / "lm.csv"
+    write_mesh(face_scan(skin, seed=4), scan)
+    write_landmarks(LandmarkFile(list(GIVEN), np.array([truth[n] for n in GIVEN])), lm)
+    case_path = tmp_path / "c.hcase"
+    assert main(["case", "new", str(scan), "-o", str(case_path)]) == 0
+    assert main(["fit", str(scan), "--landmarks", str(lm), "--iterations", "1", "-o", str(tmp_path / "f.head"),
+                 "--case", str(case_path), "--quiet"]) == 0
+    case = open_case(case_path)
+    assert _ops(case)[-2:] == ["set landmarks", "fit"] and case.fitted is not None
+    assert sorted(case.landmarks) == sorted(GIVEN)
+    capsys.readouterr()
+    assert main(["replay", str(case_path)]) == 0
+    assert "fit: identical" in capsys.readouterr().out
+    # Another scan cannot be fitted into this case.
+    other = tmp_path / "other.ply"
+    write_mesh(face_scan(skin, seed=5), other)
+    assert main(["fit", str(other), "-o", str(tmp_path / "g.head"), "--case", str(case_path), "--quiet"]) == 1
+    assert "made from another scan" in capsys.readouterr().err

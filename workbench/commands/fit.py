@@ -7,6 +7,8 @@ import sys
 
 import numpy as np
 
+from workbench.commands.case_log import add_case_option, open_for_update, record, save, set_parameters
+
 UNIT_CHOICES = ("mm", "cm", "dm", "m", "in", "auto")   # and any positive number of mm per unit
 
 
@@ -45,6 +47,7 @@ def register(sub) -> None:
                         "CONFIDENCE in the head file, the metrics and the report); without it such a fit exits "
                         "non-zero and writes nothing")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    add_case_option(p)
     p.set_defaults(func=run)
 
 
@@ -71,6 +74,47 @@ def _progress(quiet: bool):
     return show
 
 
+def _case_for(args):
+    """The case to record the fit in (``--case``): its scan must be this scan (or it has none yet)."""
+    from workbench.core.errors import InputError
+    from workbench.document.audit import file_sha256
+
+    if not args.case:
+        return None
+    case = open_for_update(args.case)
+    if case.scan is not None and case.scan.sha256 != file_sha256(args.scan):
+        raise InputError(f"--case {args.case}: the case was made from another scan ({case.scan.path}); fit that "
+                         "scan, or make a new case for this one (headshop case new SCAN -o CASE.hcase).")
+    return case
+
+
+def _record(case, args, report, reference, landmarks, result) -> None:
+    """The fit as the case's own step, with exactly the parameters `headshop replay` re-runs it with."""
+    from workbench.document.audit import head_sha256
+    from workbench.document.case import PlacedLandmark
+    from workbench.document.commands import AddScan, CommandStack, Outcome, SetLandmarks, landmarks_sha256
+    from workbench.document.operations import fit_metrics
+
+    stack = CommandStack(case)
+    if case.scan is None:
+        stack.push(AddScan(args.scan, {**report_dict(report), "requested": args.units}))
+    placed = {n: np.asarray(p, dtype=float) for n, p in (landmarks or {}).items()}
+    if placed:
+        stack.push(SetLandmarks([PlacedLandmark(n, p, "placed") for n, p in placed.items()],
+                                source=str(args.landmarks), replace=True))
+    set_parameters(case, {"reference": args.reference})
+    params = {"scan": case.scan.path, "scan_sha256": case.scan.sha256, "reference": args.reference,
+              "iterations": int(args.iterations), "units": args.units, "scale_known": not report.arbitrary,
+              "landmarks": {k: v.tolist() for k, v in placed.items()}}
+    inputs = {"scan": case.scan.sha256, "reference": head_sha256(reference), "landmarks": landmarks_sha256(placed)}
+    record(case, Outcome("fit", result.head, params, inputs, fit_metrics(result)))
+
+
+def report_dict(report) -> dict:
+    return {"unit": report.unit, "scale_to_mm": report.scale_to_mm, "confidence": report.confidence,
+            "reason": report.reason, "warning": report.warning or ""}
+
+
 def run(args) -> int:
     from workbench.core.fitting import fit_head
     from workbench.core.fitting.confidence import LowConfidenceFit
@@ -80,6 +124,7 @@ def run(args) -> int:
     from workbench.core.reference.heads import load_head_or_reference
 
     _check_outputs(args)
+    case = _case_for(args)
     scan, report = read_mesh(args.scan, units=args.units)
     print(f"fit: {report.summary()}", file=sys.stderr)
     landmarks = None
@@ -96,6 +141,8 @@ def run(args) -> int:
                                 f"({len(lm.names)} point(s) read{'; ' + lm.unknown_message() if lm.unknown else ''}"
                                 "); give a file with at least three named skin landmarks, or leave out "
                                 "--landmarks for an automatic fit.")
+    if case is not None and args.reference == "reference":
+        args.reference = case.reference               # the case's subject decides the reference (reference:m)
     reference = load_head_or_reference(args.reference)
     result = fit_head(scan, reference, landmarks=landmarks, iterations=args.iterations,
                       progress=_progress(args.quiet), scale_known=not report.arbitrary)
@@ -116,6 +163,9 @@ def run(args) -> int:
     pairs = result.pairs_per_iteration[-1] if result.iterations else len(result.landmarks.names)
     print(f"fit: wrote {args.output}: median scan-to-skin {d['median_mm']:.2f} mm, 95th percentile "
           f"{d['p95_mm']:.2f} mm over {d['fraction']:.0%} of the scan; {pairs} landmark pairs")
+    if case is not None:
+        _record(case, args, report, reference, landmarks, result)
+        print(f"fit: recorded in {save(case)}")
     return 0
 
 
