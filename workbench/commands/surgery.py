@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+from workbench.commands.case_log import add_case_option, adopt_head, open_for_update, record, same_file, save
 from workbench.core.errors import InputError
 from workbench.render.views import VIEW_NAMES
 
@@ -42,6 +43,7 @@ def register(sub) -> None:
                    "and the skin's change in mm as a colour map")
     p.add_argument("--view", default="right", choices=VIEW_NAMES,
                    help="the picture's view (default right: the right profile)")
+    add_case_option(p)
     p.set_defaults(func=run)
 
 
@@ -155,10 +157,12 @@ def run(args) -> int:
                    ("--export-landmarks", args.export_landmarks, (".csv",)), ("--metrics", args.metrics, (".json",)),
                    ("--picture", args.picture, (".png",))])
     plan = plan_from_args(args)
-    head = load_head_or_reference(args.head)
+    case = open_for_update(args.case) if args.case else None
+    head = _case_head(case) if case is not None and same_file(args.head, args.case) else \
+        load_head_or_reference(args.head)
     result = operate(head, plan)
     # Everything computed before the first file is written, so a failure leaves no outputs behind.
-    metrics = result.metrics() if args.metrics else None
+    metrics = result.metrics() if (args.metrics or case is not None) else None
     picture = before_after_picture(result, view=args.view) if args.picture else None
     written = [str(save_head(result.head, args.output))]
     if args.export_skin:
@@ -189,4 +193,25 @@ def run(args) -> int:
         print(f"  {note}")
     for item in written:
         print(f"wrote {item}")
+    if case is not None:
+        _record(case, head, result, metrics, args)
+        print(f"recorded in {save(case)}")
     return 0
+
+
+def _case_head(case):
+    head = case.head if case.head is not None else case.fitted
+    if head is None:
+        raise InputError(f"the case {case.path} has no head to operate on yet; fit its scan first (headshop fit "
+                         f"--case {case.path}).")
+    return head
+
+
+def _record(case, head, result, metrics: dict, args) -> None:
+    """The operation as the case's own step (the operated head becomes the case's current head), with the plan
+    as the parameters `headshop replay` re-runs."""
+    from workbench.document.operations import surgery_outcome
+
+    if not same_file(args.head, args.case):
+        adopt_head(case, head, str(args.head))
+    record(case, surgery_outcome(head, result.plan, metrics, result.head))

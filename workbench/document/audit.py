@@ -12,7 +12,7 @@ import numpy as np
 from workbench.core.model.head import PARTS, HeadModel
 
 # Operations whose result is recomputed from the logged inputs by workbench.document.replay.
-REPLAYABLE = ("fit", "age", "simulate")
+REPLAYABLE = ("fit", "age", "simulate", "surgery")
 
 
 def software_version() -> str:

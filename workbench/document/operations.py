@@ -1,4 +1,4 @@
-"""The long operations of a case (fit, age, simulate) as pure functions that return an ``Outcome``.
+"""The long operations of a case (fit, age, simulate, surgery) as pure functions that return an ``Outcome``.
 
 The GUI runs them in a worker process and applies the outcome with ``ApplyOutcome``; ``replay`` runs the same
 ``execute`` from the logged parameters. Calls into core stay in the small ``_execute_*`` functions below and in
@@ -76,6 +76,43 @@ def _execute_age(head, p: dict, progress=None, cancel=None):
     return result.head, result.metrics()
 
 
+def surgical_plan(p: dict):
+    """The core's SurgicalPlan from logged parameters (``SurgicalPlan.as_dict()``: the moves in mm and degrees,
+    ``autorotation``, ``free_segments``); out-of-range moves are refused by the plan itself."""
+    try:
+        from workbench.core.surgery import LIMITS, CutPlane, FreeSegment, SurgicalPlan
+    except ImportError as exc:
+        raise Unavailable(f"surgery is not available in this Head Shop ({exc}).") from exc
+    segments = tuple(FreeSegment(str(s["bone"]), CutPlane(s["plane"]["point"], s["plane"]["normal"]),
+                                 s["translation"]) for s in p.get("free_segments", []))
+    return SurgicalPlan(**{name: float(p.get(name, 0.0)) for name in LIMITS}, free_segments=segments,
+                        autorotation=bool(p.get("autorotation", True)))
+
+
+def _execute_surgery(head, p: dict, progress=None, cancel=None):
+    from workbench.core.surgery import operate
+
+    result = operate(head, surgical_plan(p), progress=progress, cancel=cancel)
+    return result.head, result.metrics()
+
+
+def surgery_outcome(head, plan, metrics: dict, operated) -> Outcome:
+    """The Outcome of an operation already run: ``plan`` (a SurgicalPlan), its ``metrics`` and ``operated`` head."""
+    return Outcome("surgery", operated, plan.as_dict(), {"head": head_sha256(head)}, metrics)
+
+
+def run_surgery(case: Case, plan: dict, head=None, progress=None, cancel=None) -> Outcome:
+    """Operate on ``head`` (default: the case's current head) with ``plan`` (SurgicalPlan.as_dict()'s keys)."""
+    head = head if head is not None else (case.head if case.head is not None else case.fitted)
+    if head is None:
+        raise InputError("this case has no head to operate on; fit the scan or open a head first.")
+    surgical = surgical_plan(plan)
+    if surgical.is_empty:
+        raise InputError("no move planned; set at least one move, e.g. a mandibular advance of 6 mm.")
+    operated, metrics = _execute_surgery(head, surgical.as_dict(), progress, cancel)
+    return surgery_outcome(head, surgical, metrics, operated)
+
+
 def simulate_animation(head, p: dict, progress=None, cancel=None):
     """The core simulation's Animation for logged/case parameters (expression or contractions + jaw)."""
     try:
@@ -103,7 +140,8 @@ def simulation_parameters(case: Case) -> dict:
             "fps": 30.0}
 
 
-EXECUTE = {"fit": _execute_fit, "age": _execute_age, "simulate": _execute_simulate}
+EXECUTE = {"fit": _execute_fit, "age": _execute_age, "simulate": _execute_simulate,
+           "surgery": _execute_surgery}
 
 
 def execute(operation: str, head, parameters: dict, progress=None, cancel=None):

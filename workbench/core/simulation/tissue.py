@@ -98,8 +98,11 @@ class SpringSystem:
             scale = sp.diags(1.0 / np.sqrt(self.mass))
             from scipy.sparse.linalg import ArpackNoConvergence, eigsh
 
+            # A seeded start vector: ARPACK's default is random, which moved the step (and every result after
+            # it) by ~1e-13 from run to run, so a replay was reproduced but not bit-identical.
+            start = np.random.default_rng(0).standard_normal(lap.shape[0])
             try:
-                lam = float(eigsh(scale @ lap @ scale, k=1, which="LA", tol=1e-4, maxiter=5000,
+                lam = float(eigsh(scale @ lap @ scale, k=1, which="LA", tol=1e-4, maxiter=5000, v0=start,
                                   return_eigenvectors=False)[0]) * 1.01
             except ArpackNoConvergence:      # the always-valid Gershgorin bound instead
                 lam = float((abs(lap).sum(axis=1).A1 / self.mass).max())
