@@ -31,11 +31,11 @@ EXPLAINED = (0.80, 0.55)       # share of the scan near the face with a skin cou
 LANDMARK_SHARE = (0.45, 0.20)  # share of the face landmarks with scan data under them
 MIRROR_MM = (2.5, 6.0)         # median distance of the face's scan samples mirrored in the fitted midplane
 ASYMMETRY_MM = (4.0, 10.0)     # median |mirror(right landmark) − left landmark| of the fitted face (mm)
-Z_MEDIAN = (2.5, 4.0)          # median |z| of the fitted measurements (the reference itself: 1.3-1.5; right fits ≤ 2.8)
+Z_MEDIAN = (2.5, 4.0)          # median |z| of the size-free fitted measurements (every SIMPOP/real fit: ≤ 1.7)
 Z_WILD = 8.0                   # a measurement this many SD off: not a face (counted as 'wild')
 WILD = (1, 4)                  # wild measurements
 DISTORTION = (0.06, 0.12)      # RMS of the fitted face after a similarity onto the reference's, / its size
-RELIEF_MM = (1.9, 2.5)         # RMS of the nose or the mouth after its own affine map onto the reference's (mm)
+RELIEF_MM = (2.0, 2.8)         # RMS of the nose or the mouth after its own affine map onto the reference's (mm)
 RELIEF_REGIONS, RELIEF_RADIUS_MM = (("nose", "prn"), ("mouth", "sto")), 25.0
 FOLDS = (0, 30)                # flipped plus newly self-intersecting skin triangles
 MARGIN = (0.02, 0.0)           # evidence gap between the best and the second distinct pose: fails only on a tie
@@ -256,12 +256,17 @@ class FitAssessment:
         # only measurements between landmarks with scan data: a mid-air one is the reference's, extrapolated
         status = self.head.landmark_status or {}
         pts = {k: np.asarray(v) for k, v in self.landmarks.items() if status.get(k) in ("placed", "refined")}
-        z = np.array([m.z for m in measure(norms, pts, sex, age) if m.z is not None and np.isfinite(m.z)])
-        if len(z) == 0:
+        ms = [m for m in measure(norms, pts, sex, age) if m.z is not None and np.isfinite(m.z) and m.sd]
+        if not ms:
             return
+        # size taken out by the best uniform scale (a child, a large head): the check is on proportions
+        v, mu, sd = np.array([(m.value, m.mean, m.sd) for m in ms], float).T
+        k = float((v * mu / sd ** 2).sum() / max((v * v / sd ** 2).sum(), 1e-12))
+        z = (k * v - mu) / sd
         med, wild = float(np.median(np.abs(z))), int((np.abs(z) > Z_WILD).sum())
         self._add("proportions", med, "|z| median", ramp(med, *Z_MEDIAN),
-                  f"the fitted measurements with scan data are {med:.1f} SD (median |z|) from the norms", PLACE)
+                  f"the fitted face's proportions (measurements with scan data, size taken out) are {med:.1f} SD "
+                  "(median |z|) from the norms", PLACE)
         self._add("wild_measurements", wild, "count", ramp(wild, *WILD),
                   f"{wild} fitted measurement(s) lie beyond {Z_WILD:.0f} SD of the norms", PLACE)
 
