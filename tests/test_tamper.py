@@ -285,3 +285,16 @@ def test_edited_fit_distance_map_is_caught_by_replay(fitted_case, tmp_path, caps
                  arrays={f"{prefix}arrays/skin_field.scan_distance.npy": lambda d: d * 0.1})
     assert main(["replay", str(bad)]) == 3
     assert "skin field scan_distance of the stored fitted head differs" in capsys.readouterr().out
+
+
+def test_verify_says_when_nothing_vouches_for_a_file(aged_case, tmp_path, capsys):
+    from workbench.core.reference.heads import reference_head_path
+    from workbench.report.pdf import build_report
+
+    report = build_report(open_case(aged_case), tmp_path / "r.pdf", pictures=False)
+    assert main(["verify", str(report)]) == 3                      # unsigned, and no case to compare with
+    assert "nothing vouches for this report" in capsys.readouterr().out
+    assert main(["verify", str(reference_head_path("f"))]) == 3     # written before digests were recorded
+    assert "no digest is recorded in the file" in capsys.readouterr().out
+    assert main(["verify", str(tmp_path / "absent.hcase")]) == 1
+    assert "absent.hcase does not exist" in capsys.readouterr().err
