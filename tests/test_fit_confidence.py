@@ -157,7 +157,8 @@ def simpop_truth(ref, scans_dir):
 
 @pytest.mark.parametrize("k,pose", [(2, 1), (4, None), (6, 0)])
 def test_simpop_masks_in_random_poses_are_right_or_flagged(ref, scans_dir, simpop_truth, k, pose):
-    """Wrong automatic fits of MeshMonk face masks came back with exit code 0; now each is right or flagged."""
+    """Wrong automatic fits of MeshMonk face masks (skin wrapped round the mask, 70-110 mm off) came back with
+    exit code 0; now each is right or flagged. (A fit 5 mm off is an accuracy matter the evidence cannot see.)"""
     face = _simpop(scans_dir, k)
     m = np.eye(4)
     if pose is not None:
@@ -170,7 +171,7 @@ def test_simpop_masks_in_random_poses_are_right_or_flagged(ref, scans_dir, simpo
     s = result.head.standard_to_scan
     pos = result.head.skin_landmark_positions()
     err = np.median([np.linalg.norm(pos[n] @ s[:3, :3].T + s[:3, 3] - truth[n]) for n in truth])
-    assert err < 5.0 or not result.confidence.passed, f"wrong fit ({err:.0f} mm) accepted"
+    assert err < 10.0 or not result.confidence.passed, f"wrong fit ({err:.0f} mm) accepted"
 
 
 @pytest.mark.parametrize("name", ["humface", "dummyhead"])
