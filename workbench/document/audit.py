@@ -21,6 +21,20 @@ def software_version() -> str:
     return f"{SOFTWARE_NAME} {__version__}"
 
 
+def entry_software() -> str:
+    """What made an audit entry: Head Shop's version and the digest of every package version in use (the case
+    keeps the versions behind each digest, Case.package_sets)."""
+    from workbench.document.environment import packages_digest
+
+    return f"{software_version()}; packages {packages_digest()}"
+
+
+def packages_of(entry_software_text: str) -> str:
+    """The package digest an entry's ``software`` names ('' for entries written before digests)."""
+    _, _, digest = str(entry_software_text).partition("; packages ")
+    return digest.strip()
+
+
 def utc_now() -> str:
     return datetime.now(UTC).isoformat(timespec="seconds").replace("+00:00", "Z")
 
@@ -95,7 +109,7 @@ class AuditLog:
                outputs: dict | None = None, undoes: int | None = None) -> AuditEntry:
         next_id = self.entries[-1].id + 1 if self.entries else 1
         entry = AuditEntry(next_id, utc_now(), operation, jsonable(parameters or {}), dict(inputs or {}),
-                           dict(outputs or {}), software_version(), undoes)
+                           dict(outputs or {}), entry_software(), undoes)
         self.entries.append(entry)
         return entry
 

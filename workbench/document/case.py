@@ -117,6 +117,8 @@ class Case:
         self.simulation = SimulationSettings()
         self.info = CaseInfo()
         self.audit = AuditLog()
+        # package digest (as audit entries name it) -> {package: version}: what made each logged step
+        self.package_sets: dict[str, dict[str, str]] = {}
         self.events = EventEmitter()
         self.path: Path | None = None
         # The saved file's digest and signature as read or written (workbench/document/integrity.py); {} if none.

@@ -138,6 +138,11 @@ def check_case_state(state, where: str, writing: bool = False) -> None:
         if not isinstance(prefix, str) or not HEAD_LOCATION.fullmatch(prefix):
             c.fail(f"heads.{role}", f"is {str(prefix)[:60]!r}, not \"\" or heads/<16 hex digits>/")
     _check_audit(c, state.get("audit", []))
+    for digest, versions in c.mapping(state.get("package_sets", {}), "package_sets").items():
+        c.text(digest, "package_sets key", 64)
+        for name, version in c.mapping(versions, f"package_sets.{digest[:16]}").items():
+            c.text(name, f"package_sets.{digest[:16]} name", 100)
+            c.text(version, f"package_sets.{digest[:16]}.{name[:40]}", 100)
 
 
 def _check_audit(c: _Checker, entries) -> None:

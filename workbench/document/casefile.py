@@ -26,9 +26,10 @@ from workbench.core.io.headfile import (
     with_integrity,
 )
 from workbench.core.model.head import HeadModel
-from workbench.document.audit import AuditLog, head_sha256, jsonable
+from workbench.document.audit import AuditLog, head_sha256, jsonable, packages_of
 from workbench.document.case import AgingSettings, Case, CaseInfo, PlacedLandmark, ScanInput, SimulationSettings
 from workbench.document.case_schema import check_case_state
+from workbench.document.environment import package_versions, packages_digest
 
 FORMAT = "headshop-case"
 HEAD_FORMAT = "headshop-head"
@@ -59,7 +60,17 @@ def _case_state(case: Case, locations: dict) -> dict:
         "aging_metrics": {f"{k:g}": v for k, v in case.aging_metrics.items()},
         "heads": locations,                 # role -> "" (top level) or "heads/<key>/"
         "audit": case.audit.to_json(),
+        "package_sets": _package_sets(case),
     })
+
+
+def _package_sets(case: Case) -> dict:
+    """The package versions behind every digest the audit log names: kept from the case, this session's added."""
+    sets = dict(case.package_sets)
+    current = packages_digest()
+    if current not in sets and any(packages_of(e.software) == current for e in case.audit):
+        sets[current] = package_versions()
+    return sets
 
 
 def case_payload(case: Case) -> tuple[dict, dict]:
@@ -220,6 +231,8 @@ def _case_from_state(manifest: dict, zf: zipfile.ZipFile, path: Path) -> Case:
     case.fit_metrics = dict(st.get("fit_metrics", {}))
     case.aging_metrics = {float(k): v for k, v in st.get("aging_metrics", {}).items()}
     case.audit = AuditLog.from_json(st.get("audit", []))
+    case.package_sets = {str(k): {str(n): str(v) for n, v in dict(s).items()}
+                         for k, s in dict(st.get("package_sets", {})).items()}
     return case
 
 

@@ -40,6 +40,15 @@ def _requirement_names(dist: str) -> list[str]:
     return [re.split(r"[\s;<>=!~\[(]", r, maxsplit=1)[0] for r in reqs if "extra ==" not in r]
 
 
+def packages_digest(versions: dict | None = None) -> str:
+    """12 hex digits naming one set of package versions (what an audit entry's ``software`` carries)."""
+    import hashlib
+    import json
+
+    text = json.dumps(versions if versions is not None else package_versions(), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
 def version_differences(recorded: dict, current: dict | None = None) -> list[str]:
     """One line per package whose version differs between ``recorded`` and now (or is missing on one side)."""
     current = current if current is not None else package_versions()

@@ -20,8 +20,9 @@ import numpy as np
 
 from workbench.core.errors import Cancelled, HeadShopError
 from workbench.core.model.head import PARTS
-from workbench.document.audit import REPLAYABLE, head_sha256, jsonable
+from workbench.document.audit import REPLAYABLE, head_sha256, jsonable, packages_of
 from workbench.document.case import Case
+from workbench.document.environment import package_versions, packages_digest, version_differences
 from workbench.document.operations import Unavailable, execute
 
 # Below this (mm) a result that is not bit-identical counts as reproduced: floating-point summation order
@@ -151,7 +152,8 @@ def replay(case: Case, progress=None, cancel=None) -> ReplayReport:
         item.seconds = time.perf_counter() - t0
         item.replayed_sha256 = head_sha256(head_out)
         notes = [n for n in (_check_reference(case, entry) if entry.operation == "fit" else
-                             _check_norms(entry) if entry.operation == "age" else "",) if n]
+                             _check_norms(entry) if entry.operation == "age" else "",
+                             _check_packages(case, entry)) if n]
         replayed[logged] = head_out
         role = role_of(entry)
         stored, stored_metrics = (_stored_result(case, role) if final.get(role) is entry else (None, None))
@@ -342,3 +344,15 @@ def _check_reference(case: Case, entry) -> str:
     except HeadShopError as exc:
         return f"reference head unavailable ({exc})"
     return "" if have == want else "the bundled reference head differs from the one logged"
+
+
+def _check_packages(case: Case, entry) -> str:
+    """A note when the packages replaying a step differ from those that made it (the case keeps their versions)."""
+    made_with = packages_of(entry.software)
+    if not made_with or made_with == packages_digest():
+        return ""
+    recorded = case.package_sets.get(made_with)
+    if recorded is None:
+        return f"it was made with other package versions (digest {made_with}; the case does not list them)"
+    diff = version_differences(recorded, package_versions())
+    return "it was made with other package versions: " + ", ".join(diff[:12]) + (" ..." if len(diff) > 12 else "")

@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 
 from workbench.core.errors import HeadShopError
-from workbench.document.audit import file_sha256, head_sha256, software_version
+from workbench.document.audit import file_sha256, head_sha256, packages_of, software_version
 from workbench.document.case import Case
-from workbench.document.environment import package_versions
+from workbench.document.environment import package_versions, packages_digest, version_differences
 from workbench.document.integrity import reported_digest
 
 KAHLER_2002 = ("Kähler K, Haber J, Yamauchi H, Seidel H-P (2002). Head shop: Generating animated head models "
@@ -90,7 +90,23 @@ def identification(case: Case) -> list:
             ("Target ages", ", ".join(f"{a:g}" for a in case.target_ages) or "(none)"),
             ("Norm table", case.norm_table or "default bundled tables"), ("Software", software_version()),
             ("Packages (this report)", ", ".join(f"{k} {v}" for k, v in package_versions().items())),
+            ("Packages (the case's steps)", steps_packages(case)),
             ("Notes", i.notes or "(none)")]
+
+
+def steps_packages(case: Case) -> str:
+    """Whether the logged steps were made with this report's package versions, and which differ if not."""
+    used = {packages_of(e.software) for e in case.audit if packages_of(e.software)}
+    if not used:
+        return "not recorded (a case from before package versions were logged)"
+    if used == {packages_digest()}:
+        return "the same as this report's"
+    out = []
+    for digest in sorted(used - {packages_digest()}):
+        recorded = case.package_sets.get(digest)
+        diff = version_differences(recorded, package_versions()) if recorded else ["versions not kept in the case"]
+        out.append(f"steps made with package set {digest}: " + ", ".join(diff))
+    return "; ".join(out)
 
 
 def inputs_section(case: Case) -> Section:
