@@ -42,6 +42,7 @@ MARGIN = (0.02, 0.0)           # evidence gap between the best and the second di
 SCALE_RANGE = (0.6, 1.6)       # a head this size × the reference in the stated unit is plausible (fit.SCALE_WARN)
 NEAR_MM = 20.0                 # scan points closer than this to the fitted skin are "near the head"
 OTHER_PART = 0.5               # a separate scan part this share of the face's size, away from the head: a 2nd face
+SIMILAR_PART = 0.7             # … and this share of the largest part's extent (diagonal of its bounding box)
 
 
 class LowConfidenceFit(InputError):
@@ -329,13 +330,16 @@ class FitAssessment:
         """A second separate surface of a face's size away from the fitted head: two faces (or objects)."""
         face_size = float(np.linalg.norm(np.ptp(self.head.skin.vertices[self.face_vertices], axis=0)))
         lo, hi = self.head.skin.vertices.min(0), self.head.skin.vertices.max(0)
+        parts = separate_parts(self.scan.mesh)
+        largest = float(np.linalg.norm(np.ptp(self.scan.mesh.vertices[parts[0]], axis=0))) if parts else 0.0
         worst = 0.0
-        for idx in separate_parts(self.scan.mesh):
+        for idx in parts:
             pts = self.scan.mesh.vertices[idx]
             extent = float(np.linalg.norm(np.ptp(pts, axis=0)))
             centre = 0.5 * (pts.min(0) + pts.max(0))
             inside = np.all((centre > lo) & (centre < hi))     # eyeballs, a mouth cavity: parts of this head
-            if extent < OTHER_PART * face_size or inside:
+            # a second face is about as large as the largest part (Lee Perry-Smith's loose ear-sized pieces: 0.47)
+            if extent < OTHER_PART * face_size or extent < SIMILAR_PART * largest or inside:
                 continue
             pick = pts[:: max(1, len(pts) // 400)]
             if np.median(self.skin.closest(pick)[2]) > NEAR_MM:
@@ -362,9 +366,9 @@ def separate_parts(mesh) -> list:
 
 
 def head_sized_parts(mesh) -> int:
-    """How many separate parts of ``mesh`` are at least half the largest's extent (two heads in one file: 2)."""
+    """How many separate parts of ``mesh`` are nearly as large as the largest (two heads in one file: 2)."""
     parts = separate_parts(mesh)
     if not parts:
         return 0
     big = float(np.linalg.norm(np.ptp(mesh.vertices[parts[0]], axis=0)))
-    return sum(float(np.linalg.norm(np.ptp(mesh.vertices[p], axis=0))) >= OTHER_PART * big for p in parts)
+    return sum(float(np.linalg.norm(np.ptp(mesh.vertices[p], axis=0))) >= SIMILAR_PART * big for p in parts)
