@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import pkgutil
@@ -40,12 +41,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _stop_cleanly(signum, frame) -> None:
+    """SIGTERM/SIGHUP end the command like Ctrl-C: every temporary is removed and no output set is half made."""
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
+    import signal
+
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    previous = {}
+    if args.command != "gui":                           # the window has its own close path
+        for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+            if sig is not None:
+                with contextlib.suppress(ValueError):  # not the main thread (tests, embedding): leave it
+                    previous[sig] = signal.signal(sig, _stop_cleanly)
     try:
         return int(args.func(args) or 0)
     except HeadShopError as exc:
@@ -54,6 +68,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"headshop {args.command}: interrupted; no output was written.", file=sys.stderr)
         return 130
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 if __name__ == "__main__":

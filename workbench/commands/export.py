@@ -106,7 +106,7 @@ def run(args) -> int:
     from pathlib import Path
 
     from workbench.core.errors import InputError
-    from workbench.core.io.atomic import check_outputs
+    from workbench.core.io.atomic import check_outputs, output_set
     from workbench.document.casefile import load_case
     from workbench.report import export_media, export_meshes, export_tables
 
@@ -125,32 +125,34 @@ def run(args) -> int:
     if scan_frame:
         head = in_scan_frame(head)
     written = []
-    if args.meshes:
-        written += export_meshes.write_meshes(head, args.meshes, export_meshes.parse_parts(args.parts))
-    if args.age_series:
-        written += export_meshes.write_age_series_glb(age_heads(case), args.age_series,
-                                                      export_meshes.parse_parts(args.parts))
-    if args.landmarks:
-        landmarks = export_tables.head_landmark_file(head, standard_frame=not scan_frame)
-        written.append(export_tables.write_landmark_file(landmarks, args.landmarks))
-    if args.landmarks_csv:
-        landmarks = export_tables.head_landmark_file(head, standard_frame=not scan_frame)
-        written.append(export_tables.write_landmark_file(landmarks, args.landmarks_csv))
-        if case.landmarks and not args.scan_landmarks:
-            args.scan_landmarks = str(Path(args.dir) / "scan-landmarks.csv")
-    if args.scan_landmarks:
-        written.append(export_tables.write_landmark_file(export_tables.scan_landmark_file(case), args.scan_landmarks))
-    if args.measurements:
-        written.append(export_tables.write_measurements_csv(case, args.measurements))
-    if args.png:
-        written.append(export_media.write_png(head, args.png, export_media.parse_size(args.size), args.view,
-                                              args.show_landmarks))
-    if args.turntable:
-        written.append(export_media.write_turntable(head, args.turntable))
-    if args.age_video:
-        written.append(export_media.write_age_video(age_heads(case), args.age_video))
-    if args.animation:
-        written.append(_animation(case, head, args))
+    with output_set():                    # the export's files appear together, or none of them
+        if args.meshes:
+            written += export_meshes.write_meshes(head, args.meshes, export_meshes.parse_parts(args.parts))
+        if args.age_series:
+            written += export_meshes.write_age_series_glb(age_heads(case), args.age_series,
+                                                          export_meshes.parse_parts(args.parts))
+        if args.landmarks:
+            landmarks = export_tables.head_landmark_file(head, standard_frame=not scan_frame)
+            written.append(export_tables.write_landmark_file(landmarks, args.landmarks))
+        if args.landmarks_csv:
+            landmarks = export_tables.head_landmark_file(head, standard_frame=not scan_frame)
+            written.append(export_tables.write_landmark_file(landmarks, args.landmarks_csv))
+            if case.landmarks and not args.scan_landmarks:
+                args.scan_landmarks = str(Path(args.dir) / "scan-landmarks.csv")
+        if args.scan_landmarks:
+            written.append(export_tables.write_landmark_file(export_tables.scan_landmark_file(case),
+                                                             args.scan_landmarks))
+        if args.measurements:
+            written.append(export_tables.write_measurements_csv(case, args.measurements))
+        if args.png:
+            written.append(export_media.write_png(head, args.png, export_media.parse_size(args.size), args.view,
+                                                  args.show_landmarks))
+        if args.turntable:
+            written.append(export_media.write_turntable(head, args.turntable))
+        if args.age_video:
+            written.append(export_media.write_age_video(age_heads(case), args.age_video))
+        if args.animation:
+            written.append(_animation(case, head, args))
     if not written:
         raise InputError("nothing to export: give --meshes, --age-series, --landmarks, --scan-landmarks, "
                          "--measurements, --png, --turntable, --age-video or --animation.")

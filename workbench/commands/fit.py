@@ -201,17 +201,18 @@ def _write_all(result, args, report) -> None:
         outputs.append(("landmarks", args.export_landmarks, LandmarkFile(names, pos, layers, status)))
     if args.metrics:
         outputs.append(("json", args.metrics, metrics_dict(result, report, args)))
-    save_head(head, args.output, extra={"fit": metrics_dict(result, report, args)})
-    for kind, path, obj in outputs:
-        if kind == "mesh":
-            write_mesh(obj, path)
-        elif kind == "landmarks":
-            write_landmarks(obj, path)
-        else:
-            from workbench.core.io.atomic import atomic_open
+    from workbench.core.io.atomic import atomic_open, output_set
 
-            with atomic_open(path, "w", encoding="utf-8") as fh:
-                json.dump(obj, fh, indent=2)
+    with output_set():                    # the head and every export appear together, or none of them
+        save_head(head, args.output, extra={"fit": metrics_dict(result, report, args)})
+        for kind, path, obj in outputs:
+            if kind == "mesh":
+                write_mesh(obj, path)
+            elif kind == "landmarks":
+                write_landmarks(obj, path)
+            else:
+                with atomic_open(path, "w", encoding="utf-8") as fh:
+                    json.dump(obj, fh, indent=2)
 
 
 def metrics_dict(result, report, args) -> dict:

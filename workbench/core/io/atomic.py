@@ -2,23 +2,34 @@
 from __future__ import annotations
 
 import contextlib
+import contextvars
+import json
 import os
+import re
 import tempfile
 from pathlib import Path
 
 from workbench.core.errors import InputError
 
+JOURNAL_PREFIX = ".headshop-outputs-"     # a set of outputs being renamed into place: finished by the next run
+_TEMP = re.compile(r"^\..+\.hs(\d+)\.[^/]*$")   # our temporaries: .<name>.hs<pid>.<random><suffix>
+_SET: contextvars.ContextVar[list | None] = contextvars.ContextVar("headshop_output_set", default=None)
+
 
 @contextlib.contextmanager
 def atomic_path(path, suffix: str | None = None):
-    """Yield a temporary path beside ``path``; on success it replaces ``path``, on error it is removed."""
+    """Yield a temporary path beside ``path``; on success it replaces ``path``, on error it is removed.
+
+    Inside ``output_set()`` the replacement waits for the end of the set, so the outputs appear together."""
     path = Path(path)
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.exists():
         raise InputError(f"cannot write {path}: folder {parent} does not exist; create it or choose another path.")
     if not os.access(parent, os.W_OK):
         raise InputError(f"cannot write {path}: folder {parent} is not writable; choose another output path.")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or path.suffix or ".tmp", dir=parent)
+    tidy_folder(parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.hs{os.getpid()}.", suffix=suffix or path.suffix or ".tmp",
+                               dir=parent)
     os.close(fd)
     try:
         yield Path(tmp)
@@ -26,11 +37,90 @@ def atomic_path(path, suffix: str | None = None):
             os.fsync(fh.fileno())
         # mkstemp makes 0600 files; give the result the old file's mode, or the usual 0644.
         os.chmod(tmp, path.stat().st_mode & 0o777 if path.exists() else 0o644)
-        os.replace(tmp, path)
+        pending = _SET.get()
+        if pending is None:
+            os.replace(tmp, path)
+        else:
+            pending.append((Path(tmp), path))
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+@contextlib.contextmanager
+def output_set():
+    """All files written atomically inside the block appear together or not at all: each is written to its
+    temporary, and only when the whole block succeeds are they renamed into place, under a journal that the next
+    run finishes if this one is killed half-way through the renames."""
+    pending: list = []
+    token = _SET.set(pending)
+    try:
+        yield
+    except BaseException:
+        for tmp, _ in pending:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        raise
+    finally:
+        _SET.reset(token)
+    if pending:
+        _commit(pending)
+
+
+def _commit(pending: list) -> None:
+    folder = pending[0][1].parent if str(pending[0][1].parent) else Path(".")
+    journal = folder / f"{JOURNAL_PREFIX}{os.getpid()}-{id(pending):x}.json"
+    journal.write_text(json.dumps([[str(t.resolve()), str(p.resolve())] for t, p in pending]))
+    for tmp, path in pending:
+        os.replace(tmp, path)
+    journal.unlink()
+
+
+def tidy_folder(folder) -> None:
+    """Finish the output sets a killed run left half-renamed in ``folder``, and remove the temporaries of runs
+    that are no longer alive (a SIGKILL during a write)."""
+    folder = Path(folder)
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return
+    for name in names:
+        if name.startswith(JOURNAL_PREFIX) and name.endswith(".json"):
+            pid = name[len(JOURNAL_PREFIX):].split("-", 1)[0]
+            if pid.isdigit() and not _alive(int(pid)):     # a live run is finishing its own set right now
+                _finish_journal(folder / name)
+    for name in names:
+        m = _TEMP.match(name)
+        if m and not _alive(int(m.group(1))):
+            with contextlib.suppress(OSError):
+                os.unlink(folder / name)
+
+
+def _finish_journal(journal: Path) -> None:
+    """Roll a half-renamed set forward: every temporary still there was complete when the journal was written."""
+    try:
+        pairs = json.loads(journal.read_text())
+    except (OSError, ValueError):
+        return
+    for tmp, path in pairs if isinstance(pairs, list) else []:
+        if isinstance(tmp, str) and isinstance(path, str) and os.path.exists(tmp):
+            with contextlib.suppress(OSError):
+                os.replace(tmp, path)
+    with contextlib.suppress(OSError):
+        journal.unlink()
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 @contextlib.contextmanager
