@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import sys
 
 
 def register(sub) -> None:
@@ -17,7 +18,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from workbench.core.anthropometry.measure import measure_head
+    from workbench.core.anthropometry.measure import measure_head, scale_estimated, scale_warnings
     from workbench.core.anthropometry.norms import load_norms
     from workbench.core.io.atomic import atomic_open, check_outputs
     from workbench.core.reference.heads import load_head_or_reference
@@ -28,6 +29,9 @@ def run(args) -> int:
     sex = args.sex or head.sex
     age = head.age if args.age is None else args.age
     values = measure_head(head, norms, sex, age)
+    warnings = scale_warnings(head, values)
+    for line in warnings:
+        print(f"warning: {line}", file=sys.stderr)
     print(f"{'measurement':20s} {'kind':13s} {'value':>8s} {'mean':>8s} {'sd':>6s} {'z':>6s}")
     for v in values:
         if v.value is None:
@@ -37,8 +41,10 @@ def run(args) -> int:
         else:
             print(f"{v.id:20s} {v.kind:13s} {v.value:8.2f} {v.mean:8.2f} {v.sd:6.2f} {v.z:+6.2f}")
     if args.json:
-        doc = {"head": args.head, "sex": sex, "age": age, "tables": norms.names,
-               "measurements": [v.as_dict() for v in values]}
+        estimated = scale_estimated(head)
+        doc = {"head": args.head, "sex": sex, "age": age, "tables": norms.names, "scale_estimated": estimated,
+               "warnings": warnings,
+               "measurements": [{**v.as_dict(), "scale_estimated": estimated} for v in values]}
         with atomic_open(args.json, "w", encoding="utf-8") as fh:
             json.dump(doc, fh, indent=1)
     return 0

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.core.anthropometry.measure import scale_estimated
 from workbench.core.errors import HeadShopError
 from workbench.document.audit import file_sha256, head_sha256, packages_of, software_version
 from workbench.document.case import Case
@@ -89,6 +90,8 @@ def identification(case: Case) -> list:
             ("Current age", f"{case.age:g} years" if case.age is not None else "(not entered)"),
             ("Target ages", ", ".join(f"{a:g}" for a in case.target_ages) or "(none)"),
             ("Norm table", case.norm_table or "default bundled tables"), ("Software", software_version()),
+            ("Scale", "ESTIMATED: the scan's unit was unknown; every size and z-score rests on the fit's size "
+                      "estimate" if any(scale_estimated(h) for h in case.heads().values()) else "known"),
             ("Packages (this report)", ", ".join(f"{k} {v}" for k, v in package_versions().items())),
             ("Packages (the case's steps)", steps_packages(case)),
             ("Notes", i.notes or "(none)")]

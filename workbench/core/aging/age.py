@@ -40,7 +40,7 @@ from workbench.core.aging.targets import (
     repair_triangles,
 )
 from workbench.core.aging.uncertainty import spread_field
-from workbench.core.anthropometry.measure import measure_value
+from workbench.core.anthropometry.measure import measure_value, scale_estimated
 from workbench.core.anthropometry.norms import Measurement, NormSet, load_norms
 from workbench.core.errors import Cancelled, HeadShopError, InputError, NormTableError
 from workbench.core.model.head import HeadModel
@@ -66,6 +66,7 @@ class AgingResult:
     def metrics(self) -> dict:
         """The ``--metrics`` JSON: one entry per measurement (skipped ones carry the reason)."""
         out = {"age_from": self.age_from, "age_to": self.age_to, "sex": self.sex, "global_scale": self.scale,
+               "scale_estimated": scale_estimated(self.head) if self.head is not None else False,
                "measurements": [t.as_dict() for t in self.targets + self.skipped],
                "contradictions": self.contradictions, "warnings": self.warnings}
         spread = self.spread_summary()

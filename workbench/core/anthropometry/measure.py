@@ -89,3 +89,28 @@ def head_landmarks(head) -> dict:
 
 def measure_head(head, norms: NormSet, sex: str | None = None, age: float | None = None) -> list[MeasuredValue]:
     return measure(norms, head_landmarks(head), sex or head.sex, head.age if age is None else age, head.skin)
+
+
+EXTREME_Z = 4.0      # a size this far from the norms is far more likely an error than a real head
+
+
+def scale_estimated(head) -> bool:
+    """True when the head's size was estimated (its scan had no unit that gives a head size): every size-based
+    measurement, z-score and aged size then rests on that estimate."""
+    fit = (head.metadata or {}).get("fit")
+    return isinstance(fit, dict) and fit.get("scale_known") is False
+
+
+def scale_warnings(head, values: list) -> list[str]:
+    """Sentences for the user: the scale estimate, and every z-score beyond ±EXTREME_Z with its likely causes."""
+    out = []
+    if scale_estimated(head):
+        out.append("SCALE ESTIMATED: the scan's unit was unknown, so the head's size was estimated by the fit; "
+                   "every size and z-score below rests on that estimate. Give the unit (--units) or fit with "
+                   "placed landmarks of known distance to make it exact.")
+    for v in values:
+        if v.z is not None and abs(v.z) > EXTREME_Z:
+            cause = "the estimated scale" if scale_estimated(head) else "a wrong unit or scale"
+            out.append(f"{v.id}: z {v.z:+.2f} is beyond ±{EXTREME_Z:g} SD; likely causes: {cause}, the wrong sex or "
+                       "age for the norms, or a landmark in the wrong place; check these before using the value.")
+    return out
