@@ -75,6 +75,16 @@ def main(out: Path) -> None:
     w.viewer.view("front")
     settle(app)
     w.save_screenshot(out / "gui-aging.png")
+    w.aging_panel.restore_view()
+    w.raise_panel("surgery")
+    w.surgery_panel.moves["mandible_advance"].setValue(6.0)
+    w.surgery_panel.moves["genioplasty_advance"].setValue(3.0)
+    w.surgery_panel.compute()
+    while w.surgery_panel.preview is None and w.surgery_panel.handle.is_running():
+        settle(app, 200)
+    settle(app)
+    w.save_screenshot(out / "gui-surgery.png")
+    w.surgery_panel.restore_view()
     with tempfile.TemporaryDirectory() as tmp:
         w.messages.unattended = True
         path, truth = synthetic_scan(Path(tmp))

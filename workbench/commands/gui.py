@@ -10,7 +10,8 @@ def register(sub) -> None:
                    "for the bundled heads) or a scan mesh to open")
     p.add_argument("--screenshot", metavar="OUT.png", help="save a picture of the whole window once it has rendered")
     p.add_argument("--exit", action="store_true", help="close the window after the screenshot (for automation)")
-    p.add_argument("--panel", help="bring this panel to the front: landmarks, refinement, norms, aging, simulation")
+    p.add_argument("--panel", help="bring this panel to the front: landmarks, refinement, norms, aging, simulation, "
+                   "surgery")
     p.add_argument("--delay", type=int, default=2500, help="ms to wait before the screenshot (default 2500)")
     p.set_defaults(func=run)
 

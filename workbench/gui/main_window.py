@@ -28,6 +28,7 @@ from workbench.gui.panels.landmarks import LandmarkPanel
 from workbench.gui.panels.norms import NormsPanel
 from workbench.gui.panels.refinement import RefinementPanel
 from workbench.gui.panels.simulation import SimulationPanel
+from workbench.gui.panels.surgery import SurgeryPanel
 from workbench.gui.turns import TurnQueue
 from workbench.gui.undo import CaseEditor
 from workbench.gui.viewer import HeadViewer
@@ -66,6 +67,7 @@ class MainWindow(QMainWindow):
         self.norms_panel = NormsPanel(self.session, self.editor, messages=self.messages, turns=self.turns)
         self.aging_panel = AgingPanel(self.session, self.editor, view=self.view, messages=self.messages)
         self.simulation_panel = SimulationPanel(self.session, self.view, messages=self.messages, turns=self.turns)
+        self.surgery_panel = SurgeryPanel(self.session, self.editor, view=self.view, messages=self.messages)
         self.docks: dict[str, QDockWidget] = {}
         self.toggle_actions: dict[str, QAction] = {}
         self._build_docks()
@@ -85,7 +87,8 @@ class MainWindow(QMainWindow):
                  ("refinement", "Refinement", self.refinement_panel, Qt.LeftDockWidgetArea),
                  ("norms", "Anthropometry", self.norms_panel, Qt.RightDockWidgetArea),
                  ("aging", "Age prediction", self.aging_panel, Qt.RightDockWidgetArea),
-                 ("simulation", "Simulation", self.simulation_panel, Qt.RightDockWidgetArea)]
+                 ("simulation", "Simulation", self.simulation_panel, Qt.RightDockWidgetArea),
+                 ("surgery", "Surgery", self.surgery_panel, Qt.RightDockWidgetArea)]
         for key, title, widget, area in specs:
             dock = QDockWidget(title, self)
             dock.setObjectName(f"dock-{key}")
@@ -96,6 +99,7 @@ class MainWindow(QMainWindow):
         self.tabifyDockWidget(self.docks["landmarks"], self.docks["refinement"])
         self.tabifyDockWidget(self.docks["norms"], self.docks["aging"])
         self.tabifyDockWidget(self.docks["aging"], self.docks["simulation"])
+        self.tabifyDockWidget(self.docks["simulation"], self.docks["surgery"])
         self.docks["landmarks"].raise_()
         self.docks["norms"].raise_()
 
@@ -172,7 +176,7 @@ class MainWindow(QMainWindow):
         if not (unattended or self.files.confirm_discard()):
             event.ignore()
             return
-        for panel in (self.refinement_panel, self.aging_panel, self.simulation_panel):
+        for panel in (self.refinement_panel, self.aging_panel, self.simulation_panel, self.surgery_panel):
             panel.shutdown()
         self.landmarking.shutdown()
         self.files.close(keep_autosave=unattended)
