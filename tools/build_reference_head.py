@@ -24,7 +24,7 @@ from reference_calibrate import (
     warp_makehuman,
     z_scores,
 )
-from reference_fit import crown_masks, fit_bones, remove_bone_teeth, thickness_targets
+from reference_fit import crown_masks, fit_bones, prosthion_on_teeth, remove_bone_teeth, thickness_targets
 from reference_skin import (
     NECK_BELOW_GN,
     apply_frame,
@@ -204,6 +204,7 @@ def build(sex: str, cache: Path, out_dir: Path, rounds: int = ROUNDS) -> Path:
     targets, _ = thickness_targets(skin, skin_lm, PAIRS)
     skin_lm.update(skin_gonion(skin, bones["mandible"], bone_lm, targets))
     targets, depths = thickness_targets(skin, skin_lm, PAIRS)
+    prosthion_on_teeth(skin_lm, helpers["upper_teeth"], targets, depths)
     crowns = crown_masks(bones, bone_lm)
     fitted, warp = fit_bones(bones, bone_lm, targets, helpers, skin, condyle_centres(bones["mandible"]),
                              mh.jaw_weight[skin.vertex_data["hm08_index"]], crowns, log=log)

@@ -11,7 +11,7 @@ from scipy.spatial import cKDTree
 from workbench.core.geometry.mesh import Mesh, closest_points
 from workbench.core.geometry.warp import ThinPlateSpline
 from workbench.core.reference.jaw_skinning import hinge_rotation, opened_skin
-from workbench.core.reference.surface_probe import signed_offsets
+from workbench.core.reference.surface_probe import Probe, capped, exposed, signed_offsets, sphere_directions
 
 # Soft-tissue depth (mm) at each pair, adult female. Figures from ../shared/data/norms/soft_tissue_thickness.csv
 # (Rhine 1983 normal-build female via Taylor 2001; Lebanese cephalometric subnasale), judgement where none.
@@ -72,7 +72,8 @@ ARCH_HALF_WIDTH = 35.0  # mm: half the width of the OpenSim dental arch region (
 ARCH_DEPTH = 50.0      # mm: depth of the dental arch behind the front teeth (to the last molars)
 ROOT_SAMPLES = 10      # per jaw: points of the teeth's root side that the alveolar bone is drawn onto
 ROOT_GAP = 1.5         # mm: the bone ends this close to the teeth's root side
-GUM_ZONE = 6.0         # mm: alveolar bone this close to the MakeHuman teeth borders the mouth (no gums modelled)
+EXPOSED_PUSH = 3.0     # mm: bone seen from outside is sent this far back, against the directions it is seen from
+GUM_ZONE = 8.0         # mm: alveolar bone this close to the MakeHuman teeth borders the mouth (no gums modelled)
 
 
 def _spread(candidates: np.ndarray, order: np.ndarray, taken: np.ndarray, spacing: float) -> list:
@@ -120,6 +121,7 @@ def fit_bones(bones: dict, bone_lm: dict, targets: dict, helpers: dict, skin: Me
                        _root_samples(helpers["lower_teeth"].vertices, up=False)])
     root_bone = np.r_[np.zeros(ROOT_SAMPLES, bool), np.ones(ROOT_SAMPLES, bool)]   # False: skull, True: mandible
     extra_src, extra_dst = np.zeros((0, 3)), np.zeros((0, 3))
+    occluders = Probe(_merge([capped(skin), helpers["eyes"], helpers["upper_teeth"], helpers["lower_teeth"]]))
     for round_ in range(CLEARANCE_ROUNDS + 1):
         warp = ThinPlateSpline(np.vstack([src, extra_src]), np.vstack([dst, extra_dst]))
         moved = warp.transform(pool)
@@ -145,6 +147,13 @@ def fit_bones(bones: dict, bone_lm: dict, targets: dict, helpers: dict, skin: Me
                 need[j] = gap - ROOT_GAP
                 goal[j] = r + (moved[j] - r) * (ROOT_GAP / gap)
                 gum[j] = False
+        # Bone seen from outside (through the lip slit or a nostril, past the teeth and eyes) is sent back,
+        # against the directions it is seen from, whether or not it borders the mouth.
+        seen, away = _seen_from_outside(moved, ~crown, occluders)
+        push = seen & (EXPOSED_PUSH > need)
+        need[push] = EXPOSED_PUSH
+        goal[push] = moved[push] - EXPOSED_PUSH * away[push]
+        gum[seen] = False
         bad = np.flatnonzero(np.isfinite(need) & ~gum & ~crown)
         log(f"bone fit round {round_}: {len(bad)} bone vertices too close to the skin at rest or opened "
             f"(worst by {need[bad].max() if len(bad) else 0.0:.2f} mm), {len(extra_src)} clearance constraints")
@@ -160,6 +169,50 @@ def fit_bones(bones: dict, bone_lm: dict, targets: dict, helpers: dict, skin: Me
     out["upper_teeth"] = helpers["upper_teeth"]
     out["lower_teeth"] = helpers["lower_teeth"]
     return out, warp
+
+
+def prosthion_on_teeth(skin_lm: dict, upper_teeth: Mesh, targets: dict, record: dict) -> None:
+    """Prosthion's target from the MakeHuman incisors, not from a depth under ls (in place): the alveolar crest
+    UPPER_INCISOR_CROWN above the central incisors' edge, ROOT_GAP behind their labial face. The calibrated lips
+    are thick (ls 12 mm in front of the incisors): Rhine's 11 mm under ls would put the bone on the crowns'
+    labial face, where it shows through the lip slit. The depth recorded is the distance that results."""
+    from workbench.core.reference.skull_rules import UPPER_INCISOR_CROWN
+
+    t = upper_teeth.vertices
+    central = t[np.abs(t[:, 0]) < 5.0]
+    crest = central[:, 1].min() + UPPER_INCISOR_CROWN
+    band = central[central[:, 1] > crest - 4.0]            # the crowns' upper part (68-vertex teeth: coarse)
+    band = band if len(band) else central
+    goal = np.array([0.0, crest, band[:, 2].max() - ROOT_GAP])
+    targets["prosthion"] = goal
+    record["prosthion"] = {"skin": "ls", "depth_mm": float(np.linalg.norm(skin_lm["ls"] - goal)),
+                           "source": "on the MakeHuman incisors: alveolar crest 10.5 mm above the central "
+                                     "incisors' edge, 1.5 mm behind their labial face (Rhine's 11.0 under ls "
+                                     "would put it on the crowns of the calibrated lips)"}
+
+
+def _merge(meshes: list) -> Mesh:
+    offsets = np.cumsum([0] + [m.n_vertices for m in meshes[:-1]])
+    return Mesh(np.vstack([m.vertices for m in meshes]), np.vstack([m.faces + o for m, o in zip(meshes, offsets)]))
+
+
+def _seen_from_outside(points: np.ndarray, consider: np.ndarray, occluders: Probe):
+    """(seen (n,) bool, unit mean direction each seen point is seen from (n, 3)) for the points flagged in
+    ``consider`` (the others: not seen): rays over 162 directions that escape the occluders."""
+    seen, away = np.zeros(len(points), bool), np.zeros((len(points), 3))
+    idx = np.flatnonzero(consider)
+    hit = exposed(occluders, points[idx])
+    idx = idx[hit]
+    if not len(idx):
+        return seen, away
+    dirs = sphere_directions(162)
+    o = np.repeat(points[idx], len(dirs), axis=0)
+    t, _ = occluders.cast(o, np.tile(dirs, (len(idx), 1)))
+    free = ~np.isfinite(t).reshape(len(idx), len(dirs))
+    mean = free.astype(float) @ dirs
+    seen[idx] = True
+    away[idx] = mean / np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-12)
+    return seen, away
 
 
 def _drop_faces(mesh: Mesh, drop: np.ndarray) -> Mesh:
