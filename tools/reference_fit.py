@@ -72,6 +72,8 @@ ARCH_HALF_WIDTH = 35.0  # mm: half the width of the OpenSim dental arch region (
 ARCH_DEPTH = 50.0      # mm: depth of the dental arch behind the front teeth (to the last molars)
 ROOT_SAMPLES = 10      # per jaw: points of the teeth's root side that the alveolar bone is drawn onto
 ROOT_GAP = 1.5         # mm: the bone ends this close to the teeth's root side
+PROSTHION_BEHIND_CROWN = 1.5   # mm: prosthion behind the incisors' labial face at the crest (as ROOT_GAP)
+DENT_STEP, DENT_ROUNDS = 1.0, 8   # mm per round, rounds: the local push-back of bone still seen after the fit
 EXPOSED_PUSH = 3.0     # mm: bone seen from outside is sent this far back, against the directions it is seen from
 GUM_ZONE = 8.0         # mm: alveolar bone this close to the MakeHuman teeth borders the mouth (no gums modelled)
 
@@ -166,6 +168,11 @@ def fit_bones(bones: dict, bone_lm: dict, targets: dict, helpers: dict, skin: Me
         extra_src = np.vstack([extra_src, pool[pick]])
         extra_dst = np.vstack([extra_dst, goal[pick]])
     out = {k: m.with_vertices(warp.transform(m.vertices)) for k, m in bones.items()}
+    for k in ("skull", "mandible"):                 # the vertices that stay when the crowns go (step 8)
+        faces = out[k].faces[~crowns[k][out[k].faces].all(axis=1)]
+        stays = np.zeros(out[k].n_vertices, bool)
+        stays[np.unique(faces)] = True
+        out[k] = _dent_seen(out[k], stays, occluders, log)
     out["upper_teeth"] = helpers["upper_teeth"]
     out["lower_teeth"] = helpers["lower_teeth"]
     return out, warp
@@ -173,9 +180,9 @@ def fit_bones(bones: dict, bone_lm: dict, targets: dict, helpers: dict, skin: Me
 
 def prosthion_on_teeth(skin_lm: dict, upper_teeth: Mesh, targets: dict, record: dict) -> None:
     """Prosthion's target from the MakeHuman incisors, not from a depth under ls (in place): the alveolar crest
-    UPPER_INCISOR_CROWN above the central incisors' edge, ROOT_GAP behind their labial face. The calibrated lips
-    are thick (ls 12 mm in front of the incisors): Rhine's 11 mm under ls would put the bone on the crowns'
-    labial face, where it shows through the lip slit. The depth recorded is the distance that results."""
+    UPPER_INCISOR_CROWN above the central incisors' edge, PROSTHION_BEHIND_CROWN behind their labial face. The
+    calibrated lips are thick (ls 12 mm in front of the incisors): Rhine's 11 mm under ls would put the bone on
+    the crowns' labial face, where it shows through the lip slit. The depth recorded is the distance that results."""
     from workbench.core.reference.skull_rules import UPPER_INCISOR_CROWN
 
     t = upper_teeth.vertices
@@ -183,7 +190,7 @@ def prosthion_on_teeth(skin_lm: dict, upper_teeth: Mesh, targets: dict, record: 
     crest = central[:, 1].min() + UPPER_INCISOR_CROWN
     band = central[central[:, 1] > crest - 4.0]            # the crowns' upper part (68-vertex teeth: coarse)
     band = band if len(band) else central
-    goal = np.array([0.0, crest, band[:, 2].max() - ROOT_GAP])
+    goal = np.array([0.0, crest, band[:, 2].max() - PROSTHION_BEHIND_CROWN])
     targets["prosthion"] = goal
     record["prosthion"] = {"skin": "ls", "depth_mm": float(np.linalg.norm(skin_lm["ls"] - goal)),
                            "source": "on the MakeHuman incisors: alveolar crest 10.5 mm above the central "
@@ -213,6 +220,27 @@ def _seen_from_outside(points: np.ndarray, consider: np.ndarray, occluders: Prob
     seen[idx] = True
     away[idx] = mean / np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-12)
     return seen, away
+
+
+def _dent_seen(mesh: Mesh, consider: np.ndarray, occluders: Probe, log) -> Mesh:
+    """The few bone vertices the spline leaves in view (through the lip slit or a nostril, next to a landmark
+    the spline must keep) pushed back locally: each seen vertex DENT_STEP against the directions it is seen
+    from, its edge neighbours half that, until none is seen (at most DENT_ROUNDS)."""
+    v = mesh.vertices.copy()
+    f = mesh.faces
+    edges = np.vstack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    for r in range(DENT_ROUNDS):
+        seen, away = _seen_from_outside(v, consider, occluders)
+        if not seen.any():
+            break
+        step = np.zeros_like(v)
+        idx = np.flatnonzero(seen)
+        for a, b in edges[np.isin(edges[:, 0], idx)]:
+            step[b] -= 0.5 * DENT_STEP * away[a]
+        step[idx] = -DENT_STEP * away[idx]
+        v += step
+        log(f"bone {mesh.name}: {len(idx)} vertices seen from outside pushed back (round {r + 1})")
+    return mesh.with_vertices(v)
 
 
 def _drop_faces(mesh: Mesh, drop: np.ndarray) -> Mesh:
