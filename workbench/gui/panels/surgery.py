@@ -68,6 +68,9 @@ class SurgeryPanel(QWidget):
         scroll = QScrollArea()
         scroll.setWidgetResizable(True)
         scroll.setFrameShape(QFrame.NoFrame)
+        # Below the scroll area's own minimum (86 px): tabbed in the right dock area, its minimum grew the window
+        # (1500x950 became 1500x971 in the tests, moving the 3D view under the clicks).
+        scroll.setMinimumHeight(1)
         inner = QWidget()
         scroll.setWidget(inner)
         QVBoxLayout(self).addWidget(scroll)
