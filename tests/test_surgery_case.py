@@ -1,5 +1,6 @@
 """Surgery as a step of a case: `headshop surgery ... --case CASE` records the plan, `headshop replay` repeats it."""
 import json
+import subprocess
 
 import pytest
 
@@ -33,6 +34,24 @@ def test_surgery_recorded_in_a_case_replays_identical(tmp_path, capsys):
     assert main(["replay", str(case_path)]) == 0
     text = capsys.readouterr().out
     assert "surgery: identical" in text and "all identical" in text
+
+    # The report shows the step: the landmark and measurement changes, and before/after pictures.
+    from workbench.report.content import gather
+    from workbench.report.pdf import build_report
+
+    landmarks, measurements = gather(case).surgery
+    rows = {r[0]: r for r in landmarks.rows if r[1] == "skin"}
+    assert float(rows["pg"][4]) == pytest.approx(dz, abs=0.06) and "mandible advance 6 mm" in landmarks.note
+    assert float(landmarks.rows[0][5]) >= float(landmarks.rows[-1][5])           # largest move first
+    changes = {r[0]: float(r[3]) for r in measurements.rows}
+    assert changes and all(abs(c) >= 0.1 for c in changes.values())
+    pdf = build_report(case, tmp_path / "report.pdf")
+    text = subprocess.run(["pdftotext", "-layout", str(pdf), "-"], check=True, capture_output=True,
+                          text=True).stdout
+    assert f"Surgery #{entry.id}: landmark changes" in text and f"Surgery #{entry.id}: measurement changes" in text
+    assert f"surgery #{entry.id}: before, right profile" in text
+    assert f"surgery #{entry.id}: after, right profile" in text
+    assert f"surgery #{entry.id}: skin change" in text
 
 
 def test_surgery_into_a_missing_case_is_refused_before_any_work(tmp_path, capsys):

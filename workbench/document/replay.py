@@ -134,7 +134,7 @@ def replay(case: Case, progress=None, cancel=None) -> ReplayReport:
         if entry.operation != "fit":
             sha_in = entry.inputs.get("head", "")
             # The exact logged input when the case stores it (each step checked on its own), else the replay's.
-            head_in = pool.get(sha_in) or replayed.get(sha_in) or _reference_with(case, sha_in)
+            head_in = pool.get(sha_in) or replayed.get(sha_in) or reference_with(case, sha_in)
             if head_in is None:
                 item.message = "its input head is not stored in the case and is not the reference head"
                 continue
@@ -307,7 +307,8 @@ def stored_vs_log(case: Case, skip_roles=()) -> list[str]:
     return out
 
 
-def _reference_with(case: Case, sha: str):
+def reference_with(case: Case, sha: str):
+    """The bundled reference head (the case's, female or male) whose geometry hash is ``sha``, or None."""
     from workbench.core.reference.heads import load_head_or_reference
 
     for spec in dict.fromkeys((case.reference, "reference:f", "reference:m")):

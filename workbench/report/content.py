@@ -14,6 +14,7 @@ from workbench.document.audit import file_sha256, head_sha256, packages_of, soft
 from workbench.document.case import Case
 from workbench.document.environment import package_versions, packages_digest, version_differences
 from workbench.document.integrity import reported_digest
+from workbench.document.replay import reference_with
 
 KAHLER_2002 = ("Kähler K, Haber J, Yamauchi H, Seidel H-P (2002). Head shop: Generating animated head models "
                "with anatomical structure. Proceedings of the ACM SIGGRAPH/Eurographics Symposium on Computer "
@@ -69,6 +70,7 @@ class ReportContent:
     audit: Section
     missing: list                              # plain sentences: what the case does not have yet
     generated: str = ""
+    surgery: list = field(default_factory=list)   # Sections of each surgery step in force (none: no surgery)
 
 
 def _fmt(x, digits: int = 2) -> str:
@@ -441,8 +443,69 @@ def gather(case: Case, title: str = "Head Shop case report") -> ReportContent:
         title=title, identification=identification(case), inputs=inputs_section(case), method=METHOD,
         citations=citations(case), landmarks=landmark_section(case), head_landmarks=head_landmark_section(case),
         measurements=measurement_sections(case), fit=fit_section(case), audit=audit_section(case),
-        missing=missing_steps(case),
+        missing=missing_steps(case), surgery=surgery_sections(case),
         generated=datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"))
+
+
+SURGERY_MOVED_MM = 0.1     # landmarks and measurements that changed less than this (mm) are left out
+
+
+def surgery_steps(case: Case) -> list[tuple]:
+    """(entry, head before, head after) of every surgery step in force whose heads the case holds (the before head
+    may also be a bundled reference head, as replay finds it)."""
+    pool = {head_sha256(h): h for h in case.heads().values()}
+    out = []
+    for entry in case.audit.effective():
+        if entry.operation != "surgery":
+            continue
+        after = pool.get(entry.outputs.get("head", ""))
+        before = pool.get(entry.inputs.get("head", "")) or reference_with(case, entry.inputs.get("head", ""))
+        if after is not None and before is not None:
+            out.append((entry, before, after))
+    return out
+
+
+def surgery_sections(case: Case) -> list:
+    """Per surgery step: the plan, and the landmark and measurement changes from the head before to the head after
+    (mm, standard frame), largest first."""
+    from workbench.core.anthropometry import load_norms
+    from workbench.core.anthropometry.measure import measure_head
+
+    steps = surgery_steps(case)
+    if not steps:
+        return []
+    out = []
+    norms = load_norms([case.norm_table] if case.norm_table else None)
+    for entry, before, after in steps:
+        p = entry.parameters
+        plan = ", ".join(f"{k.replace('_', ' ')} {float(v):g} {'°' if k == 'mandible_rotate' else 'mm'}"
+                         for k, v in p.items() if isinstance(v, (int, float)) and not isinstance(v, bool) and v)
+        rows = []
+        for layer, old, new in (("skin", before.skin_landmark_positions(), after.skin_landmark_positions()),
+                                ("skull", before.skull_landmark_positions(), after.skull_landmark_positions())):
+            for name, position in old.items():
+                d = new[name] - position
+                if np.linalg.norm(d) >= SURGERY_MOVED_MM:
+                    rows.append([name, layer, _fmt(d[0], 1), _fmt(d[1], 1), _fmt(d[2], 1),
+                                 _fmt(float(np.linalg.norm(d)), 1)])
+        rows.sort(key=lambda r: -float(r[5]))
+        out.append(Section(f"Surgery #{entry.id}: landmark changes", ["landmark", "layer", "dx", "dy", "dz", "moved"],
+                           rows, missing="no landmark moved.",
+                           note=f"plan: {plan or 'a free segment'}; mm in the standard frame (+z forward, +y up)."))
+        age = case.age if case.age is not None else before.age
+        was = {v.id: v for v in measure_head(before, norms, case.sex, age)}
+        changes = []
+        for v in measure_head(after, norms, case.sex, age):
+            b = was.get(v.id)
+            if v.value is not None and b is not None and b.value is not None \
+                    and abs(v.value - b.value) >= SURGERY_MOVED_MM:
+                changes.append([v.id, _fmt(b.value, 1), _fmt(v.value, 1), _fmt(v.value - b.value, 1), _fmt(b.z),
+                                _fmt(v.z)])
+        changes.sort(key=lambda r: -abs(float(r[3])))
+        out.append(Section(f"Surgery #{entry.id}: measurement changes",
+                           ["measurement", "before", "after", "change", "z before", "z after"], changes,
+                           missing="no tabulated measurement changed.", note="mm; z at the case's age and sex."))
+    return out
 
 
 def integrity_lines(case: Case) -> list:

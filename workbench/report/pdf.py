@@ -196,6 +196,12 @@ def _story(content: ReportContent, pictures: list, problems: list, template: Tem
     if "measurements" in sections:
         for sec in content.measurements:
             story += _table(sec, st)
+    if "surgery" in sections:
+        for sec in content.surgery:
+            story += _table(sec, st)
+        shots = [p for p in pictures if p.group == "surgery"]
+        if shots:
+            story += _picture_grid(shots, st, per_row=3)
     if "fit" in sections:
         story += _table(content.fit, st, [70 * mm, 40 * mm])
         story += _maps([p for p in pictures if p.group == "fit"], st, "Scan-to-skin distance map",
@@ -252,7 +258,7 @@ def build_report(case: Case, path, template=None, progress=None, cancel=None, pi
         content = gather(case, tpl.title)
         integrity = integrity_lines(case)
         pics, problems = [], []
-        if pictures and ({"pictures", "uncertainty", "fit"} & set(tpl.sections)):
+        if pictures and ({"pictures", "uncertainty", "fit", "surgery"} & set(tpl.sections)):
             pics, problems = report_pictures(
                 case, Path(tmp), landmarks=tpl.landmarks_on_pictures, views=tpl.views,
                 size=(tpl.picture_size, tpl.picture_size),

@@ -12,7 +12,7 @@ import numpy as np
 from workbench.core.errors import HeadShopError
 from workbench.document.case import Case
 from workbench.render.scale import series_points
-from workbench.report.content import UNCERTAINTY_FIELDS, fit_distances
+from workbench.report.content import UNCERTAINTY_FIELDS, fit_distances, surgery_steps
 
 VIEW_NAMES = {"front": "frontal", "right": "right profile", "left": "left profile"}
 
@@ -21,7 +21,7 @@ VIEW_NAMES = {"front": "frontal", "right": "right profile", "left": "left profil
 class Picture:
     path: Path
     caption: str
-    group: str                          # ages | fit | uncertainty
+    group: str                          # ages | fit | uncertainty | surgery
     scale: tuple | None = None          # (low, high, unit) of a colour map
 
 
@@ -105,4 +105,27 @@ def report_pictures(case: Case, folder: Path, landmarks: bool = True, views=("fr
                 pictures.append(Picture(path, f"{label}, frontal", group, (low, high, "mm")))
         except HeadShopError as exc:
             problems.append(f"{label}: {exc}")
+    for entry, before, after in surgery_steps(case):
+        label = f"surgery #{entry.id}"
+        try:
+            pictures += surgery_pictures(before, after, folder, f"surgery-{entry.id}", label, size)
+        except HeadShopError as exc:
+            problems.append(f"{label}: {exc}")
     return pictures, problems
+
+
+def surgery_pictures(before, after, folder: Path, stem: str, label: str, size) -> list[Picture]:
+    """Before and after in right profile at one orthographic scale (framed on both skins, with a scale bar), and
+    the skin's change in mm as a colour map."""
+    both = np.vstack([before.skin.vertices, after.skin.vertices])
+    out = []
+    for head, when in ((before, "before"), (after, "after")):
+        path = render_ages(head, folder, f"{stem}-{when}", ("right",), False, size, frame_points=both)[0]
+        out.append(Picture(path, f"{label}: {when}, right profile (one scale)", "surgery"))
+    change = after.skin_fields.get("surgery_change_mm")
+    if change is not None:
+        path = folder / f"{stem}-change.png"
+        low, high = render_map(after, path, np.asarray(change, dtype=float), size)
+        out.append(Picture(path, f"{label}: skin change {low:.1f}–{high:.1f} mm, frontal", "surgery",
+                           (low, high, "mm")))
+    return out

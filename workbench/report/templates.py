@@ -13,8 +13,8 @@ from pathlib import Path
 
 from workbench.core.errors import InputError
 
-SECTIONS = ("identification", "inputs", "method", "pictures", "uncertainty", "landmarks", "measurements", "fit",
-            "audit", "signature")
+SECTIONS = ("identification", "inputs", "method", "pictures", "uncertainty", "landmarks", "measurements", "surgery",
+            "fit", "audit", "signature")
 
 
 @dataclass(frozen=True)
@@ -36,8 +36,8 @@ class Template:
 BUILTIN = {
     "standard": Template("standard"),
     "brief": Template("brief", "Head Shop case summary",
-                      ("identification", "inputs", "method", "pictures", "uncertainty", "measurements", "fit",
-                       "audit", "signature"), landmarks_on_pictures=False),
+                      ("identification", "inputs", "method", "pictures", "uncertainty", "measurements", "surgery",
+                       "fit", "audit", "signature"), landmarks_on_pictures=False),
 }
 
 
