@@ -17,6 +17,10 @@ from workbench.core.reference.jaw_skinning import open_mouth
 from workbench.core.reference.surface_probe import Probe, capped, exposed, signed_offsets
 
 MIRROR = np.array([-1.0, 1.0, 1.0])
+# mm: alveolar bone this close to the MakeHuman teeth borders the mouth cavity (no gums modelled). The build's
+# tools/reference_fit.py GUM_ZONE is 8 mm for the calibrated heads (a taller lower face); the bundled heads are
+# still the uncalibrated build 1.0 ones, which meet 6 mm.
+GUM_ZONE = 6.0
 
 
 @pytest.fixture(scope="module")
@@ -137,7 +141,7 @@ def test_no_bone_shows_through_or_crosses_the_skin(head, occluders):
         v = head.part(part).vertices
         assert not exposed(probe, v).any(), part
         off, _, _ = signed_offsets(head.skin, v)
-        gum = teeth.query(v)[0] < 6.0            # alveolar bone borders the mouth (no gums on the mesh)
+        gum = teeth.query(v)[0] < GUM_ZONE           # alveolar bone borders the mouth (no gums on the mesh)
         assert off[~gum].max() < 0.0, (part, off[~gum].max())
 
 
@@ -206,7 +210,7 @@ def test_mandible_stays_under_the_skin_when_the_mouth_opens(head, degrees):
     opened = open_mouth(head, degrees)
     gn0, gn1 = head.skin_landmark_positions()["gn"], opened.skin_landmark_positions()["gn"]
     assert gn1[1] < gn0[1] - 0.25 * degrees                         # the chin goes down
-    teeth = cKDTree(head.lower_teeth.vertices).query(head.mandible.vertices)[0] < 6.0
+    teeth = cKDTree(head.lower_teeth.vertices).query(head.mandible.vertices)[0] < GUM_ZONE
     off, _, _ = signed_offsets(opened.skin, opened.mandible.vertices)
     assert off[~teeth].max() < 0.0, off[~teeth].max()
 
@@ -282,6 +286,24 @@ def test_male_reference_is_complete_and_sound():
     probe = Probe(_merge([capped(male.skin), male.eyes, male.upper_teeth, male.lower_teeth]))
     assert not exposed(probe, male.skull.vertices).any() and not exposed(probe, male.mandible.vertices).any()
     opened = open_mouth(male, 28.0)
-    teeth = cKDTree(male.lower_teeth.vertices).query(male.mandible.vertices)[0] < 6.0
+    teeth = cKDTree(male.lower_teeth.vertices).query(male.mandible.vertices)[0] < GUM_ZONE
     off, _, _ = signed_offsets(opened.skin, opened.mandible.vertices)
     assert off[~teeth].max() < 0.0
+
+
+@pytest.mark.xfail(strict=True, reason="issue 14 item 5: the bundled heads are not yet the calibrated build 1.1 "
+                   "ones (the calibration collapses the female nasal root, se-n-g within 3 mm, and aging misses n-*)")
+@pytest.mark.parametrize("sex", ["f", "m"])
+def test_each_reference_measures_near_its_norm_means(sex):
+    """Issue 14: at its stated age (25) and sex, a bundled reference's measurements sit near the bundled norms'
+    means (the build calibrates them): median |z| at most 0.5 and none beyond 1.5 SD."""
+    from workbench.core.anthropometry.measure import measure_head
+    from workbench.core.anthropometry.norms import load_norms
+
+    ref = load_reference(sex)
+    assert ref.age == 25.0 and ref.sex == sex
+    z = {v.id: v.z for v in measure_head(ref, load_norms(), sex, 25.0) if v.z is not None}
+    assert len(z) == 35
+    a = np.abs(np.array(list(z.values())))
+    assert np.median(a) <= 0.5, z
+    assert a.max() <= 1.5, {k: round(v, 2) for k, v in z.items() if abs(v) > 1.5}
