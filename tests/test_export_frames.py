@@ -60,3 +60,16 @@ def test_a_head_without_a_scan_exports_in_the_standard_frame_in_mm(tmp_path):
     ref = load_reference("f")
     assert "units: mm" in _header(tmp_path / "s.ply")
     assert abs(np.ptp(skin.vertices[:, 1]) - np.ptp(ref.skin.vertices[:, 1])) < 10.0
+
+
+@pytest.mark.slow
+def test_simulate_exports_follow_the_same_rule(fitted_in_cm):
+    from workbench.core.io.meshio import read_mesh
+
+    d = fitted_in_cm
+    assert main(["simulate", str(d / "fit.head"), "--expression", "neutral", "--seconds", "0.1",
+                 "--export-skin", str(d / "sim_skin.ply")]) == 0
+    assert "units: cm" in _header(d / "sim_skin.ply")
+    fit_skin, _ = read_mesh(d / "fit_skin.ply", units="mm")
+    sim_skin, _ = read_mesh(d / "sim_skin.ply", units="mm")
+    assert np.median(np.linalg.norm(fit_skin.vertices - sim_skin.vertices, axis=1)) < 0.1      # cm

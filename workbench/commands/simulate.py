@@ -52,6 +52,9 @@ def register(sub) -> None:
     p.add_argument("--video", metavar="OUT.mp4|gif", help="the sequence rendered offscreen")
     p.add_argument("--view", default="front", help="camera for --video (front, right, three-quarter, ...)")
     p.add_argument("--size", default="480x480", metavar="WxH", help="--video frame size (default 480x480)")
+    p.add_argument("--frame", choices=("scan", "standard"), default="scan",
+                   help="frame of --export-skin/--export-landmarks: the scan's own frame and units when the head "
+                        "was fitted to one (default, like fit's and age's exports), or the standard frame in mm")
     add_case_option(p)
     p.set_defaults(func=run)
 
@@ -105,9 +108,9 @@ def run(args) -> int:
     wall = time.perf_counter() - start
     written = []
     if args.export_skin:
-        written.append(str(write_skin(head, anim, args.export_skin)))
+        written.append(str(write_skin(head, anim, args.export_skin, export=args.frame)))
     if args.export_landmarks:
-        written.append(str(write_landmarks(head, anim, args.export_landmarks)))
+        written.append(str(write_landmarks(head, anim, args.export_landmarks, export=args.frame)))
     if args.export_animation:
         n = write_animation(head, anim, args.export_animation)
         written.append(f"{args.export_animation} ({n} morph targets)")
