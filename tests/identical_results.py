@@ -51,7 +51,11 @@ def digests() -> dict:
         "fit_landmarks": _sha(fitted.skin_landmarks.points.positions(fitted.skin)),
         "aged_skin": _sha(aged.skin.vertices),
         "aged_bones": _sha(aged.skull.vertices, aged.mandible.vertices),
-        "report_content": hashlib.sha256(json.dumps(content, sort_keys=True, default=str).encode()).hexdigest(),
+        # The bundled files are named by their path: the checkout's own folder is left out, so a clone elsewhere
+        # hashes the same.
+        "report_content": hashlib.sha256(json.dumps(content, sort_keys=True, default=str)
+                                         .replace(str(Path(__file__).resolve().parents[1]), "<checkout>")
+                                         .encode()).hexdigest(),
     }
 
 
