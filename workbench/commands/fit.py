@@ -132,8 +132,9 @@ def run(args) -> int:
         lm = read_landmarks(args.landmarks, scale=report.scale_to_mm)
         if lm.unknown:
             print(f"fit: {lm.unknown_message()}", file=sys.stderr)
-        landmarks = lm.as_dict("skin")
-        known = [n for n in landmarks if n not in lm.unknown]
+        # Unknown names are reported above as not used, and so they are not (one message, not two that disagree).
+        landmarks = {n: p for n, p in lm.as_dict("skin").items() if n not in lm.unknown}
+        known = list(landmarks)
         if not known:                         # never switch to an automatic fit behind the user's back
             from workbench.core.errors import LandmarkError
 
