@@ -126,11 +126,15 @@ def held_points(head, per_part: int = 24) -> np.ndarray:
 
 def with_spaced(points: np.ndarray, extra: list, spacing_mm: float = 2.0) -> np.ndarray:
     """``points`` followed by the ``extra`` points that lie at least ``spacing_mm`` from every point kept."""
-    kept = [np.asarray(points, dtype=float)]
-    for p in (p for block in extra for p in np.asarray(block, dtype=float).reshape(-1, 3)):
-        if cKDTree(np.vstack(kept)).query(p)[0] >= spacing_mm:
-            kept.append(p[None])
-    return np.vstack(kept)
+    base = np.asarray(points, dtype=float)
+    cand = np.vstack([np.asarray(b, dtype=float).reshape(-1, 3) for b in extra]) if extra else np.zeros((0, 3))
+    # Far enough from the fixed points: one query; then the same greedy pass among the candidates themselves.
+    cand = cand[cKDTree(base).query(cand)[0] >= spacing_mm] if len(cand) else cand
+    chosen: list[np.ndarray] = []
+    for p in cand:
+        if not chosen or np.min(np.linalg.norm(np.asarray(chosen) - p, axis=1)) >= spacing_mm:
+            chosen.append(p)
+    return np.vstack([base, *(c[None] for c in chosen)])
 
 
 def with_age_shape(head, control: np.ndarray, sex: str, age_from: float, age_to: float, *, planes=()):
