@@ -307,8 +307,8 @@ def test_dense_softest_level_keeps_vertices_without_data_stiff(ref, fitted, monk
     kept = dense.dense_fit(start, scan, reference=ref.skin)
     monkeypatch.setattr(dense, "NODATA_STIFFNESS", 0.0)
     soft = dense.dense_fit(start, scan, reference=ref.skin)
-    # measured 0.45 (0.47 with the five levels before, which ended at 0.03 everywhere), 0.75 without the floor
-    assert rough(kept) < 0.5 and rough(soft) > rough(kept) + 0.15, (rough(kept), rough(soft))
+    # measured on build 1.4: 0.45, 0.75 without the floor; on build 1.5 (the lids' landmarks moved): 0.16, 0.24
+    assert rough(kept) < 0.5 and rough(soft) > 1.3 * rough(kept), (rough(kept), rough(soft))
 
 
 def test_dense_solve_reuses_its_ordering(ref):

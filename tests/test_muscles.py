@@ -20,7 +20,7 @@ from workbench.core.model.muscles import (
     sphincter_centre_line,
 )
 
-KNOWN = "known defect of the calibrated heads (build 1.4, docs/reference-head.md 'Known defects'): "
+KNOWN = "known defect of the calibrated heads (build 1.5, docs/reference-head.md 'Known defects'): "
 
 
 @pytest.fixture(scope="module")
@@ -114,17 +114,21 @@ def test_reference_asset_carries_the_painted_muscles(ref, painted):
         assert np.allclose(a.fibres, b.fibres, atol=1e-4), (a.name, stale)
 
 
-@pytest.mark.xfail(strict=True, reason=KNOWN + "the fitted skull and mandible are 0.1-0.2 mm (median) less "
-                   "symmetric than build 1.0's, and the tissue under zygomaticus major differs 2.8 mm between sides")
-def test_bilateral_muscles_are_mirror_images(painted):
-    muscles = _by_name(painted)
+@pytest.mark.parametrize("sex", ["f", pytest.param("m", marks=pytest.mark.xfail(strict=True, reason=KNOWN + (
+    "the fitted bones are less symmetric than build 1.0's, and the male's muscles differ up to 1.7 mm between "
+    "the sides (the female's 0.87 mm on build 1.5, 1.2 on 1.4)")))])
+def test_bilateral_muscles_are_mirror_images(sex, ref, painted):
+    from workbench.core.reference.heads import load_reference
+
+    head = painted if sex == "f" else load_reference(sex)     # the bundled muscles are the painted ones
+    muscles = _by_name(head)
     mirror = np.array([-1.0, 1.0, 1.0])
     for name, m in muscles.items():
         if not name.endswith("_r"):
             continue
         other = muscles[mirror_name(name)]
-        right = m.grid.positions(painted.skin)
-        left = other.grid.positions(painted.skin)
+        right = m.grid.positions(head.skin)
+        left = other.grid.positions(head.skin)
         assert np.abs(right * mirror - left).max() < 1.0, name
         assert np.abs(m.fibres * mirror - other.fibres).max() < 1.0, name
         assert (m.fibres[..., 0] < 0.5).all() and (other.fibres[..., 0] > -0.5).all(), name  # own side

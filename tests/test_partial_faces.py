@@ -146,7 +146,7 @@ def test_a_face_cut_under_the_nose_in_a_random_pose_is_fitted_with_its_coverage(
     assert meta["face_coverage"] == conf.coverage and "sto" in meta["mid_air_landmarks"]
 
 
-@pytest.mark.xfail(strict=True, reason="known defect of the calibrated heads (build 1.4, docs/reference-head.md "
+@pytest.mark.xfail(strict=True, reason="known defect of the calibrated heads (build 1.5, docs/reference-head.md "
                    "'Known defects'): cut under the nose, the eye corners come out 2.9-4.8 mm off (build 1.0: "
                    "under 4 mm, median under 2.5)")
 def test_a_face_cut_under_the_nose_keeps_its_eye_corners_within_a_few_mm(under_nose):

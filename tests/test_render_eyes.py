@@ -73,11 +73,16 @@ def classify(image: np.ndarray) -> dict:
             "black": (image.max(axis=2) < 30) & (r - b < 8)}
 
 
+LIDS = pytest.mark.xfail(strict=True, reason="known defect of the calibrated heads (build 1.5, docs/reference-head.md)"
+                         ": lid skin inside the en-ps-ex-pi outline (93-97 % eye, 0.97 asked) and a grey sliver of "
+                         "eyeball through a slit beyond each outer canthus, where the spline stretched the lids past "
+                         "the eyeballs")
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known defect of the calibrated heads (build 1.4, docs/reference-head.md): "
-                   "lid skin inside the en-ps-ex-pi outline (93-97 % eye, 0.97 asked) and a grey sliver of eyeball "
-                   "through a slit beyond each outer canthus, where the spline stretched the lids past the eyeballs")
-@pytest.mark.parametrize(("sex", "age"), [("f", None), ("m", None), ("f", 3.0), ("f", 12.0), ("m", 1.0)])
+@pytest.mark.parametrize(("sex", "age"), [pytest.param("f", None, marks=LIDS), pytest.param("m", None, marks=LIDS),
+                                          pytest.param("f", 3.0, marks=LIDS), ("f", 12.0),
+                                          pytest.param("m", 1.0, marks=LIDS)])
 def test_every_pixel_in_the_eye_openings_is_eye(sex, age):
     head = load_reference(sex) if age is None else _aged(sex, age)
     image, eyes = _eye_pictures(head)

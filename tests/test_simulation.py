@@ -20,7 +20,7 @@ from workbench.core.simulation import (
 )
 from workbench.core.simulation.jaw import MAX_OPENING
 
-KNOWN = "known defect of the calibrated heads (build 1.4, docs/reference-head.md 'Known defects'): "
+KNOWN = "known defect of the calibrated heads (build 1.5, docs/reference-head.md 'Known defects'): "
 
 
 @pytest.fixture(scope="module")

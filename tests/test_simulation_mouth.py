@@ -10,7 +10,7 @@ from workbench.core.simulation import Pose, load_expression
 from workbench.core.simulation.jaw import jaw_rotation
 from workbench.core.simulation.measures import mouth_opening
 
-KNOWN = "known defect of the calibrated heads (build 1.4, docs/reference-head.md 'Known defects'): "
+KNOWN = "known defect of the calibrated heads (build 1.5, docs/reference-head.md 'Known defects'): "
 
 MIRROR = np.array([-1.0, 1.0, 1.0])
 head, system = test_simulation.head, test_simulation.system     # the female head and its springs (module fixtures)

@@ -205,7 +205,8 @@ def test_genioplasty_advance_soft_pogonion_follows_by_the_published_ratio(sex, h
         head = load_reference(sex)
         solver = SoftTissueSolve(head)
     cuts = BoneSegments(head)
-    assert cuts.chin_plane.height(head.lower_teeth.vertices).max() == pytest.approx(-ROOT_MARGIN, abs=CHIN_STEP)
+    # within one step of the search, its lever: the teeth lie a little farther from the turn's axis than its front
+    assert cuts.chin_plane.height(head.lower_teeth.vertices).max() == pytest.approx(-ROOT_MARGIN, abs=1.1 * CHIN_STEP)
     assert cuts.chin_plane.height(head.skull_landmark_positions()["pogonion"][None])[0] > 5.0
     result = operate(head, SurgicalPlan(genioplasty_advance=5), solver)
     assert 0.8 <= _moved(head, result.head, "pg")[2] / 5.0 <= 1.05
@@ -293,7 +294,7 @@ def test_headshop_surgery_writes_the_head_and_exports(tmp_path, capsys):
     assert {r[1] for r in rows[1:]} == {"skin", "skull"} and len(rows) == 1 + 60 + 22
     data = json.loads(metrics.read_text())
     assert data["skin_folds"] == 0 and data["landmarks"]["menton"]["dz"] == pytest.approx(9.0)
-    assert 0.95 * 9.0 < data["landmarks"]["pogonion"]["dz"] <= 9.0                 # at the chin cut's edge
+    assert 0.95 * 9.0 < data["landmarks"]["pogonion"]["dz"] <= 9.0 + 1e-9          # at the chin cut's edge
     assert data["bone_through_skin"] == 0
     change = {m["id"]: m for m in data["measurements"]}
     assert change["t-gn-t"]["change"] > 3.0                             # the arc round the chin grows with it;

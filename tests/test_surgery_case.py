@@ -53,7 +53,7 @@ def test_surgery_recorded_in_a_case_replays_identical(tmp_path, capsys):
                                                    ("mandible advance", "sl/supramentale"),
                                                    ("genioplasty advance", "pg/pogonion")]
     hard = case.head.skull_landmark_positions()["pogonion"][2] - before.skull_landmark_positions()["pogonion"][2]
-    assert 8.5 < hard <= 9.0                                          # body 6 + chin 3 at the chin cut's edge
+    assert 8.5 < hard <= 9.0 + 1e-9                                   # body 6 + chin 3 at the chin cut's edge
     assert float(ratios.rows[0][2]) == pytest.approx(dz, abs=0.01) and float(ratios.rows[0][3]) == pytest.approx(
         hard, abs=0.01)
     assert float(ratios.rows[0][4]) == pytest.approx(dz / hard, abs=0.01)
@@ -75,7 +75,10 @@ def test_surgery_recorded_in_a_case_replays_identical(tmp_path, capsys):
     image = outlines[0]
     red, grey = np.all(image == AFTER_RGB, axis=2), np.all(image == BEFORE_RGB, axis=2)
     assert grey.sum() > 100 and (image == 255).all(axis=2).mean() > 0.9
-    lower = slice(image.shape[0] * 55 // 100, image.shape[0] * 85 // 100)   # lips and chin (the legend below)
+    # lips and chin: from a little under the nose tip (the grey outline's rightmost point) to 85 % (the legend below)
+    body = np.flatnonzero(grey[: image.shape[0] * 85 // 100].any(axis=1))
+    tip = body[np.argmax([np.flatnonzero(grey[r]).max() for r in body])]
+    lower = slice(tip + image.shape[0] * 5 // 100, image.shape[0] * 85 // 100)
     assert np.flatnonzero(red[lower].any(axis=0)).max() > np.flatnonzero(grey[lower].any(axis=0)).max()
     # The command writes it too (the PDF and the case in one output set; the change map drawn inside the set).
     assert main(["report", str(case_path), "-o", str(tmp_path / "cli.pdf")]) == 0

@@ -67,7 +67,7 @@ from workbench.core.reference.skull_rules import SKULL_NAMES, mesh_of, place_sku
 TOOLS = Path(__file__).resolve().parent   # the sibling modules above import from here (sys.path[0])
 ROOT = TOOLS.parent
 
-BUILD_VERSION = "1.4"
+BUILD_VERSION = "1.5"
 PAIRS = {"vertex": "v", "glabella": "g", "nasion": "n", "subspinale": "sn", "prosthion": "ls",
          "supramentale": "sl", "pogonion": "pg", "menton": "gn", "opisthocranion": "op",
          **{f"{b}_{s}": f"{k}_{s}" for b, k in (("euryon", "eu"), ("frontotemporale", "ft"), ("orbitale", "or"),

@@ -50,31 +50,35 @@ def picture(head, name: str, path: Path, size: int) -> None:
     others = np.array([q for n, q in pos.items() if n != name and np.linalg.norm(q - focus) < fov])
     if len(others):
         p.add_points(others + 0.3 * d, color="grey", point_size=6, render_points_as_spheres=True)
-    p.add_points((focus + 0.3 * d)[None], color="red", point_size=14, render_points_as_spheres=True)
-    p.add_point_labels((focus + 0.5 * d)[None], [name], font_size=16, point_size=1, text_color="black",
-                       shape_opacity=0.6, always_visible=True)
+    # 100 mm towards the camera, on its line of sight: drawn where the landmark is, never hidden by a lid, an
+    # eyeball or (in profile) the other half of the lips
+    p.add_points((focus + 100.0 * d)[None], color="red", point_size=14, render_points_as_spheres=True)
+    up = np.array([0.0, 1.0, 0.0]) if abs(d[1]) < 0.9 else np.array([0.0, 0.0, 1.0])
+    # the label a little above the dot, so its box never covers it
+    p.add_point_labels((focus + 100.0 * d + 0.045 * fov * up)[None], [name], font_size=16, point_size=1,
+                       text_color="black", shape_opacity=0.6, always_visible=True)
     distance = 400.0
     p.camera.focal_point = focus
     p.camera.position = focus + d * distance
-    p.camera.up = (0, 1, 0) if abs(d[1]) < 0.9 else (0, 0, 1)
+    p.camera.up = tuple(up)
     p.camera.view_angle = float(np.degrees(2 * np.arctan(0.5 * fov / distance)))
     p.screenshot(str(path))
     p.close()
 
 
-CHANGED = ("sn", "ls", "sto", "li", "cph_r", "en_r", "ex_r", "pu_r")
+CHANGED = ("sn", "ls", "sto", "li", "cph_r", "en_r", "ex_r", "pu_r")   # the landmark review (builds 1.0 -> 1.1)
 
 
-def comparison(old, new, path: Path, size: int) -> None:
-    """The changed landmarks, the old head's row above the new head's."""
+def comparison(old, new, path: Path, size: int, names=CHANGED) -> None:
+    """The changed landmarks ``names``, the old head's row above the new head's."""
     import tempfile
 
     from PIL import Image
 
-    sheet = Image.new("RGB", (size * len(CHANGED), 2 * size), "white")
+    sheet = Image.new("RGB", (size * len(names), 2 * size), "white")
     with tempfile.TemporaryDirectory() as tmp:
         for row, head in enumerate((old, new)):
-            for col, name in enumerate(CHANGED):
+            for col, name in enumerate(names):
                 f = Path(tmp) / f"{row}-{col}.png"
                 picture(head, name, f, size)
                 sheet.paste(Image.open(f), (col * size, row * size))
@@ -86,7 +90,10 @@ def main(argv=None) -> int:
     ap.add_argument("head", nargs="?", default=str(ROOT / "resources/reference/reference_f.head"))
     ap.add_argument("-o", "--out", type=Path, default=ROOT / "docs/images/landmarks")
     ap.add_argument("--size", type=int, default=360)
-    ap.add_argument("--compare", help="an older head: also write changed.png (old above, this head below)")
+    ap.add_argument("--compare", help="an older head: also write a comparison sheet (old above, this head below)")
+    ap.add_argument("--names", help="comma list of the landmarks compared (default: the review's, "
+                                    f"{','.join(CHANGED)})")
+    ap.add_argument("--sheet", default="changed.png", help="file name of the comparison sheet in --out")
     args = ap.parse_args(argv)
     from workbench.core.io.headfile import load_head
     from workbench.core.reference.landmark_rules import BILATERAL, MIDLINE
@@ -97,7 +104,8 @@ def main(argv=None) -> int:
         code = name.rsplit("_", 1)[0] if name.endswith("_r") else name
         picture(head, name, args.out / f"{code.replace(chr(39), 'p')}.png", args.size)
     if args.compare:
-        comparison(load_head(args.compare), head, args.out / "changed.png", args.size // 2 + 60)
+        names = tuple(args.names.split(",")) if args.names else CHANGED
+        comparison(load_head(args.compare), head, args.out / args.sheet, args.size // 2 + 60, names)
     return 0
 
 

@@ -33,6 +33,7 @@ CPH_X_FRACTION = 0.22       # philtrum column at 22 % of the mouth half-width
 CPH_SEARCH_ABOVE_LS = 6.0   # mm: the Cupid's bow peak is sought up to this far above ls
 SCI_ABOVE_OS = 8.0          # mm: the eyebrow's upper edge above the supraorbital rim (no brows on the mesh)
 TRAGION_ABOVE_CONCHA = 4.0  # mm: the tragal notch sits a little above the concha's deepest point
+LID_MIDDLE = 1.0 / 3.0      # ps and pi: the middle third of the fissure's width en-ex (Farkas's "middle portion")
 GO_IN_FRONT_OF_SBA = 10.0   # mm: the jaw angle lies a little in front of the ear lobe's lowest point
 
 
@@ -170,7 +171,9 @@ def _off_chord(prof: np.ndarray, a: np.ndarray, b: np.ndarray, behind: bool, dep
 def eye_landmarks(probe: Probe, eyes: Mesh, centre: np.ndarray, skin_pos) -> dict:
     """en, ex, ps, pi, pu of the right eye from the palpebral fissure seen from the front.
 
-    ps, pi: the highest and lowest points where a frontal ray meets the eyeball before the skin. The canthi lie
+    ps, pi: the highest and lowest points where a frontal ray meets the eyeball before the skin, in the middle
+    third (LID_MIDDLE) of the fissure between en and ex: Farkas (1994) takes them in the middle portion of the lid
+    margins, and beyond it the calibrated lids leave a slit of eyeball that is no lid apex. The canthi lie
     beyond the visible eyeball: the lids meet in a crease that runs on to each commissure (medially past the
     lacrimal lake). From each end of the visible eyeball (at the middle of the fissure's height there) the rule
     follows that crease outwards, column by column, while the skin lies more than CREASE_MM below the mean of
@@ -187,7 +190,7 @@ def eye_landmarks(probe: Probe, eyes: Mesh, centre: np.ndarray, skin_pos) -> dic
     if open_.sum() < 20:
         raise LandmarkError("the palpebral fissure of the reference eye could not be found (no visible eyeball).")
     fis = hit_eye[open_]
-    out = {"ps": fis[np.argmax(fis[:, 1])], "pi": fis[np.argmin(fis[:, 1])]}
+    out = {}
     depth = np.where(np.isfinite(t_skin), 500.0 - t_skin, np.nan).reshape(gx.shape)   # skin z seen from the front
     k = int(round(CREASE_SPAN / step))
     crease = np.full(gx.shape, -np.inf)
@@ -210,6 +213,11 @@ def eye_landmarks(probe: Probe, eyes: Mesh, centre: np.ndarray, skin_pos) -> dic
             end = hit_skin[row * len(xs) + c]
             c += step_x
         out[name] = end
+    middle = 0.5 * (out["en"][0] + out["ex"][0])
+    lids = fis[np.abs(fis[:, 0] - middle) <= 0.5 * LID_MIDDLE * abs(out["en"][0] - out["ex"][0])]
+    if not len(lids):
+        raise LandmarkError("the middle of the reference eye's palpebral fissure shows no eyeball.")
+    out["ps"], out["pi"] = lids[np.argmax(lids[:, 1])], lids[np.argmin(lids[:, 1])]
     # pu: the eye looking straight ahead has its pupil straight in front of the eyeball's centre (the low-poly
     # MakeHuman eyeball has no cornea; its most anterior vertex lies off that axis).
     out["pu"] = eye_probe.from_front([centre[:2]])[0]
