@@ -104,14 +104,15 @@ def fit_landmarks(reference_skin: Mesh, ref_pos: np.ndarray, start: np.ndarray, 
             b = np.concatenate([(nq[ok] * q[ok]).sum(1), (snrm[ok2] * spts[ok2]).sum(1)])
             w = np.concatenate([_robust(d[ok], bound), _robust(d2[ok2], bound)])
             scale = 1.0 / max(w.sum(), 1.0)
-            h = (a.T * w) @ a * scale
-            g = (a.T * w) @ b * scale
+            root = np.sqrt(w * scale)
+            aw = a * root[:, None]
+            h = aw.T @ aw                  # Aᵀ W A as a product of one array with itself: BLAS syrk, half the work
+            g = aw.T @ (b * root)
             # point-to-point (skin → scan), the same for each coordinate
-            wp = POINT_WEIGHT * _robust(d[ok], bound) * scale
-            mp = m_rows[ok]
-            hp = (mp.T * wp) @ mp
-            h += np.kron(np.eye(3), hp)
-            g += np.concatenate([(mp.T * wp) @ q[ok, j] for j in range(3)])
+            rp = np.sqrt(POINT_WEIGHT * _robust(d[ok], bound) * scale)
+            mpw = m_rows[ok] * rp[:, None]
+            h += np.kron(np.eye(3), mpw.T @ mpw)
+            g += (mpw.T @ (q[ok] * rp[:, None])).T.reshape(-1)
             h += alpha * REG_SCALE * reg                # the correction to the start is smooth and small
             g += alpha * REG_SCALE * reg @ start.T.reshape(-1)
             vec = y.T.reshape(-1).copy()
