@@ -60,6 +60,9 @@ def draw(head, view: str, path: Path, skin_opacity: float = 1.0, skull: bool = F
     p.close()
 
 
+LID_CLEARANCE_MM = 4.0      # the visibility ray starts this far out: clear of the lid a margin landmark sits under
+
+
 def _labels(p, positions: dict, occluders: list, camera: np.ndarray, colour: str, text: str) -> None:
     """Points and names of the landmarks that the camera sees (no occluder between them and the camera)."""
     from workbench.core.geometry.mesh import Mesh
@@ -72,12 +75,14 @@ def _labels(p, positions: dict, occluders: list, camera: np.ndarray, colour: str
     pts = np.array([positions[n] for n in names])
     to_cam = camera - pts
     dist = np.linalg.norm(to_cam, axis=1)
-    t, _ = probe.cast(pts + 2.0 * to_cam / dist[:, None], to_cam)     # 2 mm: clear of the lid it sits on
+    t, _ = probe.cast(pts + LID_CLEARANCE_MM * to_cam / dist[:, None], to_cam)
     seen = ~(t < dist - 1.0)
     if abs(camera[0] - positions[names[0]][0]) > 3 * abs(camera[2]):  # a profile: midline points are on the outline
         seen |= np.array([not n.endswith(("_r", "_l")) for n in names])
-    p.add_points(pts[seen], color=colour, point_size=9, render_points_as_spheres=True)
-    p.add_point_labels(pts[seen], [names[i] for i in np.flatnonzero(seen)], font_size=13, point_size=1,
+    # drawn 30 mm towards the camera, on its line of sight: the eyeball in front of a lid's margin hides no marker
+    shown = pts[seen] + 30.0 * to_cam[seen] / dist[seen, None]
+    p.add_points(shown, color=colour, point_size=9, render_points_as_spheres=True)
+    p.add_point_labels(shown, [names[i] for i in np.flatnonzero(seen)], font_size=13, point_size=1,
                        text_color=text, shape_opacity=0.6, always_visible=True)
 
 
