@@ -11,6 +11,7 @@ from workbench.core.errors import InputError
 from workbench.core.fitting import fit as fitmod
 from workbench.core.fitting import fit_head
 from workbench.core.fitting.confidence import (
+    ASYMMETRY_MM,
     THRESHOLD,
     Check,
     FitConfidence,
@@ -269,3 +270,37 @@ def test_the_refinement_panel_line_shows_score_coverage_and_mark():
     text = confidence_text(bad)
     assert "LOW CONFIDENCE" in text and "the nose is not a nose" in text and "place landmarks" in text
     assert confidence_text(None) == ""
+
+
+# -- what an asymmetric fit is -----------------------------------------------------------------------------------
+
+def _asymmetry_check(head, ref):
+    from workbench.core.fitting.confidence import FitAssessment
+    from workbench.core.fitting.surface import Surface
+
+    checker = FitAssessment(head, ref, Surface(head.skin))
+    checker.asymmetry()
+    (check,) = [c for c in checker.checks if c.name == "asymmetry"]
+    return check
+
+
+def test_asymmetry_says_a_turned_frame_from_a_lopsided_face(ref):
+    from scipy.spatial.transform import Rotation
+
+    # the reference turned 6° about the vertical: its landmarks are symmetric, the frame is not the face's
+    turned = ref.copy()
+    turned.skin = ref.skin.with_vertices(ref.skin.vertices @ Rotation.from_euler("y", 6, degrees=True).as_matrix().T)
+    check = _asymmetry_check(turned, ref)
+    assert check.value > ASYMMETRY_MM[0] and check.score < 1.0              # still a low score: the frame is off
+    assert "the face is symmetric but the head's frame (the pose) is off" in check.reason
+    assert "turned 6.0°" in check.reason
+    # the left half of the face pushed 8 mm forward: lopsided about every mirror plane
+    lopsided = ref.copy()
+    v = ref.skin.vertices.copy()
+    v[v[:, 0] > 5.0, 2] += 8.0
+    lopsided.skin = ref.skin.with_vertices(v)
+    check = _asymmetry_check(lopsided, ref)
+    assert check.value > ASYMMETRY_MM[0] and "the fitted face is lopsided" in check.reason
+    # the reference itself: symmetric, nothing more said
+    check = _asymmetry_check(ref, ref)
+    assert check.value < 0.01 and check.reason.endswith("in mirror image")

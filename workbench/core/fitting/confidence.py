@@ -275,8 +275,32 @@ class FitAssessment:
                  and n[:-2] + "_l" in self.landmarks]
         r = np.array([self.landmarks[a] for a, _ in pairs]) * [-1.0, 1.0, 1.0]
         v = float(np.median(np.linalg.norm(r - np.array([self.landmarks[b] for _, b in pairs]), axis=1)))
-        self._add("asymmetry", v, "mm", ramp(v, *ASYMMETRY_MM),
-                  f"the fitted face's left and right landmarks differ by {v:.1f} mm (median) in mirror image", PLACE)
+        reason = f"the fitted face's left and right landmarks differ by {v:.1f} mm (median) in mirror image"
+        if v > ASYMMETRY_MM[0]:
+            reason += self._own_mirror(pairs, v)
+        self._add("asymmetry", v, "mm", ramp(v, *ASYMMETRY_MM), reason, PLACE)
+
+    def _own_mirror(self, pairs: list, v: float) -> str:
+        """What a large asymmetry is: the landmarks about their own best mirror plane (a rigid fit of the face to
+        its mirror image, sides swapped) say whether the face is lopsided or the head's frame is turned."""
+        from workbench.core.geometry.warp import SimilarityWarp
+
+        mid = [n for n in self.landmarks if is_face_landmark(n) and not n.endswith(("_r", "_l"))]
+        names = [a for a, _ in pairs] + [b for _, b in pairs] + mid
+        swapped = [b for _, b in pairs] + [a for a, _ in pairs] + mid
+        p = np.array([self.landmarks[n] for n in names])
+        q = np.array([self.landmarks[n] for n in swapped]) * [-1.0, 1.0, 1.0]
+        try:
+            w = SimilarityWarp(q, p)
+        except Exception:                       # too few landmarks for a plane: say nothing more
+            return ""
+        own = float(np.median(np.linalg.norm(w.transform(q) - p, axis=1)[:len(pairs)]))
+        turn = float(np.degrees(np.arccos(np.clip((np.trace(w.rotation) - 1.0) / 2.0, -1.0, 1.0)))) / 2.0
+        if own < 0.5 * v:
+            return (f"; about their own mirror plane they differ by {own:.1f} mm, and that plane is turned "
+                    f"{turn:.1f}° from the head's midplane: the face is symmetric but the head's frame (the pose) "
+                    "is off")
+        return f"; about their own mirror plane still {own:.1f} mm: the fitted face is lopsided"
 
     def proportions(self) -> None:
         norms = self.norms if self.norms is not None else load_norms()
