@@ -295,6 +295,23 @@ def test_male_reference_is_complete_and_sound():
 
 
 @pytest.mark.parametrize("sex", ["f", "m"])
+def test_lid_landmarks_lie_in_the_middle_of_the_fissure(sex):
+    """ps and pi (Farkas: the highest / lowest point of the lid margins' middle portion) in the middle third of
+    en-ex, on the lids above and below the pupil's side of the opening; build 1.4 had ps_r 9.5 mm lateral of the
+    pupil, almost at ex (docs/landmarks.md)."""
+    from workbench.core.reference.landmark_rules import LID_MIDDLE
+
+    p = load_reference(sex).skin_landmark_positions()
+    for s in ("_r", "_l"):
+        en, ex, pu = p["en" + s], p["ex" + s], p["pu" + s]
+        middle, width = 0.5 * (en[0] + ex[0]), abs(en[0] - ex[0])
+        for lid in ("ps", "pi"):
+            assert abs(p[lid + s][0] - middle) <= 0.5 * LID_MIDDLE * width + 0.5, (lid + s, p[lid + s], en, ex)
+            assert abs(p[lid + s][0] - pu[0]) < 5.0, (lid + s, p[lid + s], pu)
+        assert p["ps" + s][1] > pu[1] - 1.0 > p["pi" + s][1]            # over and under the pupil's height
+
+
+@pytest.mark.parametrize("sex", ["f", "m"])
 def test_each_reference_measures_near_its_norm_means(sex):
     """Issue 14: at its stated age (25) and sex, a bundled reference's measurements sit near the bundled norms'
     means (the build calibrates them): median |z| at most 0.5 and none beyond 1.5 SD."""
