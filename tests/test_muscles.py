@@ -117,7 +117,7 @@ def test_reference_asset_carries_the_painted_muscles(ref, painted):
 @pytest.mark.parametrize("sex", ["f", pytest.param("m", marks=pytest.mark.xfail(strict=True, reason=KNOWN + (
     "the fitted bones are less symmetric than build 1.0's, and the male's muscles differ up to 1.7 mm between "
     "the sides (the female's 0.87 mm on build 1.5, 1.2 on 1.4)")))])
-def test_bilateral_muscles_are_mirror_images(sex, ref, painted):
+def test_bilateral_muscles_are_mirror_images(sex, painted):
     from workbench.core.reference.heads import load_reference
 
     head = painted if sex == "f" else load_reference(sex)     # the bundled muscles are the painted ones

@@ -16,10 +16,11 @@ import numpy as np
 
 from workbench.core.anthropometry.measure import measure
 from workbench.core.anthropometry.norms import load_norms
-from workbench.core.errors import InputError
+from workbench.core.errors import InputError, WarpError
 from workbench.core.fitting import metrics, profile_features
 from workbench.core.fitting.surface import Surface
 from workbench.core.geometry import similarity as sim
+from workbench.core.geometry.warp import SimilarityWarp
 
 THRESHOLD = 0.5
 # Face landmarks (Farkas codes without side): the share with scan data under them is the landmark coverage.
@@ -283,8 +284,6 @@ class FitAssessment:
     def _own_mirror(self, pairs: list, v: float) -> str:
         """What a large asymmetry is: the landmarks about their own best mirror plane (a rigid fit of the face to
         its mirror image, sides swapped) say whether the face is lopsided or the head's frame is turned."""
-        from workbench.core.geometry.warp import SimilarityWarp
-
         mid = [n for n in self.landmarks if is_face_landmark(n) and not n.endswith(("_r", "_l"))]
         names = [a for a, _ in pairs] + [b for _, b in pairs] + mid
         swapped = [b for _, b in pairs] + [a for a, _ in pairs] + mid
@@ -292,7 +291,7 @@ class FitAssessment:
         q = np.array([self.landmarks[n] for n in swapped]) * [-1.0, 1.0, 1.0]
         try:
             w = SimilarityWarp(q, p)
-        except Exception:                       # too few landmarks for a plane: say nothing more
+        except WarpError:                       # too few landmarks, or all on one line: say nothing more
             return ""
         own = float(np.median(np.linalg.norm(w.transform(q) - p, axis=1)[:len(pairs)]))
         turn = float(np.degrees(np.arccos(np.clip((np.trace(w.rotation) - 1.0) / 2.0, -1.0, 1.0)))) / 2.0
