@@ -164,3 +164,50 @@ def test_simpop_face_in_a_random_pose_lands_in_the_right_pose(setup, simpop, fac
     assert np.median(err) < 6.0 and err.max() < 12.0, dict(zip(FIVE, err.round(1)))
     assert_ranking(a)
     assert a.margin > 0.02
+
+
+def _counting_nose_poses(monkeypatch) -> list:
+    from workbench.core.fitting import align
+
+    calls: list = []
+    plain = align._HypothesisSearch.nose_poses
+
+    def counted(self, rough):
+        calls.append(len(rough))
+        return plain(self, rough)
+
+    monkeypatch.setattr(align._HypothesisSearch, "nose_poses", counted)
+    return calls
+
+
+def test_an_evident_pose_skips_the_nose_tip_poses_and_loses_nothing(setup, warped, monkeypatch):
+    """A dense face scan's corrected rough pose is evident (relief 0.6-0.7): the nose-tip poses are not searched,
+    and searching them would not change the pose."""
+    from workbench.core.fitting import align
+
+    truth, skin = warped
+    posed, m = random_pose(face_scan(skin, seed=1), seed=7)
+    calls = _counting_nose_poses(monkeypatch)
+    a = pose(setup, posed)
+    assert calls == [] and a.evidence >= align._NOSE_SKIP
+    assert np.median(landmark_errors(setup, a, truth, m)) < 5.0
+    monkeypatch.setattr(align, "_NOSE_SKIP", 2.0)                   # never evident enough: always searched
+    b = pose(setup, posed)
+    assert calls == [2] and np.allclose(a.scan_to_std, b.scan_to_std)
+
+
+@pytest.mark.parametrize("face, seed", [(2, 1), (4, 2)])
+def test_a_faint_pose_searches_the_nose_tip_poses(setup, simpop, monkeypatch, face, seed):
+    """The SIMPOP masks' relief is faint (their right poses: evidence about 0.2): the nose-tip poses are searched,
+    and they are what finds these two."""
+    from workbench.core.fitting import align
+
+    mesh, truth = simpop(face)
+    posed, m = random_pose(mesh, seed=seed)
+    calls = _counting_nose_poses(monkeypatch)
+    a = pose(setup, posed)
+    assert len(calls) == 1 and a.evidence < align._NOSE_SKIP
+    assert np.median(landmark_errors(setup, a, truth, m)) < 6.0
+    monkeypatch.setattr(align, "_NOSE_SKIP", 0.0)                   # every pose evident: never searched
+    b = pose(setup, posed)
+    assert np.median(landmark_errors(setup, b, truth, m)) > 6.0

@@ -154,3 +154,22 @@ def test_the_reference_surface_is_built_once_per_reference(ref):
     bigger = reference_surface(ref.skin.with_vertices(ref.skin.vertices * 1.01))
     assert bigger is not first and np.allclose(bigger.mesh.vertices, ref.skin.vertices * 1.01)
     assert np.array_equal(first.mesh.vertices, ref.skin.vertices)
+
+
+def test_a_turned_surface_answers_as_the_surface_built_turned(scan):
+    rot = Rotation.from_rotvec([0.3, 0.0, 0.0]).as_matrix()          # a lean, as profile_features.Lean turns
+    turned, fresh = scan.turned(rot), Surface(scan.mesh.with_vertices(scan.mesh.vertices @ rot.T))
+    assert np.allclose(turned.mesh.vertices, fresh.mesh.vertices) and np.allclose(turned.normals, fresh.normals)
+    pts = fresh.sample(800, seed=4)[0] + np.random.default_rng(4).normal(0.0, 3.0, (800, 3))
+    (pa, fa, da), (pb, fb, db) = turned.closest(pts), fresh.closest(pts)
+    # the same closest points; only the float32 rounding of the queries (in the other frame) differs
+    assert np.abs(da - db).max() < 1e-4 and np.linalg.norm(pa - pb, axis=1).max() < 1e-3
+    tri = scan.mesh.faces
+    touching = (tri[fa][:, :, None] == tri[fb][:, None, :]).any((1, 2))   # a tie on a shared edge or vertex
+    assert (fa == fb).mean() > 0.9 and touching.all()
+    o = pts + [0.0, 0.0, 200.0]
+    (ta, ha), (tb, hb) = turned.cast(o, np.array([0.0, 0.0, -1.0])), fresh.cast(o, np.array([0.0, 0.0, -1.0]))
+    assert np.isfinite(ta).sum() > 400 and np.array_equal(np.isfinite(ta), np.isfinite(tb))
+    hit = np.isfinite(ta)
+    assert np.abs(ta[hit] - tb[hit]).max() < 1e-3 and (ha == hb).mean() > 0.9
+    assert turned.border is scan.border

@@ -37,6 +37,9 @@ _SCHEDULE = ((100, 10, 40, False), (400, 12, 8, False), (1500, 8, 4, True))
 _WIDE, _BY_RELIEF = 16, 4
 _CORRECTED = 2             # distinct rough poses and nose-tip poses each corrected by symmetry and profile
 _NOSE_REFINED = 6          # nose-tip starts refined by the exact ICP stage
+# a corrected rough pose this evident needs no nose-tip poses (a dense face scan: 0.6-0.7; the SIMPOP masks' right
+# poses 0.2, where the nose-tip poses are the ones that find them; a wrong pose's relief does not correlate)
+_NOSE_SKIP = 0.4
 _FAR = 1e12
 FACE_FOCUS = True         # the affine refinement pairs only on the reference face region
 _FACE_MM = 4.0             # face coverage: reference face samples with scan data this close
@@ -272,7 +275,9 @@ class _HypothesisSearch:
 
     Stages: rough poses by the batched ICP, where besides the best by cost the best by relief evidence reach
     the exact stage (`rough`); the most evident distinct ones corrected by the symmetry plane and the profile
-    (`correct`); every corrected pose scored again and ranked (`rank`); the winner's regions (`finish`).
+    (`correct`); unless one of them is already evident (_NOSE_SKIP), poses from the nose-tip candidates, corrected
+    the same way (`nose_poses`); every corrected pose scored again and ranked (`rank`); the winner's regions
+    (`finish`).
     """
 
     def __init__(self, scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: float | None, *,
@@ -281,11 +286,14 @@ class _HypothesisSearch:
         self.landmarks, self.reference_landmarks = landmarks, reference_landmarks
         self.evidence = PoseEvidence(ref, face_mask)
         self.rough_poses: list[Alignment] = []
-        self.corrected: list[Alignment] = []
+        self.corrected: list[Alignment] = []      # distinct corrected poses: the rough ones, then the nose-tip ones
 
     def run(self) -> Alignment:
         self.rough()
-        self.correct()
+        rough = [a.scan_to_std.copy() for a in self.rough_poses]   # before the correction moves them
+        self.correct(self.rough_poses)
+        if max((self.corrected_evidence(a) for a in self.corrected if self.sized_right(a)), default=0.0) < _NOSE_SKIP:
+            self.correct(self.nose_poses(rough))
         best = self.rank()
         self.finish(best)
         return best
@@ -301,12 +309,12 @@ class _HypothesisSearch:
             if not any(_same_pose(a.scan_to_std, b.scan_to_std, 12.0, 12.0) for b in out):
                 out.append(a)
         self.rough_poses = sorted(out, key=lambda a: -a.evidence)[:_CORRECTED]
-        self.rough_poses += self.nose_poses()
 
-    def nose_poses(self) -> list[Alignment]:
+    def nose_poses(self, rough: list[np.ndarray]) -> list[Alignment]:
         """Poses from the scan's nose-tip candidates (hypotheses.nose_starts): the most evident starts, refined
-        by the exact ICP stage (a half face's forward direction is off by tens of degrees), best first."""
-        scale = self.unit_mm or float(np.median([a.scale for a in self.rough_poses]))
+        by the exact ICP stage (a half face's forward direction is off by tens of degrees), best first; none
+        within 12° and 12 mm of another or of a ``rough`` pose (4×4, before their correction)."""
+        scale = self.unit_mm or float(np.median([sim.scale_of(m) for m in rough]))
         starts = nose_starts(self.scan, scale, self.reference_landmarks["prn"])
         ev = np.array([self.score(m) for m in starts])
         top: list = []
@@ -321,19 +329,26 @@ class _HypothesisSearch:
         out.sort(key=lambda a: -a.evidence)
         kept: list = []
         for a in out:
-            if not any(_same_pose(a.scan_to_std, b.scan_to_std, 12.0, 12.0) for b in kept + self.rough_poses):
+            if not any(_same_pose(a.scan_to_std, b, 12.0, 12.0) for b in [k.scan_to_std for k in kept] + rough):
                 kept.append(a)
         return kept[:_CORRECTED]
 
-    def correct(self) -> None:
-        """Symmetry plane + profile: the face's own geometry sets the pose of the most evident rough poses."""
+    def correct(self, poses: list[Alignment]) -> None:
+        """Symmetry plane + profile: the face's own geometry sets the pose of each of ``poses`` (in place); the
+        ones not within 3° and 3 mm of an earlier corrected pose join ``corrected``."""
         shape = prof.reference_profile(self.ref, self.reference_landmarks)
-        seen: list = []
-        for a in self.rough_poses:
+        for a in poses:
             face_pose(self.scan, a, shape)
-            if not any(_same_pose(a.scan_to_std, b.scan_to_std) for b in seen):
-                seen.append(a)
-        self.corrected = seen
+            if not any(_same_pose(a.scan_to_std, b.scan_to_std) for b in self.corrected):
+                self.corrected.append(a)
+
+    def corrected_evidence(self, a: Alignment) -> float:
+        """Relief evidence of a corrected pose, lowered by its profile residual (as :meth:`rank` scores it)."""
+        return corrected_evidence(self.score(a.scan_to_std), a.profile_mm)
+
+    def sized_right(self, a: Alignment) -> bool:
+        """With a stated unit, the pose's head is 0.6-1.6× the reference's size (else it is the wrong unit)."""
+        return not self.unit_mm or _SIZE_RANGE[0] <= self.unit_mm / a.scale <= _SIZE_RANGE[1]
 
     def rank(self) -> Alignment:
         hyps = []
@@ -342,7 +357,7 @@ class _HypothesisSearch:
             a.evidence = corrected_evidence(ev.score, a.profile_mm)
             a.affine = a.scan_to_std
             a.face_evidence = self.landmarks(a.affine) if self.landmarks is not None else ev.score
-            sized = not self.unit_mm or _SIZE_RANGE[0] <= self.unit_mm / a.scale <= _SIZE_RANGE[1]
+            sized = self.sized_right(a)
             hyps.append((a, Hypothesis(a.scan_to_std.copy(), a.evidence if sized else 0.0, ev, a.profile_mm,
                                        a.symmetry.residual_mm if a.symmetry is not None else float("nan"))))
         pool = [(a, h) for a, h in hyps if h.evidence > 0 or not self.unit_mm]

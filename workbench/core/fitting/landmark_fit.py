@@ -92,7 +92,7 @@ def fit_landmarks(reference_skin: Mesh, ref_pos: np.ndarray, start: np.ndarray, 
             x = m_skin @ y
             surf = skin_surface.moved(x)
             vn = surf.mesh.vertex_normals()[rows]
-            q, face, d = scan.closest(x[rows])
+            q, face, d = scan.closest_within(x[rows], bound)   # pairs beyond the bound are dropped below
             nq = scan.normals[face]
             ok = (d <= bound) & ((nq * vn).sum(1) >= COS_AGREE) & ~scan.border[face]
             cp, sface, d2 = surf.closest(spts)

@@ -74,7 +74,7 @@ def _patches(reference_skin: Mesh, moved_vertices: np.ndarray, ref_points: np.nd
 
 def _partners(scan: Surface, points: np.ndarray, normals: np.ndarray):
     """Closest scan points and which of them count: near, facing the same way, not on a hole's edge."""
-    pos, face, dist = scan.closest(points)
+    pos, face, dist = scan.closest_within(points, 0.5 * SNAP_MM)
     ok = (dist <= 0.5 * SNAP_MM) & ((scan.normals[face] * normals).sum(1) >= COS_SNAP) & ~scan.border[face]
     return pos, ok
 

@@ -137,7 +137,7 @@ class Lean:
         return mesh.with_vertices(self.to(mesh.vertices))
 
     def surface(self, surface: Surface) -> Surface:
-        return surface if np.allclose(self.rot, np.eye(3)) else Surface(self.mesh(surface.mesh))
+        return surface if np.allclose(self.rot, np.eye(3)) else surface.turned(self.rot)
 
 
 @dataclass

@@ -32,6 +32,10 @@ class Surface:
         out._border = self._border
         return out
 
+    def turned(self, rot: np.ndarray) -> Surface:
+        """This surface turned by the rotation ``rot`` (3×3), asking this one's ray scene (:class:`TurnedSurface`)."""
+        return TurnedSurface(self, rot)
+
     @property
     def border(self) -> np.ndarray:
         """(F,) True for faces touching a hole or the scan's edge: samples there are unreliable."""
@@ -88,6 +92,18 @@ class Surface:
             pos[ask], face[ask], dist[ask] = self.closest(pts[ask])
         return pos, face, dist
 
+    def closest_within(self, points: np.ndarray, limit: float):
+        """:meth:`closest` for the points within ``limit`` of the surface's bounding box; the others, certainly
+        farther than ``limit`` from it, are not queried (distance inf, position the point itself, face 0). A cheap
+        test (no table to build) for callers that drop pairs beyond a bound: the back of a head from a face mask."""
+        pts = np.asarray(points, float).reshape(-1, 3)
+        lo, hi = self.mesh.vertices.min(0) - limit, self.mesh.vertices.max(0) + limit
+        ask = ((pts >= lo) & (pts <= hi)).all(1)
+        pos, face, dist = pts.copy(), np.zeros(len(pts), np.int64), np.full(len(pts), np.inf)
+        if ask.any():
+            pos[ask], face[ask], dist[ask] = self.closest(pts[ask])
+        return pos, face, dist
+
     def cast(self, origins: np.ndarray, directions: np.ndarray):
         """Hit distance (N,) (inf where none) and face (N,) (-1 where none) for unit rays, one open3d call."""
         return self.scene.cast(origins, directions)
@@ -121,6 +137,29 @@ class Surface:
         v = self.mesh.vertices[self.mesh.faces[face]]
         pts = v[:, 0] + r[:, :1] * (v[:, 1] - v[:, 0]) + r[:, 1:] * (v[:, 2] - v[:, 0])
         return pts, face
+
+
+class TurnedSurface(Surface):
+    """A surface turned by a rotation, without a ray scene of its own: its closest-point and ray queries are turned
+    back onto the original's (a second scene of a 190k-triangle scan costs 0.1-0.2 s to build and is asked a few
+    hundred questions). The answers are the original's, turned; only the float32 rounding of the queries differs."""
+
+    def __init__(self, base: Surface, rot: np.ndarray):
+        self.base, self.rot = base, np.asarray(rot, float)
+        self.mesh = base.mesh.with_vertices(base.mesh.vertices @ self.rot.T)
+        self.normals = base.normals @ self.rot.T
+        self._outer_edge = None
+
+    @property
+    def border(self) -> np.ndarray:
+        return self.base.border                     # the triangles decide it, not their place
+
+    def closest(self, points: np.ndarray):
+        pos, face, dist = self.base.closest(np.asarray(points, float).reshape(-1, 3) @ self.rot)
+        return pos @ self.rot.T, face, dist
+
+    def cast(self, origins: np.ndarray, directions: np.ndarray):
+        return self.base.cast(np.asarray(origins, float) @ self.rot, np.asarray(directions, float) @ self.rot)
 
 
 _SORT_FROM = 2000      # queries of at least this many points are sorted by place first
@@ -209,20 +248,24 @@ class DistanceBound:
     def __init__(self, mesh: Mesh):
         from scipy import ndimage
 
-        v = mesh.vertices[mesh.faces]
+        a, b, c = (mesh.vertices[mesh.faces[:, k]] for k in range(3))
+        v_min, v_max = np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)   # 5× a min over axis 1
         self.lo, self.hi = mesh.vertices.min(0), mesh.vertices.max(0)
         self.step = float(max((self.hi - self.lo).max(), 1e-12) / self.CELLS)
         self.origin = self.lo - self.step
         self.shape = np.floor((self.hi - self.origin) / self.step).astype(int) + 2
-        lo = np.clip(np.floor((v.min(1) - self.origin) / self.step).astype(np.int64), 0, self.shape - 1)
-        hi = np.clip(np.floor((v.max(1) - self.origin) / self.step).astype(np.int64), 0, self.shape - 1)
+        lo = np.clip(np.floor((v_min - self.origin) / self.step).astype(np.int64), 0, self.shape - 1)
+        hi = np.clip(np.floor((v_max - self.origin) / self.step).astype(np.int64), 0, self.shape - 1)
         # every triangle's box at once: ±1 at its 8 corners of a difference grid, summed along the 3 axes
         # (inclusion-exclusion), counts how many boxes cover each voxel
-        diff = np.zeros(tuple(self.shape + 1), np.int32)
+        dims = tuple(self.shape + 1)
+        diff = np.zeros(int(np.prod(dims)), np.int64)
         hi = hi + 1
-        for corner in np.ndindex(2, 2, 2):
+        for corner in np.ndindex(2, 2, 2):       # a bincount per corner: np.add.at is 10× slower on 200k boxes
             idx = np.where(np.array(corner, bool), hi, lo)
-            np.add.at(diff, (idx[:, 0], idx[:, 1], idx[:, 2]), (-1) ** sum(corner))
+            flat = np.ravel_multi_index((idx[:, 0], idx[:, 1], idx[:, 2]), dims)
+            diff += (-1) ** sum(corner) * np.bincount(flat, minlength=len(diff))
+        diff = diff.reshape(dims)
         free = diff.cumsum(0).cumsum(1).cumsum(2)[:-1, :-1, :-1] == 0
         self.voxels = (ndimage.distance_transform_edt(free) - 0.5 * np.sqrt(3.0)) * self.step
         # float32 closest points (open3d) are accurate to ~1e-7 of the size: keep a margin well above that
