@@ -97,8 +97,9 @@ class Surface:
         farther than ``limit`` from it, are not queried (distance inf, position the point itself, face 0). A cheap
         test (no table to build) for callers that drop pairs beyond a bound: the back of a head from a face mask."""
         pts = np.asarray(points, float).reshape(-1, 3)
-        lo, hi = self.mesh.vertices.min(0) - limit, self.mesh.vertices.max(0) + limit
-        ask = ((pts >= lo) & (pts <= hi)).all(1)
+        if getattr(self, "_box", None) is None:       # once: a min and max over 200k vertices cost 8 ms
+            self._box = (self.mesh.vertices.min(0), self.mesh.vertices.max(0))
+        ask = ((pts >= self._box[0] - limit) & (pts <= self._box[1] + limit)).all(1)
         pos, face, dist = pts.copy(), np.zeros(len(pts), np.int64), np.full(len(pts), np.inf)
         if ask.any():
             pos[ask], face[ask], dist[ask] = self.closest(pts[ask])
