@@ -81,3 +81,24 @@ def test_all_landmarks_placed_keeps_them_and_fits_nothing(ref, monkeypatch):
     assert not called and set(pred.status) == {"placed"}
     assert np.array_equal(pred.positions, np.array([truth[n] for n in names], float))
     assert (pred.confidence == 1.0).all() and np.isfinite(pred.distance).all()
+
+
+def test_three_held_landmarks_refine_a_start_of_every_landmark(ref):
+    """predict_from: a start for every landmark (an automatic fit's proposals, here the truth shifted 3 mm at
+    random) and three held (the nose tip and the inner eye corners, what a face cut under the nose anchors): the
+    held ones stay, the rest come closer to the truth."""
+    from workbench.core.fitting.predict import predict_from
+
+    truth, surface = _synthetic(ref, 1)
+    names = reference_landmarks(ref)[0]
+    true = np.array([truth[n] for n in names])
+    start = true + np.random.default_rng(1).normal(0.0, 3.0 / np.sqrt(3.0), true.shape)
+    held = ("prn", "en_r", "en_l")
+    pred = predict_from(ref, {n: truth[n] for n in held}, start, surface)
+    got = pred.as_dict()
+    assert all(np.array_equal(got[n], truth[n]) and pred.status[names.index(n)] == "placed" for n in held)
+    face = [names.index(n) for n in FACE]
+    e0, e1 = (np.linalg.norm(p[face] - true[face], axis=1) for p in (start, pred.positions))
+    assert np.median(e1) < 0.6 * np.median(e0), (np.median(e0), np.median(e1))
+    # on the scan, snapped (a mouth corner in its crease may stay 1-2 mm off it: mid-air, as with 4 placed)
+    assert sum(pred.status[i] == "predicted" for i in face) >= 9

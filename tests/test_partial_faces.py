@@ -146,11 +146,12 @@ def test_a_face_cut_under_the_nose_in_a_random_pose_is_fitted_with_its_coverage(
     assert meta["face_coverage"] == conf.coverage and "sto" in meta["mid_air_landmarks"]
 
 
-@pytest.mark.xfail(strict=True, reason="known defect of the calibrated heads (build 1.5, docs/reference-head.md "
-                   "'Known defects'): cut under the nose, the eye corners come out 2.9-4.8 mm off (build 1.0: "
-                   "under 4 mm, median under 2.5)")
 def test_a_face_cut_under_the_nose_keeps_its_eye_corners_within_a_few_mm(under_nose):
+    """Cut under the nose, the relief gives three anchors (the nose tip, both inner eye corners): too few for a
+    spline, so the joint landmark fit starts from the pose's proposals with the three held. With no anchors at
+    all (the gate wanted four) the eye corners came out 3.3-4.8 mm off."""
     result, m, truth = under_nose
+    assert set(result.head.metadata["fit"]["anchors"].split(", ")) == {"prn", "en_r", "en_l"}
     got = _in_face_frame(result, np.linalg.inv(m), truth)
     err = {n: float(np.linalg.norm(got[n] - truth[n])) for n in ("prn", "en_r", "en_l", "ex_r", "ex_l", "sn")}
     assert max(err.values()) < 4.0, err

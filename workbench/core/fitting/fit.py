@@ -19,7 +19,14 @@ from workbench.core.fitting.confidence import (
     has_eyes_and_nose,
     head_sized_parts,
 )
-from workbench.core.fitting.predict import SNAP_MM, LandmarkPrediction, predict_landmarks, reference_landmarks, snap
+from workbench.core.fitting.predict import (
+    SNAP_MM,
+    LandmarkPrediction,
+    predict_from,
+    predict_landmarks,
+    reference_landmarks,
+    snap,
+)
 from workbench.core.fitting.refine import FeatureMeshes, refine_once
 from workbench.core.fitting.regions import propose_landmarks
 from workbench.core.fitting.surface import Surface
@@ -365,14 +372,17 @@ class HeadFit:
                                            conf, None)
             if self.use_anchors:
                 self.anchors = self._anchors()
-                if self.anchors:
+                if len(self.anchors) > 3:
                     self.pred = predict_landmarks(self.reference, self.anchors, self.surface)
+                elif self.anchors:   # too few for a spline (a face cut under the nose): from the proposals
+                    self.pred = predict_from(self.reference, self.anchors, self.pred.positions, self.surface)
         on = sum(s != "mid-air" for s in self.pred.status)
         self.steps("landmarks", f"{on} of {len(self.names)} landmarks on the scan")
 
     def _anchors(self) -> dict:
         """Anchors (PROFILE_LANDMARKS, the mouth's ends, BROW_LANDMARKS, PIT_LANDMARKS) found on the scan's relief
-        near the pose's proposals; none when fewer than 4 or no nose tip are found (too little to predict from)."""
+        near the pose's proposals; none when fewer than 3 or no nose tip are found (too little to predict from).
+        Three are what a face cut under the nose gives (the nose tip and the inner eye corners)."""
         assert self.surface is not None and self.pred is not None, "initial_landmarks() sets them"
         warp = ThinPlateSpline(self.ref_pos, self.pred.positions, smoothing=self.smoothing, names=self.names)
         skin = self.reference.skin.with_vertices(warp.transform(self.reference.skin.vertices))
@@ -400,7 +410,7 @@ class HeadFit:
             if hit is not None:
                 found[name] = hit
         found = {n: lean.back(p) for n, p in found.items()}
-        return found if len(found) >= 4 and "prn" in found else {}
+        return found if len(found) >= 3 and "prn" in found else {}
 
     def initial_warp(self) -> None:
         """TPS reference landmarks → L*, and the scan samples every later distance figure uses."""
