@@ -375,7 +375,9 @@ class HeadFit:
                 if len(self.anchors) > 3:
                     self.pred = predict_landmarks(self.reference, self.anchors, self.surface)
                 elif self.anchors:   # too few for a spline (a face cut under the nose): from the proposals
-                    self.pred = predict_from(self.reference, self.anchors, self.pred.positions, self.surface)
+                    beyond = np.array([s == "mid-air" for s in self.pred.status])     # held where they are
+                    self.pred = predict_from(self.reference, self.anchors, self.pred.positions, self.surface,
+                                             hold=beyond)
         on = sum(s != "mid-air" for s in self.pred.status)
         self.steps("landmarks", f"{on} of {len(self.names)} landmarks on the scan")
 
