@@ -375,9 +375,7 @@ class HeadFit:
                 if len(self.anchors) > 3:
                     self.pred = predict_landmarks(self.reference, self.anchors, self.surface)
                 elif self.anchors:   # too few for a spline (a face cut under the nose): from the proposals
-                    beyond = np.array([s == "mid-air" for s in self.pred.status])     # held where they are
-                    self.pred = predict_from(self.reference, self.anchors, self.pred.positions, self.surface,
-                                             hold=beyond)
+                    self.pred = predict_from(self.reference, self.anchors, self.pred.positions, self.surface)
         on = sum(s != "mid-air" for s in self.pred.status)
         self.steps("landmarks", f"{on} of {len(self.names)} landmarks on the scan")
 

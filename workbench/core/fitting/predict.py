@@ -228,20 +228,18 @@ def predict_landmarks(reference_head, placed: dict, scan: Mesh | Surface, snap_m
     return LandmarkPrediction(names, pos, list(status), dist, conf, warp)
 
 
-def predict_from(reference_head, placed: dict, start: np.ndarray, scan: Surface, hold: np.ndarray | None = None,
+def predict_from(reference_head, placed: dict, start: np.ndarray, scan: Surface,
                  snap_mm: float = SNAP_MM) -> LandmarkPrediction:
     """Like :func:`predict_landmarks`, but the unplaced landmarks start from ``start`` (n, 3), first guesses for
     every landmark (an automatic fit's proposals), not from a warp of the placed ones: for three placed landmarks,
     too few for a spline (a similarity through them turns the face about them). The joint fit and the patch
-    matches (`match_landmarks`) then move the unplaced ones together, the placed ones held, and those of ``hold``
-    (n,) bool too: the proposals without scan data under them (beyond a crop), which the fit would otherwise drag
-    onto the crop's edge, where they would pass for landmarks with data."""
+    matches (`match_landmarks`) then move the unplaced ones together, the placed ones held."""
     names, ref_pos, ref_n = reference_landmarks(reference_head)
     idx = np.array([names.index(n) for n in placed], dtype=int)
     start = np.asarray(start, float).copy()
     start[idx] = np.array([np.asarray(placed[n], float).reshape(3) for n in placed])
     fixed = np.isin(np.arange(len(names)), idx)
-    pred = match_landmarks(reference_head, start, fixed | (False if hold is None else np.asarray(hold, bool)), scan)
+    pred = match_landmarks(reference_head, start, fixed, scan)
     warp = ThinPlateSpline(ref_pos, pred, names=list(names))
     moved_n = warp.transform(ref_pos + ref_n) - pred         # normals follow the fitted landmarks' warp
     moved_n /= np.maximum(np.linalg.norm(moved_n, axis=1, keepdims=True), 1e-12)
