@@ -173,3 +173,16 @@ def test_a_turned_surface_answers_as_the_surface_built_turned(scan):
     hit = np.isfinite(ta)
     assert np.abs(ta[hit] - tb[hit]).max() < 1e-3 and (ha == hb).mean() > 0.9
     assert turned.border is scan.border
+
+
+def test_closest_within_answers_every_point_the_limit_can_reach(scan):
+    rng = np.random.default_rng(5)
+    lo, hi = scan.mesh.vertices.min(0), scan.mesh.vertices.max(0)
+    pts = rng.uniform(lo - 60.0, hi + 60.0, (3000, 3))               # about half beyond the box and 8 mm
+    pos, face, dist = scan.closest_within(pts, 8.0)
+    exact = scan.closest(pts)
+    asked = np.isfinite(dist)
+    assert 0.2 < asked.mean() < 0.9
+    assert np.array_equal(pos[asked], exact[0][asked]) and np.array_equal(face[asked], exact[1][asked])
+    assert (exact[2][~asked] > 8.0).all()                               # what was skipped lies beyond the limit
+    assert np.array_equal(pos[~asked], pts[~asked])
