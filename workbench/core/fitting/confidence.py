@@ -33,8 +33,9 @@ PARTIAL_MID_AIR = 3            # this many face landmarks mid-air: a partial fac
 # What a partial face's fit is worth (docs/performance.md "Partial faces": SIMPOP crops in random poses), so a
 # passed self-check is not read as a whole face's accuracy
 PARTIAL_NOTE = ("PARTIAL FACE: where the scan ends the head is the reference's, warped, and the landmarks with "
-                "data are less certain than on a whole face (cropped test faces: median 1-3 mm, p90 up to 10 mm "
-                "against 0.9 / 2.9 mm whole); check them on the scan before measuring")
+                "data are less certain than on a whole face (cropped test faces: median 0.2-1.5 mm, p90 up to 4.4 mm "
+                "against 0.9 / 2.5 mm whole), and one just beyond the scan's cut may be called on the scan; check "
+                "them on the scan before measuring")
 # (good, bad) ramps, each with its unit and reason.
 RESIDUAL_MM = (1.0, 3.0)       # median scan → skin over the scan near the head (mm, fitted size): a fit is close
 EXPLAINED = (0.80, 0.55)       # share of the scan near the face with a skin counterpart (≤ 3 mm, normals agree)
