@@ -211,21 +211,30 @@ def predict_landmarks(reference_head, placed: dict, scan: Mesh | Surface, snap_m
         raise LandmarkError("placed landmarks contain NaN or infinite coordinates.")
     warp = landmark_warp_from(ref_pos[idx], target, fixed, smoothing, np.delete(ref_pos, idx, axis=0))
     pred = warp.transform(ref_pos)
-    # Normals follow the warp: finite difference along the reference normal.
-    moved_n = warp.transform(ref_pos + ref_n) - pred
-    moved_n /= np.maximum(np.linalg.norm(moved_n, axis=1, keepdims=True), 1e-12)
+    moved_n = _warped_normals(warp, ref_pos, ref_n, pred)
     # with a TPS the shape around each landmark is trustworthy enough to be matched (when any is left to match)
     if 3 < len(fixed) < len(names):
         start = pred.copy()
         start[idx] = target
         pred = match_landmarks(reference_head, start, np.isin(np.arange(len(names)), idx), surface)
-    pos, ok, dist, conf = snap(pred, moved_n, surface, snap_mm)
+    return _snapped(names, pred, moved_n, surface, snap_mm, idx, target, warp)
+
+
+def _warped_normals(warp, ref_pos: np.ndarray, ref_n: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """Unit normals carried by ``warp``: the finite difference along each reference normal (``at``: the warped
+    landmarks)."""
+    moved_n = warp.transform(ref_pos + ref_n) - at
+    return moved_n / np.maximum(np.linalg.norm(moved_n, axis=1, keepdims=True), 1e-12)
+
+
+def _snapped(names: list, pred: np.ndarray, normals: np.ndarray, surface: Surface, snap_mm: float,
+             idx: np.ndarray, target: np.ndarray, warp) -> LandmarkPrediction:
+    """The prediction snapped onto the scan where it has data (else mid-air), the placed ones (``idx``) at
+    ``target``."""
+    pos, ok, dist, conf = snap(pred, normals, surface, snap_mm)
     status = np.where(ok, "predicted", "mid-air").astype(object)
-    pos[idx] = target
-    status[idx] = "placed"
-    conf[idx] = 1.0
-    dist = surface.closest(pos)[2]
-    return LandmarkPrediction(names, pos, list(status), dist, conf, warp)
+    pos[idx], status[idx], conf[idx] = target, "placed", 1.0
+    return LandmarkPrediction(names, pos, list(status), surface.closest(pos)[2], conf, warp)
 
 
 def predict_from(reference_head, placed: dict, start: np.ndarray, scan: Surface,
@@ -236,14 +245,9 @@ def predict_from(reference_head, placed: dict, start: np.ndarray, scan: Surface,
     matches (`match_landmarks`) then move the unplaced ones together, the placed ones held."""
     names, ref_pos, ref_n = reference_landmarks(reference_head)
     idx = np.array([names.index(n) for n in placed], dtype=int)
+    target = np.array([np.asarray(placed[n], float).reshape(3) for n in placed])
     start = np.asarray(start, float).copy()
-    start[idx] = np.array([np.asarray(placed[n], float).reshape(3) for n in placed])
-    fixed = np.isin(np.arange(len(names)), idx)
-    pred = match_landmarks(reference_head, start, fixed, scan)
-    warp = ThinPlateSpline(ref_pos, pred, names=list(names))
-    moved_n = warp.transform(ref_pos + ref_n) - pred         # normals follow the fitted landmarks' warp
-    moved_n /= np.maximum(np.linalg.norm(moved_n, axis=1, keepdims=True), 1e-12)
-    pos, ok, dist, conf = snap(pred, moved_n, scan, snap_mm)
-    status = np.where(ok, "predicted", "mid-air").astype(object)
-    pos[idx], status[idx], conf[idx] = start[idx], "placed", 1.0
-    return LandmarkPrediction(names, pos, list(status), scan.closest(pos)[2], conf, warp)
+    start[idx] = target
+    pred = match_landmarks(reference_head, start, np.isin(np.arange(len(names)), idx), scan)
+    warp = ThinPlateSpline(ref_pos, pred, names=list(names))   # normals follow the fitted landmarks' warp
+    return _snapped(names, pred, _warped_normals(warp, ref_pos, ref_n, pred), scan, snap_mm, idx, target, warp)

@@ -86,11 +86,7 @@ class Surface:
         face 0. Far points are the slow ones for open3d, and a caller that only uses pairs within a bound does
         not need them."""
         pts = np.asarray(points, float).reshape(-1, 3)
-        ask = self.lower_bound(pts) < limit
-        pos, face, dist = pts.copy(), np.zeros(len(pts), np.int64), np.full(len(pts), np.inf)
-        if ask.any():
-            pos[ask], face[ask], dist[ask] = self.closest(pts[ask])
-        return pos, face, dist
+        return self._closest_where(pts, self.lower_bound(pts) < limit)
 
     def closest_within(self, points: np.ndarray, limit: float):
         """:meth:`closest` for the points within ``limit`` of the surface's bounding box; the others, certainly
@@ -99,7 +95,10 @@ class Surface:
         pts = np.asarray(points, float).reshape(-1, 3)
         if getattr(self, "_box", None) is None:       # once: a min and max over 200k vertices cost 8 ms
             self._box = (self.mesh.vertices.min(0), self.mesh.vertices.max(0))
-        ask = ((pts >= self._box[0] - limit) & (pts <= self._box[1] + limit)).all(1)
+        return self._closest_where(pts, ((pts >= self._box[0] - limit) & (pts <= self._box[1] + limit)).all(1))
+
+    def _closest_where(self, pts: np.ndarray, ask: np.ndarray):
+        """:meth:`closest` for the points of ``ask`` (N,) bool; the others: distance inf, their own place, face 0."""
         pos, face, dist = pts.copy(), np.zeros(len(pts), np.int64), np.full(len(pts), np.inf)
         if ask.any():
             pos[ask], face[ask], dist[ask] = self.closest(pts[ask])
