@@ -22,9 +22,9 @@ from workbench.core.geometry import similarity as sim
 from workbench.core.geometry.mesh import Mesh
 
 RVCG7 = ["ex_r", "en_r", "en_l", "ex_l", "prn", "ch_r", "ch_l"]
-EX_DEFECT = ("known defect of the calibrated heads (build 1.5, docs/reference-head.md 'Known defects'): the lids' "
-             "slit beyond the outer canthus: ex proposed 8 mm off (confidence 0.06) on a reference-made scan, "
-             "2-7 mm from the human ex on the rvcg scans")
+EX_DEFECT = ("known defect (docs/reference-head.md 'Known defects'): the automatic proposal of ex (fitting/regions.py) "
+             "disagrees with the reference's rule: 5-9 mm off on a reference-made scan (build 1.6), 6 mm from the "
+             "human ex on the rvcg dummyhead")
 
 
 @pytest.fixture(scope="module")

@@ -104,9 +104,23 @@ def test_upside_down_landmarks_give_a_wrong_fit_that_is_flagged(ref, synthetic):
     assert result.confidence.message()
 
 
+@pytest.fixture(scope="module")
+def plausible(ref):
+    """A synthetic face as lopsided as real ones: ``synthetic``'s warp (amplitude 3 mm) leaves its landmarks 5.7 mm
+    (median) from their mirror images, at the asymmetry check's own midpoint (confidence.ASYMMETRY_MM), so its
+    verdict swung on 0.01 mm with every rebuild; at 1.5 mm it is 2.8 mm, a real face's range."""
+    from workbench.core.fitting.confidence import ASYMMETRY_MM, is_face_landmark
+
+    truth, skin = truth_landmarks(ref, smooth_warp(ref, amplitude=1.5, seed=2))
+    right = [n for n in truth if n.endswith("_r") and is_face_landmark(n)]
+    gap = np.median([np.linalg.norm(truth[n] * [-1.0, 1.0, 1.0] - truth[n[:-2] + "_l"]) for n in right])
+    assert gap < ASYMMETRY_MM[0]
+    return truth, skin, face_scan(skin, seed=2)
+
+
 @pytest.mark.parametrize("cut", ["under_nose", "brows", "one_side"])
-def test_partial_faces_are_fitted_with_their_coverage(ref, synthetic, cut):
-    truth, _, scan = synthetic
+def test_partial_faces_are_fitted_with_their_coverage(ref, plausible, cut):
+    truth, _, scan = plausible
     part = crop(scan, face_crops(truth)[cut])
     placed = {n: truth[n] for n in EYES_NOSE if cut != "one_side" or not n.endswith("_r")}
     placed.update({"n": truth["n"]} if cut == "one_side" else {})

@@ -154,8 +154,9 @@ def test_landmark_clicks_prediction_fit_age_undo_save_reopen(window, qtbot, tmp_
     assert window.case.scan_mesh is not None and window.case.scan is not None
     unit = window.case.scan_mesh.extent().max()
     assert 120 < unit < 400, f"scan read as {unit:.0f} mm across: the cm scan was not converted to mm"
-    scale = window.case.scan_mesh.extent().max() / (np.ptp(np.array(list(truth.values())), axis=0).max())
-    truth_mm = {n: p * scale for n, p in truth.items()}
+    # The scan was written in cm: the truth in mm is ten times it (a ratio of the mesh's extent to the landmarks'
+    # spread, used before, was 5 % off and put the nose tip 6 mm from its click).
+    truth_mm = {n: p * 10.0 for n, p in truth.items()}
     window.viewer.view("front")
     qtbot.wait(300)
     for name in ("prn", "en_r", "en_l"):

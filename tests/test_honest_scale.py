@@ -199,7 +199,8 @@ def test_fit_takes_a_known_distance_and_keeps_the_export_on_the_scan(tmp_path):
     sized = load_head(out)
     pos = sized.landmark_positions()
     assert float(np.linalg.norm(pos["en_r"] - pos["en_l"])) == pytest.approx(want, abs=0.01)
-    assert sized.metadata["fit"]["scale_source"] == f"scale from known distance en_r-en_l={want:.3f} mm"
+    typed = f"{float(f'{want:.3f}'):g}"            # the distance as given, without trailing zeros (32.810 -> 32.81)
+    assert sized.metadata["fit"]["scale_source"] == f"scale from known distance en_r-en_l={typed} mm"
     exported, _ = read_mesh(tmp_path / "skin.ply", units="mm")
     first, _ = read_mesh(tmp_path / "scan.ply", units="mm")
     from workbench.core.geometry.mesh import closest_points

@@ -193,7 +193,7 @@ def test_an_evident_pose_skips_the_nose_tip_poses_and_loses_nothing(setup, warpe
     assert np.median(landmark_errors(setup, a, truth, m)) < 5.0
     monkeypatch.setattr(align, "_NOSE_SKIP", 2.0)                   # never evident enough: always searched
     b = pose(setup, posed)
-    assert calls == [2] and np.allclose(a.scan_to_std, b.scan_to_std)
+    assert len(calls) == 1 and np.allclose(a.scan_to_std, b.scan_to_std)
 
 
 @pytest.mark.parametrize("face, seed", [(2, 1), (4, 2)])

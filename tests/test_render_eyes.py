@@ -73,15 +73,16 @@ def classify(image: np.ndarray) -> dict:
             "black": (image.max(axis=2) < 30) & (r - b < 8)}
 
 
-LIDS = pytest.mark.xfail(strict=True, reason="known defect of the calibrated heads (build 1.5, docs/reference-head.md)"
-                         ": lid skin inside the en-ps-ex-pi outline (93-97 % eye, 0.97 asked) and a grey sliver of "
-                         "eyeball through a slit beyond each outer canthus, where the spline stretched the lids past "
-                         "the eyeballs")
+LIDS = pytest.mark.xfail(strict=True, reason="known defect of the calibrated heads (build 1.6, docs/reference-head.md)"
+                         ": the en-ps-ex-pi outline reaches into the canthi, where the lids meet (skin): 95-96 % eye "
+                         "(female, adult and aged), 88-89 % (male), 0.97 asked; the eyeball through the lower lid "
+                         "beside the canthus that builds 1.4-1.5 showed is gone (test_eyelids.py), and build 1.5's "
+                         "12-year-old passed here at 0.973 with 41 mm² of it")
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("sex", "age"), [pytest.param("f", None, marks=LIDS), pytest.param("m", None, marks=LIDS),
-                                          pytest.param("f", 3.0, marks=LIDS), ("f", 12.0),
+                                          pytest.param("f", 3.0, marks=LIDS), pytest.param("f", 12.0, marks=LIDS),
                                           pytest.param("m", 1.0, marks=LIDS)])
 def test_every_pixel_in_the_eye_openings_is_eye(sex, age):
     head = load_reference(sex) if age is None else _aged(sex, age)

@@ -24,7 +24,7 @@ from reference_calibrate import (
     warp_makehuman,
     z_scores,
 )
-from reference_eyes import seat
+from reference_eyes import replace_eye_landmarks, seat, wrap_lids
 from reference_fit import (
     crown_masks,
     dent_behind_mouth,
@@ -67,7 +67,7 @@ from workbench.core.reference.skull_rules import SKULL_NAMES, mesh_of, place_sku
 TOOLS = Path(__file__).resolve().parent   # the sibling modules above import from here (sys.path[0])
 ROOT = TOOLS.parent
 
-BUILD_VERSION = "1.5"
+BUILD_VERSION = "1.6"
 PAIRS = {"vertex": "v", "glabella": "g", "nasion": "n", "subspinale": "sn", "prosthion": "ls",
          "supramentale": "sl", "pogonion": "pg", "menton": "gn", "opisthocranion": "op",
          **{f"{b}_{s}": f"{k}_{s}" for b, k in (("euryon", "eu"), ("frontotemporale", "ft"), ("orbitale", "or"),
@@ -226,6 +226,10 @@ def build(sex: str, cache: Path, out_dir: Path, rounds: int = ROUNDS) -> Path:
     dent_behind_mouth(fitted, skin, helpers["eyes"], log=log)
     # Last, the eyeballs seated in the calibrated lids (tools/reference_eyes.py): nothing above depends on it.
     eyes, centres, calibration["eye_seat"] = seat(skin, helpers["eyes"], eye_centres(mh), skin_lm)
+    skin, skin_lm, calibration["eye_seat"]["lids_wrapped_mm"] = wrap_lids(skin, eyes, centres, skin_lm)
+    skin_lm = replace_eye_landmarks(skin, eyes, centres, skin_lm)
+    calibration["z_seated"] = z_scores(skin, skin_lm, SKIN_NAMES, sex, norm_tables())
+    log(f"seated: {summary(calibration['z_seated'])}")
     log(f"eyes seated: {calibration['eye_seat']}")
     skin_set = surface_set({"skin": skin}, skin_lm, SKIN_NAMES, lambda n: "skin")
     bone_set = surface_set(fitted, bone_pos, SKULL_NAMES, mesh_of)
