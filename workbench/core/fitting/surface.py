@@ -27,9 +27,10 @@ class Surface:
 
     def moved(self, vertices: np.ndarray) -> Surface:
         """The same triangles (winding kept) at new vertex positions (V, 3); the hole-border mask, which the
-        triangles alone decide, is carried over rather than found again (0.07 s on a 163k-triangle scan)."""
+        triangles alone decide, is found once here and carried over (0.07 s on a 163k-triangle scan; a skin moved
+        at every step of a fit would find it again each time)."""
         out = Surface(Mesh(vertices, self.mesh.faces, self.mesh.name))
-        out._border = self._border
+        out._border = self.border
         return out
 
     def turned(self, rot: np.ndarray) -> Surface:
