@@ -22,7 +22,7 @@ class Surface:
         self.mesh = Mesh(mesh.vertices, faces, mesh.name)
         self.normals = self.mesh.face_normals()
         self.scene = RayScene(self.mesh)
-        self._border = None
+        self._border: np.ndarray | None = None
         self._outer_edge: Any = None       # cKDTree of the outer edge's points, False when closed
 
     def moved(self, vertices: np.ndarray) -> Surface:
