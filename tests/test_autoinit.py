@@ -23,8 +23,8 @@ from workbench.core.geometry.mesh import Mesh
 
 RVCG7 = ["ex_r", "en_r", "en_l", "ex_l", "prn", "ch_r", "ch_l"]
 EX_DEFECT = ("known defect (docs/reference-head.md 'Known defects'): the automatic proposal of ex (fitting/regions.py) "
-             "disagrees with the reference's rule: 5-9 mm off on a reference-made scan (build 1.6), 6 mm from the "
-             "human ex on the rvcg dummyhead")
+             "lies 5.7 / 6.2 mm from the human ex on the rvcg dummyhead (build 1.6; on a reference-made scan 3.0 / "
+             "5.5 mm since the eye openings' hidden skin left the smoothed normals)")
 
 
 @pytest.fixture(scope="module")
@@ -43,6 +43,8 @@ def setup(ref):
 
 def propose(setup, scan: Mesh, unit_known=True):
     """The automatic pose and first landmark set (name → position in the scan's frame, confidence)."""
+    from workbench.core.reference.heads import load_reference
+
     ref_surf, mask, names, pos, normals, face = setup
     surf = Surface(fitmod._check_scan(scan), orient=True)
 
@@ -52,7 +54,8 @@ def propose(setup, scan: Mesh, unit_known=True):
         return float(snap(moved, moved_n, surf, SNAP_MM * sim.scale_of(inv))[1].mean())
 
     a = align_scan(surf, ref_surf, mask, 1.0 if unit_known else None, landmarks=evidence,
-                   reference_landmarks=dict(zip(names, pos)))
+                   reference_landmarks=dict(zip(names, pos)),
+                   hidden_faces=fitmod.eye_opening_faces(load_reference()))      # the setup's reference, as fit does
     p, ok, _, conf = propose_landmarks(a, a.affine, names, pos, normals, surf, SNAP_MM / a.scale)
     return a, dict(zip(names, p)), dict(zip(names, conf))
 
@@ -116,7 +119,6 @@ def synthetic(ref):
     return truth, face_scan(skin, seed=1)
 
 
-@pytest.mark.xfail(strict=True, reason=EX_DEFECT)
 def test_synthetic_scan_in_random_pose_and_unit(setup, synthetic):
     truth, scan = synthetic
     errors = []
@@ -168,3 +170,20 @@ def test_rvcg_automatic_landmarks_within_5_mm_in_any_pose(setup, rvcg, stem):
     back = np.linalg.inv(m)
     err2 = np.linalg.norm(sim.apply(back, np.array([pos2[n] for n in RVCG7])) - true, axis=1)
     assert np.abs(err2 - err).max() < 1.5, dict(zip(RVCG7, err2.round(1)))
+
+
+def test_the_eye_corners_normals_leave_out_the_skin_inside_the_eye_openings(ref):
+    """The skin inside the eye openings (socket lining, the lids' inner faces) is no scan's: with it, ex's
+    smoothed normal pointed 56° down, onto the lower lid, and the proposal landed there; without it, it points
+    out and forward, as the face around the outer canthus does."""
+    from workbench.core.fitting.regions import smoothed_normals
+
+    hidden = fitmod.eye_opening_faces(ref)
+    centres = ref.skin.vertices[ref.skin.faces[hidden]].mean(1)
+    near_eye = np.min([np.linalg.norm(centres - c, axis=1) for c in ref.eye_centres], axis=0)
+    assert 100 < hidden.sum() < 0.15 * len(hidden) and near_eye.max() < 20.0     # the openings only (~500 a side)
+    surf = Surface(ref.skin)
+    ex = np.array([ref.skin_landmark_positions()[n] for n in ("ex_r", "ex_l")])
+    plain, outer = smoothed_normals(surf, ex), smoothed_normals(surf, ex, hidden=hidden)
+    assert (plain[:, 1] < -0.7).all()                                  # the opening's skin turned it downwards
+    assert (outer[:, 0] * [-1.0, 1.0] > 0.5).all() and (outer[:, 2] > 0.4).all() and (outer[:, 1] > -0.6).all()

@@ -236,7 +236,8 @@ def _cost(med, inl, cov):
 
 
 def align_scan(scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: float | None,
-               seed: int = 0, landmarks=None, reference_landmarks: dict | None = None) -> Alignment:
+               seed: int = 0, landmarks=None, reference_landmarks: dict | None = None,
+               hidden_faces: np.ndarray | None = None) -> Alignment:
     """Similarity from ``scan`` (its own units) onto the reference skin ``ref`` (mm, standard frame).
 
     ``face_mask`` (faces of ``ref``) marks the face region used for coverage; ``unit_mm`` fixes the size
@@ -252,7 +253,7 @@ def align_scan(scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: floa
             return cands[0]
         return _by_face_evidence(scan, ref, face_mask, unit_mm, cands, landmarks)
     return _HypothesisSearch(scan, ref, face_mask, unit_mm, seed=seed, landmarks=landmarks,
-                             reference_landmarks=reference_landmarks).run()
+                             reference_landmarks=reference_landmarks, hidden_faces=hidden_faces).run()
 
 
 def _by_face_evidence(scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: float | None, cands: list,
@@ -281,8 +282,9 @@ class _HypothesisSearch:
     """
 
     def __init__(self, scan: Surface, ref: Surface, face_mask: np.ndarray, unit_mm: float | None, *,
-                 seed: int = 0, landmarks=None, reference_landmarks: dict):
+                 seed: int = 0, landmarks=None, reference_landmarks: dict, hidden_faces: np.ndarray | None = None):
         self.scan, self.ref, self.face_mask, self.unit_mm, self.seed = scan, ref, face_mask, unit_mm, seed
+        self.hidden_faces = hidden_faces
         self.landmarks, self.reference_landmarks = landmarks, reference_landmarks
         self.evidence = PoseEvidence(ref, face_mask)
         self.rough_poses: list[Alignment] = []
@@ -381,7 +383,8 @@ class _HypothesisSearch:
         assert best.affine is not None, "every alignment of the search has its affine refinement"
         best.regions = regions.fit_regions(self.scan, self.ref, best.affine, self.reference_landmarks)
         lm_names = list(self.reference_landmarks)
-        normals = regions.smoothed_normals(self.ref, np.array([self.reference_landmarks[n] for n in lm_names]))
+        normals = regions.smoothed_normals(self.ref, np.array([self.reference_landmarks[n] for n in lm_names]),
+                                           hidden=self.hidden_faces)
         best.landmark_normals = dict(zip(lm_names, normals))
 
 

@@ -15,6 +15,7 @@ from workbench.core.fitting.confidence import (
     FACE_LANDMARKS,
     FitAssessment,
     FitConfidence,
+    eye_opening_faces,
     face_mask,
     has_eyes_and_nose,
     head_sized_parts,
@@ -179,7 +180,7 @@ def _auto_pose(reference, scan: Surface, scale_known: bool) -> Alignment:
         return float(snap(moved, moved_n, scan, SNAP_MM * sim.scale_of(inv))[1].mean())
 
     a = align_scan(scan, ref, face_mask(reference), unit_mm=1.0 if scale_known else None, landmarks=evidence,
-                   reference_landmarks=dict(zip(names, ref_pos)))
+                   reference_landmarks=dict(zip(names, ref_pos)), hidden_faces=eye_opening_faces(reference))
     # A partial face (cut under the nose, at the brows, one side) is fitted as long as its eyes and nose are there
     on_scan = partial.face_parts_on_scan(a, names, ref_pos, ref_n, scan)
     is_partial = a.face_evidence >= PARTIAL_EVIDENCE and has_eyes_and_nose(on_scan)

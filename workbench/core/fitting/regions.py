@@ -95,12 +95,15 @@ def fit_regions(scan: Surface, ref: Surface, affine: np.ndarray, landmarks: dict
     return out
 
 
-def smoothed_normals(ref: Surface, points: np.ndarray, radius: float = 12.0) -> np.ndarray:
+def smoothed_normals(ref: Surface, points: np.ndarray, radius: float = 12.0,
+                     hidden: np.ndarray | None = None) -> np.ndarray:
     """Area-weighted mean skin normal within ``radius`` of each point: a landmark in a crease (an eye corner)
-    sits on a triangle turned away from the surface around it."""
+    sits on a triangle turned away from the surface around it. ``hidden`` (F,): faces left out, skin no scan shows
+    (the socket lining and the lids' inner faces turned ex's normal 56° downwards, onto the lower lid)."""
     from scipy.spatial import cKDTree
 
-    v = ref.mesh.vertices[ref.mesh.faces]
+    faces = ref.mesh.faces if hidden is None else ref.mesh.faces[~hidden]
+    v = ref.mesh.vertices[faces]
     area_n = 0.5 * np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
     near = cKDTree(v.mean(1)).query_ball_point(points, radius)
     out = np.array([area_n[i].sum(0) if len(i) else np.zeros(3) for i in near])
