@@ -15,7 +15,7 @@ from workbench.core.fitting import fit as fitmod
 from workbench.core.fitting import profile
 from workbench.core.fitting.align import Alignment, align_scan, face_pose
 from workbench.core.fitting.predict import SNAP_MM, reference_landmarks, snap
-from workbench.core.fitting.regions import propose_landmarks
+from workbench.core.fitting.regions import eye_opening_faces, propose_landmarks
 from workbench.core.fitting.surface import Surface
 from workbench.core.fitting.symmetry import face_samples, find_symmetry
 from workbench.core.geometry import similarity as sim
@@ -55,7 +55,7 @@ def propose(setup, scan: Mesh, unit_known=True):
 
     a = align_scan(surf, ref_surf, mask, 1.0 if unit_known else None, landmarks=evidence,
                    reference_landmarks=dict(zip(names, pos)),
-                   hidden_faces=fitmod.eye_opening_faces(load_reference()))      # the setup's reference, as fit does
+                   hidden_faces=eye_opening_faces(load_reference()))      # the setup's reference, as fit does
     p, ok, _, conf = propose_landmarks(a, a.affine, names, pos, normals, surf, SNAP_MM / a.scale)
     return a, dict(zip(names, p)), dict(zip(names, conf))
 
@@ -178,7 +178,7 @@ def test_the_eye_corners_normals_leave_out_the_skin_inside_the_eye_openings(ref)
     out and forward, as the face around the outer canthus does."""
     from workbench.core.fitting.regions import smoothed_normals
 
-    hidden = fitmod.eye_opening_faces(ref)
+    hidden = eye_opening_faces(ref)
     centres = ref.skin.vertices[ref.skin.faces[hidden]].mean(1)
     near_eye = np.min([np.linalg.norm(centres - c, axis=1) for c in ref.eye_centres], axis=0)
     assert 100 < hidden.sum() < 0.15 * len(hidden) and near_eye.max() < 20.0     # the openings only (~500 a side)

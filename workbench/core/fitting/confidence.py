@@ -149,24 +149,6 @@ def face_mask(reference) -> np.ndarray:
     return (c[:, 2] > z0) & (c[:, 1] > y0)
 
 
-def eye_opening_faces(reference) -> np.ndarray:
-    """Skin faces inside the eye openings, which a scan never shows: those facing their eyeball's centre (the
-    socket lining behind it, the lids' inner faces on it) within 4 mm of its largest radius."""
-    v = reference.skin.vertices[reference.skin.faces]
-    centre = v.mean(1)
-    normal = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
-    out = np.zeros(len(centre), bool)
-    eyes = getattr(reference, "eyes", None)
-    if eyes is None or reference.eye_centres is None:
-        return out
-    side = eyes.vertex_data["side"]
-    for k, c in enumerate(reference.eye_centres):
-        radius = float(np.max(np.linalg.norm(eyes.vertices[side == k] - c, axis=1)))
-        rel = centre - c
-        out |= (np.linalg.norm(rel, axis=1) < radius + 4.0) & (np.einsum("ij,ij->i", normal, rel) < 0.0)
-    return out
-
-
 def is_face_landmark(name: str) -> bool:
     return name.split("_")[0] in FACE_LANDMARKS
 

@@ -15,7 +15,6 @@ from workbench.core.fitting.confidence import (
     FACE_LANDMARKS,
     FitAssessment,
     FitConfidence,
-    eye_opening_faces,
     face_mask,
     has_eyes_and_nose,
     head_sized_parts,
@@ -29,7 +28,7 @@ from workbench.core.fitting.predict import (
     snap,
 )
 from workbench.core.fitting.refine import FeatureMeshes, refine_once
-from workbench.core.fitting.regions import propose_landmarks
+from workbench.core.fitting.regions import eye_opening_faces, propose_landmarks
 from workbench.core.fitting.surface import Surface
 from workbench.core.geometry import similarity as sim
 from workbench.core.geometry.mesh import ArrayKeyedCache, Mesh, clustered

@@ -95,6 +95,24 @@ def fit_regions(scan: Surface, ref: Surface, affine: np.ndarray, landmarks: dict
     return out
 
 
+def eye_opening_faces(reference) -> np.ndarray:
+    """(F,) skin faces of ``reference`` inside the eye openings, which a scan never shows: those facing their
+    eyeball's centre (the socket lining behind it, the lids' inner faces on it) within 4 mm of its largest
+    radius. None of them steer a landmark's smoothed normal (``smoothed_normals``' ``hidden``)."""
+    out = np.zeros(len(reference.skin.faces), bool)
+    eyes = getattr(reference, "eyes", None)
+    if eyes is None or reference.eye_centres is None:
+        return out
+    centre = reference.skin.vertices[reference.skin.faces].mean(1)
+    normal = reference.skin.face_normals()
+    side = eyes.vertex_data["side"]
+    for k, c in enumerate(reference.eye_centres):
+        radius = float(np.max(np.linalg.norm(eyes.vertices[side == k] - c, axis=1)))
+        rel = centre - c
+        out |= (np.linalg.norm(rel, axis=1) < radius + 4.0) & (np.einsum("ij,ij->i", normal, rel) < 0.0)
+    return out
+
+
 def smoothed_normals(ref: Surface, points: np.ndarray, radius: float = 12.0,
                      hidden: np.ndarray | None = None) -> np.ndarray:
     """Area-weighted mean skin normal within ``radius`` of each point: a landmark in a crease (an eye corner)
