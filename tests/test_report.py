@@ -134,6 +134,7 @@ def test_fitted_and_aged_report_has_every_section_filled(fitted_report):
     assert "No fit" not in text and "No aging" not in text and "HS-2026-0107" in text
     assert case.scan.sha256 in "".join(text.split())                     # the scan's SHA-256
     assert "Measurements, age 25 → 12 years" in flat
+    assert "Dentition at 12 y (ADA eruption charts): permanent 24" in flat and "unerupted 2 (17, 27)" in flat
     assert "current age 25 y, frontal" in flat and "age 12 y, right profile" in flat
     assert "uncertainty at age 12 y, frontal" in flat and "scan-to-skin distance, frontal" in flat
     assert flat.count("colour scale:") == 2 and "mm" in flat

@@ -174,12 +174,16 @@ def _write(result, args, name) -> None:
 
 
 def _summary(result) -> None:
+    from workbench.core.aging.dentition import summary as dentition_summary
+
     hard = [t for t in result.targets if t.hard and t.achieved is not None]
     worst = max((abs(t.achieved - t.target) for t in hard), default=0.0)
     print(f"aged {result.age_from:g} -> {result.age_to:g} y (sex {result.sex}): {len(hard)} hard constraints, "
           f"worst miss {worst:.3f} mm; global scale {result.scale:.3f}; {len(result.skipped)} measurements skipped")
     for t in result.skipped:
         print(f"  skipped {t.id}: {t.skipped}")
+    if result.dentition:
+        print(f"  {dentition_summary(result.age_to)}")
     spread = result.spread_summary()
     if spread:
         print(f"  spread of the aged skin over the samples: median {spread['median']:.2f} mm, 95th percentile "

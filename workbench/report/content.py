@@ -281,12 +281,19 @@ def measurement_sections(case: Case) -> list:
         records = [r for r in measurement_records(case) if r["to_age"] == age]
         step = records[0]["step"] if records else f"-> {age:g}"
         aged = {m.get("id"): m.get("z_to") for m in case.aging_metrics.get(age, {}).get("measurements", [])}
-        note = size_note(case.aged[age], records, aged, age)
+        note = size_note(case.aged[age], records, aged, age) + _dentition_note(case.aging_metrics.get(age, {}), age)
         out.append(_measure_section(f"Measurements, age {step.replace('->', '→')} years", records,
                                     "the aging step recorded no measurement table.",
                                     note + "value, norm and z at the current age; target and achieved at the target "
                                     "age (mm); hard = tabulated constraint."))
     return out
+
+
+def _dentition_note(metrics: dict, age: float) -> str:
+    """The aged head's teeth (primary, permanent, erupting, unerupted), when the aging step recorded them."""
+    from workbench.core.aging.dentition import summary
+
+    return f"{summary(age)[0].upper()}{summary(age)[1:]}. " if metrics.get("dentition") else ""
 
 
 def size_note(head, records: list, z_aged: dict | None = None, age: float | None = None) -> str:

@@ -12,6 +12,7 @@ from scipy.spatial import cKDTree
 
 from workbench.core.aging.bone_shape import with_bone_age_shape
 from workbench.core.aging.checks import keep_bone_under_skin
+from workbench.core.aging.dentition import describe, set_dentition, with_permanent_teeth
 from workbench.core.aging.eyes import grow_eyes
 from workbench.core.aging.growth import (
     REST_KEY,
@@ -73,6 +74,7 @@ class AgingResult:
     age_to: float = 0.0
     sex: str = "f"
     bone_shape: dict = field(default_factory=dict)     # the mandible's age shape: targets, achieved, largest move
+    dentition: dict = field(default_factory=dict)      # the teeth shown at the target age (dentition.describe)
 
     def metrics(self) -> dict:
         """The ``--metrics`` JSON: one entry per measurement (skipped ones carry the reason)."""
@@ -83,6 +85,8 @@ class AgingResult:
                "contradictions": self.contradictions, "warnings": self.warnings}
         if self.bone_shape:
             out["bone_shape"] = self.bone_shape
+        if self.dentition:
+            out["dentition"] = self.dentition
         spread = self.spread_summary()
         if spread:
             out["spread_mm"] = spread
@@ -227,6 +231,7 @@ def age_head(head, to_age: float, sex: str | None = None, from_age: float | None
                              "end of the norm tables), so the head would not change; no table covers that change. "
                              "Choose ages inside the tables' range.")
     step = _stepper(progress, cancel)
+    head = with_permanent_teeth(head)             # the face's warp moves the permanent crowns
     step(0.05, "measuring the head")
     prep = prepare(head, norms)
     t0 = time.perf_counter()
@@ -260,10 +265,12 @@ def age_head(head, to_age: float, sex: str | None = None, from_age: float | None
     bone_shape = with_bone_age_shape(aged, head, sex, age_from, age_to)   # a child's gonial angle and ramus
     keep_bone_under_skin(aged, source=head)     # where the skin moved in further than the bone (checks.py)
     grow_eyes(aged, head, age_from, age_to)     # the eyeballs follow their own growth curve
+    numbered = set_dentition(aged, None, age_to)   # primary, mixed or permanent teeth (dentition.py)
     t2 = time.perf_counter()
     result = AgingResult(aged, targets, skipped, warnings, conflicts(constraints, solution), solution, scale,
                          {"solve_s": t1 - t0, "warp_s": t2 - t1}, age_from, age_to, sex, bone_shape)
     result.warnings += notes
+    result.dentition = describe(age_to) if numbered else {}
     _record_achieved(result, aged, norms, constraints)
     result.warnings += size_warnings(head, targets, age_from, age_to)
     aged.metadata = dict(aged.metadata)

@@ -11,6 +11,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
+from workbench.core.aging.dentition import with_permanent_teeth
 from workbench.core.reference.surface_probe import signed_offsets
 
 GUM_MM = 8.0         # alveolar bone this near the teeth borders the mouth (no gums on the mesh; as the reference test)
@@ -23,7 +24,8 @@ GUM_MARGIN_MM = 1.5  # the push reaches this much closer to the teeth than the c
 
 
 def _gum(head, v: np.ndarray, gum_mm: float) -> np.ndarray:
-    teeth = np.vstack([head.upper_teeth.vertices, head.lower_teeth.vertices])
+    crowns = with_permanent_teeth(head)         # the alveolar bone is where the crowns are, erupted or not
+    teeth = np.vstack([crowns.upper_teeth.vertices, crowns.lower_teeth.vertices])
     return cKDTree(teeth).query(v)[0] < gum_mm if len(teeth) else np.zeros(len(v), bool)
 
 

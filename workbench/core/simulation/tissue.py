@@ -22,6 +22,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
+from workbench.core.aging.dentition import with_permanent_teeth
 from workbench.core.errors import InputError
 from workbench.core.geometry.mesh import closest_points
 from workbench.core.geometry.mesh import unique_edges as skin_edges  # the spring edges are the skin mesh's edges
@@ -184,7 +185,8 @@ def alveolar_skin(head, anchors: np.ndarray, on_tooth: np.ndarray, reach: float)
     Skin in front of the alveolar bone elsewhere (the lips over the jaws) keeps its constraint, so a moved jaw
     still carries the lips.
     """
-    teeth = [head.part(p).vertices for p in ("upper_teeth", "lower_teeth") if head.part(p).n_vertices]
+    crowns = with_permanent_teeth(head)        # a child's alveolar bone reaches where its unerupted crowns lie
+    teeth = [crowns.part(p).vertices for p in ("upper_teeth", "lower_teeth") if crowns.part(p).n_vertices]
     if not teeth:
         return np.zeros(len(anchors), bool)
     offset = head.skin.vertices - anchors
