@@ -1,4 +1,4 @@
-"""The dentition by age (core/aging/dentition.py, issue 15): a child's teeth, not an adult's made smaller.
+"""The dentition by age (core/model/dentition.py, issue 15): a child's teeth, not an adult's made smaller.
 
 The eruption facts are the American Dental Association's charts (primary teeth JADA 2005, permanent 2006);
 the widths Wheeler's Dental Anatomy. Aged heads are the bundled references aged with the norm tables.
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from workbench.core.aging import age_head
-from workbench.core.aging.dentition import DENTITION_KEY, describe, set_dentition, slot_state
+from workbench.core.model.dentition import DENTITION_KEY, describe, set_dentition, slot_state
 from workbench.core.reference.heads import load_reference
 
 JAWS = ("upper_teeth", "lower_teeth")

@@ -1,6 +1,6 @@
 """docs/images/aging-dentition.png: the teeth of both reference heads aged to 1, 3, 5, 8, 12 and 25 years, the
 upper arch seen from below and the lower from above (the bone around them, no skin), every panel at one scale
-with a scale bar, each labelled with what the dentition shows (core/aging/dentition.py).
+with a scale bar, each labelled with what the dentition shows (core/model/dentition.py).
 
     python tools/render_aging_dentition.py [-o docs/images/aging-dentition.png] [--size 300]
 """
@@ -14,7 +14,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from workbench.core.aging import age_head
-from workbench.core.aging.dentition import describe
+from workbench.core.model.dentition import describe
 from workbench.core.reference.heads import load_reference
 from workbench.render.pictures import build_scene, offscreen_plotter, snapshot
 from workbench.render.scale import draw_scale_bar, pixels_per_mm

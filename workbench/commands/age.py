@@ -174,7 +174,7 @@ def _write(result, args, name) -> None:
 
 
 def _summary(result) -> None:
-    from workbench.core.aging.dentition import summary as dentition_summary
+    from workbench.core.model.dentition import summary as dentition_summary
 
     hard = [t for t in result.targets if t.hard and t.achieved is not None]
     worst = max((abs(t.achieved - t.target) for t in hard), default=0.0)

@@ -291,7 +291,7 @@ def measurement_sections(case: Case) -> list:
 
 def _dentition_note(metrics: dict, age: float) -> str:
     """The aged head's teeth (primary, permanent, erupting, unerupted), when the aging step recorded them."""
-    from workbench.core.aging.dentition import summary
+    from workbench.core.model.dentition import summary
 
     return f"{summary(age)[0].upper()}{summary(age)[1:]}. " if metrics.get("dentition") else ""
 

@@ -12,7 +12,6 @@ from scipy.spatial import cKDTree
 
 from workbench.core.aging.bone_shape import with_bone_age_shape
 from workbench.core.aging.checks import keep_bone_under_skin
-from workbench.core.aging.dentition import describe, set_dentition, with_permanent_teeth
 from workbench.core.aging.eyes import grow_eyes
 from workbench.core.aging.growth import (
     REST_KEY,
@@ -54,6 +53,7 @@ from workbench.core.anthropometry.measure import (
 )
 from workbench.core.anthropometry.norms import Measurement, NormSet, load_norms
 from workbench.core.errors import Cancelled, HeadShopError, InputError, NormTableError
+from workbench.core.model.dentition import describe, set_dentition, with_permanent_teeth
 from workbench.core.model.head import HeadModel
 
 CONTRADICTION_MM = 0.5       # a hard constraint missed on the aged mesh by more than this is reported

@@ -11,7 +11,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
-from workbench.core.aging.dentition import with_permanent_teeth
+from workbench.core.model.dentition import with_permanent_teeth
 from workbench.core.reference.surface_probe import signed_offsets
 
 GUM_MM = 8.0         # alveolar bone this near the teeth borders the mouth (no gums on the mesh; as the reference test)

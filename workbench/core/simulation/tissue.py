@@ -22,11 +22,11 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
-from workbench.core.aging.dentition import with_permanent_teeth
 from workbench.core.errors import InputError
 from workbench.core.geometry.mesh import closest_points
 from workbench.core.geometry.mesh import unique_edges as skin_edges  # the spring edges are the skin mesh's edges
 from workbench.core.geometry.raycast import RayScene
+from workbench.core.model.dentition import with_permanent_teeth
 from workbench.core.simulation.jaw import hinge_axis, turn_vectors
 from workbench.core.simulation.muscle_layer import MAX_ACTIVATION, MuscleLayer, build_muscle_layer
 from workbench.core.simulation.parameters import TissueParameters
