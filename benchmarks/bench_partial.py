@@ -113,8 +113,12 @@ def fit_crop(part: Mesh, names: list, truth: np.ndarray, reference, seed: int, t
         err = np.linalg.norm(got - truth, axis=1)[has]
         if not msg:
             status = r.head.landmark_status
-            tally.mid_air_missed += sum(status.get(n) != "mid-air" for n, h in zip(names, has) if not h)
-    return tally.add(r, msg, err) + f"; {has.sum()} of {len(names)} with data, {wall:.1f} s wall, {cpu:.1f} s CPU"
+            missed = [f"{n} {e:.1f} mm" for n, h, e in zip(names, has, np.linalg.norm(got - truth, axis=1))
+                      if not h and status.get(n) != "mid-air"]
+            tally.mid_air_missed += len(missed)
+    note = f"; without data but not called mid-air: {', '.join(missed)}" if r is not None and not msg and missed else ""
+    return tally.add(r, msg, err) + f"; {has.sum()} of {len(names)} with data, {wall:.1f} s wall, {cpu:.1f} s CPU" \
+        + note
 
 
 def simpop(reference, faces: range, poses: int, kinds: list, tallies: dict) -> None:
