@@ -318,3 +318,28 @@ def test_asymmetry_says_a_turned_frame_from_a_lopsided_face(ref):
     # the reference itself: symmetric, nothing more said
     check = _asymmetry_check(ref, ref)
     assert check.value < 0.01 and check.reason.endswith("in mirror image")
+
+
+def test_the_eyes_relief_check_tells_an_eye_from_a_dome(ref):
+    from workbench.core.fitting.confidence import EYE_RADIUS_MM, RELIEF_MM, FitAssessment
+    from workbench.core.fitting.surface import Surface
+
+    def eyes_check(head):
+        head.skin_fields = {"scan_distance": np.zeros(head.skin.n_vertices)}      # scan data everywhere
+        checker = FitAssessment(head, ref, Surface(head.skin))
+        checker.relief()
+        return next(c for c in checker.checks if c.name == "eyes")
+
+    same = eyes_check(ref.copy())
+    assert same.value < 0.01 and same.score == 1.0
+    # A dome where the right eye's socket should be (a chin under the fitted eye): no affine map makes it one.
+    lm = ref.skin_landmark_positions()
+    centre = 0.5 * (lm["en_r"] + lm["ex_r"])
+    v = ref.skin.vertices.copy()
+    d = np.linalg.norm(v - centre, axis=1)
+    near = d < EYE_RADIUS_MM
+    v[near, 2] += 20.0 * (1.0 - (d[near] / EYE_RADIUS_MM) ** 2)
+    flat = ref.copy()
+    flat.skin = ref.skin.with_vertices(v)
+    check = eyes_check(flat)
+    assert check.value > RELIEF_MM[1] and check.score == 0.0 and "right eye" in check.reason, check

@@ -213,9 +213,11 @@ def test_landmark_clicks_prediction_fit_age_undo_save_reopen(window, qtbot, tmp_
     aging.target.setValue(5)
     aging.compute([5.0])
     qtbot.waitUntil(lambda: 5.0 in aging.previews, timeout=60_000)
+    assert "teeth: 20 primary, 8 unerupted" in aging.message.text()       # a 5-year-old's dentition
     aging.apply()
     aged = window.case.head
     assert aged is not fitted and aged.age == pytest.approx(5.0)
+    assert aged.metadata["dentition_age"] == pytest.approx(5.0)
     assert np.ptp(aged.skin.vertices[:, 1]) < np.ptp(fitted.skin.vertices[:, 1])
     # Undo and redo through the window's stack.
     window.undo_stack.undo()

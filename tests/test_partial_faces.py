@@ -158,13 +158,21 @@ def test_a_face_cut_under_the_nose_keeps_its_eye_corners_within_a_few_mm(under_n
     assert np.median(list(err.values())) < 2.5, err
 
 
-def test_a_crop_without_eyes_is_refused_naming_them(ref, simpop):
+@pytest.mark.parametrize("below_mm, seed", [(8.0, 4), (8.5, 4), (8.5, 0)])
+def test_a_crop_without_eyes_is_refused_naming_them(ref, simpop, below_mm, seed):
+    """Nose and mouth, no eyes. Cut 8.5 mm under the eye corners the pose search turns the crop upside down
+    (the chin and mouth under the fitted eyes, the nose tip 3 mm off): every check but the nose's relief passed
+    that wrong fit (confidence 0.53-1.0, session 11) until the eyes got a relief check of their own."""
     face, truth = simpop
-    low = min(truth[n][1] for n in ("en_r", "en_l", "ex_r", "ex_l")) - 8.0     # nose and mouth, no eyes
-    posed, _ = random_pose(crop(face, lambda c: c[:, 1] < low), seed=4)
+    low = min(truth[n][1] for n in ("en_r", "en_l", "ex_r", "ex_l")) - below_mm
+    posed, _ = random_pose(crop(face, lambda c: c[:, 1] < low), seed=seed)
     try:
         result = fit_head(posed, ref)
     except InputError as e:
         assert "eye" in str(e), str(e)
         return
-    assert not result.confidence.passed, "a face without eyes was fitted with confidence"
+    conf = result.confidence
+    assert not conf.passed, "a face without eyes was fitted with confidence"
+    eyes = next(c for c in conf.checks if c.name == "eyes")
+    # Upright the eyes are mid-air (the relief check says nothing); upside down their relief is not an eye's.
+    assert {"en_r", "ex_r"} <= set(conf.mid_air) or (eyes.score < 0.5 and "eye" in eyes.reason), eyes

@@ -48,6 +48,9 @@ WILD = (1, 4)                  # wild measurements
 DISTORTION = (0.06, 0.12)      # RMS of the fitted face after a similarity onto the reference's, / its size
 RELIEF_MM = (2.0, 2.8)         # RMS of the nose or the mouth after its own affine map onto the reference's (mm)
 RELIEF_REGIONS, RELIEF_RADIUS_MM = (("nose", "prn"), ("mouth", "sto")), 25.0
+# ... and each eye (lids, socket, brow below it; centred between its corners), with the same bounds: right fits of
+# SIMPOP masks and their crops 1.0-1.7 mm, a face without eyes fitted upside down 2.4 / 2.7 (session 11)
+EYE_REGIONS, EYE_RADIUS_MM = (("right eye", ("en_r", "ex_r")), ("left eye", ("en_l", "ex_l"))), 20.0
 PROFILE_MM = (3.0, 6.0)        # the fitted nose tip / mouth fissure from the scan's own on its midline profile (mm)
 FOLDS = (0, 30)                # flipped plus newly self-intersecting skin triangles
 MARGIN = (0.02, 0.0)           # evidence gap between the best and the second distinct pose: fails only on a tie
@@ -337,13 +340,29 @@ class FitAssessment:
 
     def relief(self) -> None:
         """The nose and the mouth, each fitted by its own affine map onto the reference's: a face turned upside
-        down or wrapped round a mask puts another part of the scan there, whose relief no affine map matches."""
+        down or wrapped round a mask puts another part of the scan there, whose relief no affine map matches.
+        The same for each eye: a crop without eyes, turned over, puts its chin and mouth under the fitted eyes."""
+        ref_lm = self.reference.skin_landmark_positions()
+        nose = [(name, ref_lm[centre], RELIEF_RADIUS_MM) for name, centre in RELIEF_REGIONS]
+        worst, where = self._worst_relief(nose)
+        self._add("nose_mouth", worst, "mm RMS", ramp(worst, *RELIEF_MM),
+                  f"the fitted {where or 'nose'} departs from a nose's and mouth's relief by {worst:.1f} mm RMS "
+                  "(another part of the scan lies where they should be)", PLACE)
+        eyes = [(name, np.mean([ref_lm[n] for n in corners], axis=0), EYE_RADIUS_MM) for name, corners in EYE_REGIONS]
+        worst, where = self._worst_relief(eyes)
+        self._add("eyes", worst, "mm RMS", ramp(worst, *RELIEF_MM),
+                  f"the fitted {where or 'eyes'} depart{'s' if where else ''} from an eye's relief by {worst:.1f} mm "
+                  "RMS (another part of the scan lies where the eyes should be)", PLACE)
+
+    def _worst_relief(self, regions: list) -> tuple[float, str]:
+        """(largest RMS in reference mm, its region's name) of ``regions`` (name, centre, radius), each region's
+        fitted skin after its own affine map onto the reference's; regions mostly mid-air are the reference's
+        own and say nothing."""
         dist = self.head.skin_fields.get("scan_distance")
         rv, fv = self.reference.skin.vertices, self.head.skin.vertices
-        ref_lm = self.reference.skin_landmark_positions()
         worst, where = 0.0, ""
-        for name, centre in RELIEF_REGIONS:
-            idx = np.flatnonzero(np.linalg.norm(rv - ref_lm[centre], axis=1) < RELIEF_RADIUS_MM)
+        for name, centre, radius in regions:
+            idx = np.flatnonzero(np.linalg.norm(rv - centre, axis=1) < radius)
             if dist is None or np.isfinite(dist[idx]).mean() < 0.5:      # mostly mid-air: the reference's own
                 continue
             x = np.c_[rv[idx], np.ones(len(idx))]           # an affine: a longer, broader nose is still a nose
@@ -352,9 +371,7 @@ class FitAssessment:
             rms = float(np.sqrt(np.mean(np.sum((x @ a - fv[idx]) ** 2, axis=1))) / scale)   # reference mm
             if rms > worst:
                 worst, where = rms, name
-        self._add("nose_mouth", worst, "mm RMS", ramp(worst, *RELIEF_MM),
-                  f"the fitted {where or 'nose'} departs from a nose's and mouth's relief by {worst:.1f} mm RMS "
-                  "(another part of the scan lies where they should be)", PLACE)
+        return worst, where
 
     def profile(self) -> None:
         """The fitted nose tip and mouth fissure against the scan's own on its midline profile: a correspondence

@@ -277,8 +277,12 @@ class AgingPanel(QWidget):
             v.view("front")
         else:
             v.remove("before")
+        teeth = (outcome.metrics or {}).get("dentition") or {}
+        dentition = ", ".join(f"{len(teeth[k])} {k}" for k in ("primary", "permanent", "erupting", "unerupted")
+                              if teeth.get(k))
         self.message.setText(f"Preview: {self.session.case.age or before.age:g} → {self.target.value()} years"
-                             + (f", spread up to {np.nanmax(scalars):.1f} mm" if scalars is not None else ""))
+                             + (f", spread up to {np.nanmax(scalars):.1f} mm" if scalars is not None else "")
+                             + (f"; teeth: {dentition}" if dentition else ""))
         v.request_render()
 
     def compared_heads(self) -> list[ComparedHead]:
