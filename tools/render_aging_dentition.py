@@ -1,6 +1,8 @@
 """docs/images/aging-dentition.png: the teeth of both reference heads aged to 1, 3, 5, 8, 12 and 25 years, the
 upper arch seen from below and the lower from above (the bone around them, no skin), every panel at one scale
-with a scale bar, each labelled with what the dentition shows (core/model/dentition.py).
+with a scale bar, each labelled with what the dentition shows (core/model/dentition.py); and
+docs/images/aging-dentition-open.png: both references at 3, 8 and 25 y with the jaw open (the library's jaw_open
+expression, settled), the mouth from the front.
 
     python tools/render_aging_dentition.py [-o docs/images/aging-dentition.png] [--size 300]
 """
@@ -68,6 +70,26 @@ def arch_rows(s: int, head_px: int = 20) -> list:
     return rows
 
 
+def open_mouths(size: int = 560) -> np.ndarray:
+    """Per sex a row: the mouth from the front with the jaw open at 3, 8 and 25 y."""
+    from workbench.core.simulation import Timeline, load_expression, simulate
+    from workbench.render.animation import render_frames
+
+    rows = []
+    for sex in ("f", "m"):
+        ref = load_reference(sex)
+        row = []
+        for age in (3, 8, 25):
+            head = ref if age == 25 else age_head(ref, age).head
+            anim = simulate(head, Timeline.expression(load_expression("jaw_open"), 0.8), seconds=0.8, fps=10)
+            img = render_frames(head, anim, view="front", size=(size, size), frames=[-1])[0]
+            pic = Image.fromarray(img[int(0.45 * size):int(0.9 * size), int(0.2 * size):int(0.8 * size)])
+            ImageDraw.Draw(pic).text((6, 4), f"{'female' if sex == 'f' else 'male'} {caption(age)}", fill=(0, 0, 0))
+            row.append(np.asarray(pic))
+        rows.append(np.hstack(row))
+    return np.vstack(rows)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("-o", "--output", type=Path, default=ROOT / "docs" / "images" / "aging-dentition.png")
@@ -77,6 +99,9 @@ def main(argv=None) -> int:
     args.output.parent.mkdir(parents=True, exist_ok=True)
     sheet.save(args.output)
     print(f"wrote {args.output} ({sheet.width}x{sheet.height})")
+    mouths = args.output.with_name("aging-dentition-open.png")
+    Image.fromarray(open_mouths()).save(mouths)
+    print(f"wrote {mouths}")
     return 0
 
 
