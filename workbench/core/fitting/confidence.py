@@ -49,7 +49,7 @@ DISTORTION = (0.06, 0.12)      # RMS of the fitted face after a similarity onto 
 RELIEF_MM = (2.0, 2.8)         # RMS of the nose or the mouth after its own affine map onto the reference's (mm)
 RELIEF_REGIONS, RELIEF_RADIUS_MM = (("nose", "prn"), ("mouth", "sto")), 25.0
 # ... and each eye (lids, socket, brow below it; centred between its corners), with the same bounds: right fits of
-# SIMPOP masks and their crops 1.0-1.7 mm, a face without eyes fitted upside down 2.4 / 2.7 (session 11)
+# SIMPOP masks and their crops 1.0-1.8 mm, a face without eyes fitted upside down 2.4 / 2.7 (session 11)
 EYE_REGIONS, EYE_RADIUS_MM = (("right eye", ("en_r", "ex_r")), ("left eye", ("en_l", "ex_l"))), 20.0
 PROFILE_MM = (3.0, 6.0)        # the fitted nose tip / mouth fissure from the scan's own on its midline profile (mm)
 FOLDS = (0, 30)                # flipped plus newly self-intersecting skin triangles
