@@ -45,8 +45,9 @@ def test_a_point_beyond_a_crop_is_mid_air_and_one_off_a_crease_is_not():
                      [23.0, 0.0, 0.0],    # 3 mm beyond the edge: mid-air although as close
                      [19.5, 0.0, 0.5],    # on the data but at its very edge (a landmark squeezed onto a cut)
                      [17.0, 0.0, 0.5],    # 3 mm inside the edge: has data
-                     [0.0, 0.0, 7.0]])    # far off
-    assert partial.with_data(plate, pts).tolist() == [True, True, False, False, True, False]
+                     [0.0, 0.0, 7.0],     # far off
+                     [18.3, 0.0, 0.5]])   # 1.7 mm inside: where landmarks beyond a cut were squeezed (1.5-2.0)
+    assert partial.with_data(plate, pts).tolist() == [True, True, False, False, True, False, False]
 
 
 def test_the_outer_edge_is_the_crop_not_a_hole():

@@ -21,8 +21,10 @@ INSIDE_MM = 5.0           # … and so has one this close whose nearest scan poi
 #                           crease the dense stage leaves 2-3 mm off; beyond a crop the nearest point is the edge)
 # … but not one this close to the scan's outer edge (a crop's cut, a mask's rim; not an inner hole): the fit
 # squeezes landmarks beyond a crop onto its cut (SIMPOP crops: 0.1-1.0 mm from it, 4-11 mm from their truth),
-# so where the data ends a landmark's place is the cut's, not its own; on whole SIMPOP masks none lies this close
-AT_EDGE_MM = 1.5
+# so where the data ends a landmark's place is the cut's, not its own. Session 11, 80 fits (8 SIMPOP masks whole and
+# cut 4 ways): the 7 landmarks without data called on-scan at 1.5 mm lay 1.51-2.0 mm from the edge (3-10 mm off);
+# of 1296 right calls the nearest lay 1.78 mm from it, 8 within 2.0 (sci on whole masks 4-5 mm off among them)
+AT_EDGE_MM = 2.0
 # Share of the face samples whose mirror image in the found midplane finds the scan: a whole face 0.98, one side
 # and 12 mm past the midline 0.29-0.31, half a face (3 mm past) 0.06-0.09 (SIMPOP), whose midplane and so whose
 # pose are guesses (fitted 6-7 mm off and accepted before this rule)
