@@ -110,11 +110,11 @@ def fit_crop(part: Mesh, names: list, truth: np.ndarray, reference, seed: int, t
     if r is not None:
         std = r.head.skin_landmark_positions()
         got = sim.apply(np.linalg.inv(m) @ r.head.standard_to_scan, np.array([std[n] for n in names]))
-        err = np.linalg.norm(got - truth, axis=1)[has]
+        every = np.linalg.norm(got - truth, axis=1)
+        err = every[has]
         if not msg:
             status = r.head.landmark_status
-            missed = [f"{n} {e:.1f} mm" for n, h, e in zip(names, has, np.linalg.norm(got - truth, axis=1))
-                      if not h and status.get(n) != "mid-air"]
+            missed = [f"{n} {e:.1f} mm" for n, h, e in zip(names, has, every) if not h and status.get(n) != "mid-air"]
             tally.mid_air_missed += len(missed)
     note = f"; without data but not called mid-air: {', '.join(missed)}" if r is not None and not msg and missed else ""
     return tally.add(r, msg, err) + f"; {has.sum()} of {len(names)} with data, {wall:.1f} s wall, {cpu:.1f} s CPU" \

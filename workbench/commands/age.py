@@ -183,7 +183,7 @@ def _summary(result) -> None:
     for t in result.skipped:
         print(f"  skipped {t.id}: {t.skipped}")
     if result.dentition:
-        print(f"  {dentition_summary(result.age_to)}")
+        print(f"  {dentition_summary(result.age_to, result.dentition)}")
     spread = result.spread_summary()
     if spread:
         print(f"  spread of the aged skin over the samples: median {spread['median']:.2f} mm, 95th percentile "

@@ -293,7 +293,9 @@ def _dentition_note(metrics: dict, age: float) -> str:
     """The aged head's teeth (primary, permanent, erupting, unerupted), when the aging step recorded them."""
     from workbench.core.model.dentition import summary
 
-    return f"{summary(age)[0].upper()}{summary(age)[1:]}. " if metrics.get("dentition") else ""
+    teeth = metrics.get("dentition")
+    line = summary(age, teeth) if teeth else ""
+    return f"{line[:1].upper()}{line[1:]}. " if line else ""
 
 
 def size_note(head, records: list, z_aged: dict | None = None, age: float | None = None) -> str:

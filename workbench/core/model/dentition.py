@@ -77,7 +77,7 @@ def slot_state(fdi: int, age: float) -> tuple[float, float, float]:
 def describe(age: float) -> dict:
     """FDI numbers of the teeth a child of ``age`` shows: {"primary": [...], "permanent": [...], "erupting":
     [...], "unerupted": [...]} (primary teeth by their own numbers, 51-85)."""
-    out: dict = {"primary": [], "permanent": [], "erupting": [], "unerupted": []}
+    out: dict = {kind: [] for kind in ("primary", "permanent", "erupting", "unerupted")}
     for quadrant in (1, 2, 3, 4):
         table = UPPER if quadrant in (1, 2) else LOWER
         for slot, (primary, shed, (p0, p1), _) in enumerate(table, start=1):
@@ -153,9 +153,18 @@ def with_permanent_teeth(head):
     return out
 
 
-def summary(age: float) -> str:
-    """One line for the CLI and the report: the teeth a child of ``age`` shows, by FDI number."""
-    teeth = describe(age)
+KINDS = ("primary", "permanent", "erupting", "unerupted")
+
+
+def counts(teeth: dict) -> str:
+    """'20 primary, 8 unerupted' of a :func:`describe` dict (the GUI's preview line)."""
+    return ", ".join(f"{len(teeth[k])} {k}" for k in KINDS if teeth.get(k))
+
+
+def summary(age: float, teeth: dict | None = None) -> str:
+    """One line for the CLI and the report: the teeth ``teeth`` (a :func:`describe` dict, as an aging step
+    recorded it; default: the chart's at ``age``) by FDI number."""
+    teeth = describe(age) if teeth is None else teeth
     parts = [f"{kind} {len(teeth[kind])} ({', '.join(str(n) for n in sorted(teeth[kind]))})"
-             for kind in ("primary", "permanent", "erupting", "unerupted") if teeth[kind]]
+             for kind in KINDS if teeth.get(kind)]
     return f"dentition at {age:g} y (ADA eruption charts): " + "; ".join(parts)

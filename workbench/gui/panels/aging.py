@@ -20,6 +20,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from workbench.core.model.dentition import counts as teeth_counts
 from workbench.core.model.parts import PARTS
 from workbench.document import operations
 from workbench.document.commands import SetParameter
@@ -277,9 +278,7 @@ class AgingPanel(QWidget):
             v.view("front")
         else:
             v.remove("before")
-        teeth = (outcome.metrics or {}).get("dentition") or {}
-        dentition = ", ".join(f"{len(teeth[k])} {k}" for k in ("primary", "permanent", "erupting", "unerupted")
-                              if teeth.get(k))
+        dentition = teeth_counts((outcome.metrics or {}).get("dentition") or {})
         self.message.setText(f"Preview: {self.session.case.age or before.age:g} → {self.target.value()} years"
                              + (f", spread up to {np.nanmax(scalars):.1f} mm" if scalars is not None else "")
                              + (f"; teeth: {dentition}" if dentition else ""))
